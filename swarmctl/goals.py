@@ -1,0 +1,138 @@
+"""Goals as one quadratic form, ``V(x) = 1/2 |C x - d|^2`` (DESIGN.md §3).
+
+``x`` is the stacked position vector ``positions.reshape(-1)`` (agent-major:
+``[x1, y1, z1, x2, ...]``) and ``C`` is linear: the identity (fixed points, the
+origin), a row mask (per-coordinate targets), the centering projection (meet at the
+running mean) or pairwise differences (meet at agent k). Every goal then gives,
+with no per-agent code,
+
+* the objective ``V``;
+* the per-agent residual ``r = C^T (d - C x)`` (minus the gradient), ``(n, d)``;
+* the rate of decrease along a world-velocity field ``w``: ``-dV/dt = r . w``;
+* the optimal hold time along ``w`` (eq. 31 generalised):
+  ``tau = max(0, (d - C x) . C w / |C w|^2)``, exact because V is quadratic in tau.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Goal:
+    """A goal ``V = 1/2 |C x - d|^2``; build one with the named constructors below."""
+
+    kind: str
+    C: np.ndarray  # (m, n*d)
+    d: np.ndarray  # (m,)
+    n_agents: int
+    dim: int
+    description: str
+    markers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # static points to draw, (k, d)
+
+    # --- named constructors ---------------------------------------------------
+
+    @classmethod
+    def points(cls, targets) -> Goal:
+        """Each agent to its own fixed target; ``targets`` is ``(n, d)``."""
+        targets = np.asarray(targets, dtype=float)
+        if targets.ndim != 2 or targets.shape[1] not in (2, 3):
+            raise ValueError(f"Expected targets to have shape (n_agents, 3) or (n_agents, 2), got {targets.shape}")
+        n, dim = targets.shape
+        return cls("points", np.eye(n * dim), targets.reshape(-1), n, dim, "every agent to its own target", targets)
+
+    @classmethod
+    def origin(cls, n_agents: int, dim: int = 3) -> Goal:
+        """All agents to the origin (paper Fig. 7d)."""
+        goal = cls.points(np.zeros((n_agents, dim)))
+        return cls("origin", goal.C, goal.d, n_agents, dim, "all agents to the origin", np.zeros((1, dim)))
+
+    @classmethod
+    def meet_mean(cls, n_agents: int, dim: int = 3) -> Goal:
+        """All agents meet at their running mean: ``V = 1/2 sum |x_i - mean(x)|^2`` (Fig. 6c)."""
+        centering = np.eye(n_agents) - np.full((n_agents, n_agents), 1.0 / n_agents)
+        C = np.kron(centering, np.eye(dim))
+        return cls("mean", C, np.zeros(n_agents * dim), n_agents, dim, "all agents meet at their running mean",
+                   np.zeros((0, dim)))
+
+    @classmethod
+    def meet_agent(cls, n_agents: int, agent: int, dim: int = 3) -> Goal:
+        """All other agents chase agent ``agent``: ``V = 1/2 sum_{i != k} |x_i - x_k|^2``."""
+        if not 0 <= agent < n_agents:
+            raise ValueError(f"Expected agent index in [0, {n_agents - 1}], got {agent}")
+        others = [i for i in range(n_agents) if i != agent]
+        D = np.zeros((len(others), n_agents))
+        D[np.arange(len(others)), others] = 1.0
+        D[:, agent] = -1.0
+        C = np.kron(D, np.eye(dim))
+        return cls("agent", C, np.zeros(C.shape[0]), n_agents, dim, f"all agents meet agent {agent}",
+                   np.zeros((0, dim)))
+
+    @classmethod
+    def coordinates(cls, n_agents: int, targets, dim: int = 3) -> Goal:
+        """Per-coordinate targets: ``targets`` is a list of ``(agent, axis, value)``.
+
+        Example, the reference ``NineDoF.m``: agents 0-2 to x = 0, 3-5 to y = 0, 6-8 to z = 0.
+        Coordinates not listed are free.
+        """
+        rows = []
+        values = []
+        for agent, axis, value in targets:
+            if not 0 <= agent < n_agents:
+                raise ValueError(f"Expected agent index in [0, {n_agents - 1}], got {agent}")
+            if not 0 <= axis < dim:
+                raise ValueError(f"Expected axis index in [0, {dim - 1}], got {axis}")
+            rows.append(agent * dim + axis)
+            values.append(float(value))
+        if len(set(rows)) != len(rows):
+            raise ValueError("Expected each (agent, axis) pair at most once in coordinate targets")
+        C = np.eye(n_agents * dim)[rows]
+        return cls("coordinates", C, np.array(values), n_agents, dim,
+                   f"{len(rows)} coordinate targets", np.zeros((0, dim)))
+
+    # --- the quadratic form ---------------------------------------------------
+
+    def _flat(self, positions: np.ndarray) -> np.ndarray:
+        positions = np.asarray(positions, dtype=float)
+        if positions.shape != (self.n_agents, self.dim):
+            raise ValueError(
+                f"Expected positions of shape ({self.n_agents}, {self.dim}) for this goal, got {positions.shape}"
+            )
+        return positions.reshape(-1)
+
+    def error(self, positions: np.ndarray) -> np.ndarray:
+        """``d - C x``, shape ``(m,)``."""
+        return self.d - self.C @ self._flat(positions)
+
+    def objective(self, positions: np.ndarray) -> float:
+        """``V = 1/2 |C x - d|^2``."""
+        e = self.error(positions)
+        return 0.5 * float(e @ e)
+
+    def residual(self, positions: np.ndarray) -> np.ndarray:
+        """Per-agent residual ``r = C^T (d - C x)``, ``(n, d)``; zero exactly at a minimum of V."""
+        return (self.C.T @ self.error(positions)).reshape(self.n_agents, self.dim)
+
+    def rate(self, positions: np.ndarray, velocities: np.ndarray) -> float:
+        """``-dV/dt = sum_i r_i . w_i`` when the agents move with world velocities ``w`` (n, d)."""
+        return float(np.sum(self.residual(positions) * velocities))
+
+    def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> float:
+        """The hold time minimizing ``V(x + tau w)`` over ``tau >= 0`` (eq. 31 generalised)."""
+        Cw = self.C @ np.asarray(velocities, dtype=float).reshape(-1)
+        denominator = float(Cw @ Cw)
+        if denominator == 0.0:
+            return 0.0  # moving along w does not change V at all
+        return max(0.0, float(self.error(positions) @ Cw) / denominator)
+
+    def rate_depends_on_rotation(self) -> bool:
+        """True when ``|C R V|`` changes with R (coordinate masks): the greedy step
+        then maximizes the rate of decrease, not the decrease itself."""
+        CtC = self.C.T @ self.C
+        # |C w|^2 = w^T (C^T C) w is rotation invariant iff C^T C = P kron I_d for some P.
+        n, d = self.n_agents, self.dim
+        blocks = CtC.reshape(n, d, n, d)
+        scalar = np.einsum("iaja->ij", blocks) / d
+        return not np.allclose(blocks, np.einsum("ij,ab->iajb", scalar, np.eye(d)))
