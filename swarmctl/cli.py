@@ -1,0 +1,209 @@
+"""The ``swarmctl`` command line: one small function per command, no logic of its own.
+
+Exit codes: 0 everything ran, 1 a run failed (recorded as ``failed``), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .specfile import SpecError, load
+
+app = typer.Typer(
+    name="swarmctl",
+    help="Experiments in broadcast control of self-propelled micro-robot swarms.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="markdown",
+)
+out = Console(highlight=False, soft_wrap=True)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+
+Overrides = Annotated[
+    Optional[list[str]],
+    typer.Argument(help="Hydra-style overrides KEY.PATH=VALUE, e.g. `controller.tol=0.01 swarm.n=4`.",
+                   show_default=False),
+]
+
+
+def _bad_input(lines: list[str]) -> None:
+    for line in lines:
+        err.print(f"error: {line}", markup=False, soft_wrap=True)
+    raise typer.Exit(2)
+
+
+class _Progress:
+    """A progress bar that appears only once a run has taken more than a second."""
+
+    def __init__(self, total: int, label: str, enabled: bool):
+        self.total, self.label, self.enabled = total, label, enabled
+        self.start = time.perf_counter()
+        self.bar = None
+
+    def __call__(self, step: int, objective: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            if time.perf_counter() - self.start < 1.0:
+                return
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("V = {task.fields[objective]:.3g}"), TimeElapsedColumn(),
+                                console=err, transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=self.total, objective=objective)
+        self.bar.update(self.task, completed=step, objective=objective)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
+@app.command()
+def run(
+    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    overrides: Overrides = None,
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
+                                                    show_default=False)] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")] = False,
+) -> None:
+    """Run an experiment and write its tables, recordings and manifest.
+
+    Examples:
+
+        swarmctl run experiments/greedy.yaml
+
+        swarmctl run experiments/greedy.yaml controller.tol=0.01 swarm.n=4 --out results/try
+
+    Outputs: `runs.parquet`, `steps.parquet`, `trajectories.parquet`, `manifest.json` and
+    `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
+    """
+    from .runner import execute, run_key, write_outputs
+
+    try:
+        spec = load(spec_path, overrides)
+    except SpecError as exc:
+        _bad_input(exc.lines)
+    target = out_dir if out_dir is not None else Path("results") / spec.experiment
+    if target.exists() and not target.is_dir():
+        _bad_input([f"--out: expected a directory, got the file {target}"])
+    started_at = datetime.now(timezone.utc)
+    progress = _Progress(spec.controller.max_steps, f"{spec.experiment} {run_key(spec)[:8]}", enabled=not quiet)
+    try:
+        outcome = execute(spec, on_step=progress)
+    finally:
+        progress.close()
+    write_outputs(target, [outcome], source=str(spec_path), overrides=list(overrides or []), started_at=started_at)
+    if not quiet:
+        if outcome.result is not None:
+            r = outcome.result
+            out.print(f"{spec.experiment} run {outcome.key}: {outcome.status} after {r.steps} steps, "
+                      f"actuation time {r.total_time:.6g}, objective {r.initial_objective:.6g} -> "
+                      f"{r.final_objective:.6g} ({outcome.wall_seconds:.3f} s)", markup=False)
+            out.print(f"  {outcome.message}", markup=False)
+        out.print(f"wrote {target}/ (runs.parquet, steps.parquet"
+                  f"{', trajectories.parquet' if spec.record.trajectories else ''}, manifest.json"
+                  f"{', recordings/' if spec.record.rerun and outcome.result is not None else ''})", markup=False)
+        if spec.record.rerun and outcome.result is not None:
+            out.print(f"view: rerun {target / 'recordings' / (outcome.key + '.rrd')}", markup=False)
+    if outcome.status == "failed":
+        err.print(f"error: run {outcome.key} failed: {outcome.message} (traceback in runs.parquet, column error)",
+                  markup=False)
+        raise typer.Exit(1)
+
+
+@app.command()
+def validate(
+    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    overrides: Overrides = None,
+) -> None:
+    """Check a spec (and overrides) without running it; exit 2 with one line per problem.
+
+    Example: `swarmctl validate experiments/greedy.yaml swarm.n=4`
+    """
+    try:
+        spec = load(spec_path, overrides)
+    except SpecError as exc:
+        _bad_input(exc.lines)
+    out.print(f"{spec_path}: valid (experiment {spec.experiment}, spec hash {spec.spec_hash()})", markup=False)
+
+
+@app.command()
+def schema(
+    output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None,
+) -> None:
+    """Print the JSON Schema of experiment specs (for editor completion and checks).
+
+    Example: `swarmctl schema --out swarmctl.schema.json`
+    """
+    from .spec import ExperimentSpec
+
+    text = json.dumps(ExperimentSpec.model_json_schema(), indent=2) + "\n"
+    if output is None:
+        sys.stdout.write(text)
+    else:
+        from .record.atomic import write_bytes
+
+        write_bytes(output, text.encode())
+
+
+@app.command("list")
+def list_specs(
+    directory: Annotated[Path, typer.Argument(help="Directory of specs.")] = Path("experiments"),
+) -> None:
+    """List the specs in a directory (default `experiments/`) with their descriptions.
+
+    Example: `swarmctl list experiments`
+    """
+    if not directory.is_dir():
+        _bad_input([f"DIRECTORY: expected a directory of specs, got {directory} (not found)"])
+    table = Table("spec", "experiment", "description", box=None, pad_edge=False)
+    for path in sorted(directory.rglob("*.yaml")):
+        try:
+            spec = load(path)
+            table.add_row(str(path), spec.experiment, spec.description)
+        except SpecError as exc:
+            table.add_row(str(path), "[red]invalid[/red]", exc.lines[0])
+    out.print(table)
+
+
+@app.command()
+def show(
+    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.",
+                                                show_default=False)],
+) -> None:
+    """Show the runs table of a results directory.
+
+    Example: `swarmctl show results/greedy`
+    """
+    import pandas as pd
+
+    path = results_dir / "runs.parquet"
+    if not path.is_file():
+        _bad_input([f"RESULTS_DIR: expected a directory with runs.parquet, got {results_dir}"])
+    runs = pd.read_parquet(path)
+    table = Table("run_key", "status", "steps", "total_time", "initial_objective", "final_objective",
+                  "wall_seconds", box=None, pad_edge=False)
+    for row in runs.itertuples():
+        table.add_row(row.run_key, row.status, str(row.steps), f"{row.total_time:.6g}",
+                      f"{row.initial_objective:.6g}", f"{row.final_objective:.6g}", f"{row.wall_seconds:.3f}")
+    Console(highlight=False, width=max(160, out.width)).print(table)
+
+
+def main() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    main()

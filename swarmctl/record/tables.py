@@ -1,0 +1,143 @@
+"""The three Parquet tables: runs, steps and trajectories.
+
+The schemas below are the documentation: every column has a fixed Arrow type and a
+description stored in the file's field metadata, so ``pandas.read_parquet``,
+pyarrow, polars and DuckDB read the same typed, snake_case columns.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..simulate import RunResult
+from .atomic import write_with
+
+
+def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
+    return pa.schema([pa.field(name, kind, nullable=True, metadata={"description": doc})
+                      for name, kind, doc in fields])
+
+
+RUNS_SCHEMA = _schema(
+    ("run_key", pa.string(), "hash of the resolved run config and its seed; names the run's files"),
+    ("experiment", pa.string(), "the spec's experiment name"),
+    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved spec"),
+    ("seed", pa.int64(), "root seed of the run's numpy Generator"),
+    ("controller", pa.string(), "controller kind"),
+    ("goal", pa.string(), "goal kind"),
+    ("n_agents", pa.int64(), "number of agents"),
+    ("dim", pa.int64(), "3 in space, 2 for the planar model"),
+    ("status", pa.string(), "converged | stalled | max_steps | max_time | done | failed"),
+    ("message", pa.string(), "why the run stopped, in words"),
+    ("steps", pa.int64(), "control steps taken"),
+    ("total_time", pa.float64(), "total actuation (translation) time"),
+    ("initial_objective", pa.float64(), "V at step 0"),
+    ("final_objective", pa.float64(), "V at the last step (the value it stalled at, if stalled)"),
+    ("wall_seconds", pa.float64(), "wall-clock seconds of the simulation (varies between runs)"),
+    ("started_at", pa.timestamp("us", tz="UTC"), "wall-clock start of the run (varies between runs)"),
+    ("error", pa.string(), "the exception and traceback of a failed run, else null"),
+)
+
+#: Columns that depend on the wall clock and so differ between identical runs.
+WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at")
+
+STEPS_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("step", pa.int64(), "control step; 0 is the initial state"),
+    ("t", pa.float64(), "actuation time after this step"),
+    ("objective", pa.float64(), "V = 1/2 |C x - d|^2 after this step"),
+    ("tau", pa.float64(), "actuation time of this step (0 for step 0)"),
+    ("qx", pa.float64(), "orientation after this step: quaternion x (scalar-last, qw >= 0)"),
+    ("qy", pa.float64(), "orientation quaternion y"),
+    ("qz", pa.float64(), "orientation quaternion z"),
+    ("qw", pa.float64(), "orientation quaternion w (scalar part)"),
+)
+
+TRAJECTORIES_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("step", pa.int64(), "control step; 0 is the initial state"),
+    ("agent", pa.int64(), "agent index, 0-based"),
+    ("x", pa.float64(), "world position x after this step"),
+    ("y", pa.float64(), "world position y"),
+    ("z", pa.float64(), "world position z (0 for the planar model)"),
+    ("thrust_x", pa.float64(), "world-frame thrust R v_i x after this step"),
+    ("thrust_y", pa.float64(), "world-frame thrust y"),
+    ("thrust_z", pa.float64(), "world-frame thrust z (0 for the planar model)"),
+)
+
+
+@dataclass(frozen=True)
+class RunRow:
+    """What the runs table says about one run (a failed run has no RunResult)."""
+
+    run_key: str
+    experiment: str
+    spec_hash: str
+    seed: int
+    controller: str
+    goal: str
+    n_agents: int
+    dim: int
+    status: str
+    message: str
+    steps: int
+    total_time: float
+    initial_objective: float
+    final_objective: float
+    wall_seconds: float
+    started_at: object  # datetime (UTC)
+    error: str | None = None
+
+
+def runs_table(rows: list[RunRow]) -> pa.Table:
+    columns = {name: [getattr(row, name) for row in rows] for name in RUNS_SCHEMA.names}
+    return pa.table(columns, schema=RUNS_SCHEMA)
+
+
+def _pad3(array: np.ndarray) -> np.ndarray:
+    """Planar (.., 2) arrays get z = 0 so every table has x, y, z."""
+    if array.shape[-1] == 3:
+        return array
+    return np.concatenate([array, np.zeros(array.shape[:-1] + (1,))], axis=-1)
+
+
+def steps_table(run_key: str, result: RunResult) -> pa.Table:
+    k = len(result.time)
+    quat = result.quaternions()
+    columns = [
+        pa.array([run_key] * k, pa.string()),
+        pa.array(np.arange(k, dtype=np.int64)),
+        pa.array(result.time),
+        pa.array(result.objective),
+        pa.array(result.duration),
+        *(pa.array(np.ascontiguousarray(quat[:, j])) for j in range(4)),
+    ]
+    return pa.Table.from_arrays(columns, schema=STEPS_SCHEMA)
+
+
+def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
+    k, n = result.positions.shape[:2]
+    positions = _pad3(result.positions).reshape(k * n, 3)
+    thrust = _pad3(result.world_thrust).reshape(k * n, 3)
+    columns = [
+        pa.array([run_key] * (k * n), pa.string()),
+        pa.array(np.repeat(np.arange(k, dtype=np.int64), n)),
+        pa.array(np.tile(np.arange(n, dtype=np.int64), k)),
+        *(pa.array(np.ascontiguousarray(positions[:, j])) for j in range(3)),
+        *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
+    ]
+    return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
+
+
+def empty(schema: pa.Schema) -> pa.Table:
+    return schema.empty_table()
+
+
+def write_table(path: str | Path, table: pa.Table) -> None:
+    """Write a Parquet file atomically (temporary name, then rename)."""
+    write_with(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))

@@ -1,0 +1,171 @@
+"""From a validated spec to runs, and from runs to files.
+
+``build`` turns a spec and a seed into the simulation's inputs (initial state, goal,
+controller, stop rule, generator); ``execute`` runs one of them and never raises
+(a failure is a ``failed`` row with its traceback); ``run_experiment`` writes the
+outputs at the edge::
+
+    results/<experiment>/
+        manifest.json         resolved spec, spec hash, versions, host, times
+        runs.parquet          one row per run
+        steps.parquet         one row per run and control step
+        trajectories.parquet  one row per run, step and agent
+        recordings/<run_key>.rrd
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+import traceback
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import sampling
+from .controllers import Controller, Greedy
+from .goals import Goal
+from .model import SwarmState
+from .simulate import RunResult, StopRule, simulate
+from .spec import AXES, ExperimentSpec
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything ``simulate`` needs for one run."""
+
+    state: SwarmState
+    goal: Goal
+    controller: Controller
+    stop: StopRule
+    rng: np.random.Generator
+
+
+def run_key(spec: ExperimentSpec) -> str:
+    """Hash of the fully resolved run config and its seed (stable across machines and Pythons)."""
+    payload = f'{{"spec":{spec.canonical_json()},"seed":{spec.seed}}}'
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def _vectors(value, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+    if isinstance(value, list):
+        return np.array(value, dtype=float)
+    params = value.model_dump(exclude={"sample"})
+    return sampling.SAMPLERS[value.sample](rng, n, dim, **params)
+
+
+def _goal(spec: ExperimentSpec, rng: np.random.Generator) -> Goal:
+    n, dim, goal = spec.swarm.n, spec.swarm.dim, spec.goal
+    if goal.kind == "points":
+        return Goal.points(_vectors(goal.targets, rng, n, dim))
+    if goal.kind == "origin":
+        return Goal.origin(n, dim)
+    if goal.kind == "mean":
+        return Goal.meet_mean(n, dim)
+    if goal.kind == "agent":
+        return Goal.meet_agent(n, goal.agent, dim)
+    if goal.kind == "coordinates":
+        targets = [(t.agent, AXES[t.axis], t.value) for t in goal.targets]
+        return Goal.coordinates(n, targets, dim)
+    raise ValueError(f"Expected a known goal kind, got {goal.kind!r}")  # unreachable after validation
+
+
+CONTROLLERS: dict[str, Callable[..., Controller]] = {
+    "greedy": lambda c: Greedy(solver=c.solver),
+}
+
+
+def build(spec: ExperimentSpec) -> Problem:
+    """The simulation inputs of a spec.
+
+    The root seed is split into two independent streams (``SeedSequence.spawn``):
+    one for the initial conditions (positions, then thrust, then goal targets) and
+    one for the controller. Changing the controller therefore never changes the
+    initial conditions, so controllers are compared on the same problems.
+    """
+    initial, control = (np.random.default_rng(s) for s in np.random.SeedSequence(spec.seed).spawn(2))
+    n, dim = spec.swarm.n, spec.swarm.dim
+    positions = _vectors(spec.swarm.positions, initial, n, dim)
+    thrust = _vectors(spec.swarm.thrust, initial, n, dim)
+    if not isinstance(spec.swarm.thrust, list):
+        thrust = spec.swarm.speed * thrust / np.linalg.norm(thrust, axis=1, keepdims=True)
+    goal = _goal(spec, initial)
+    c = spec.controller
+    stop = StopRule(tol=c.tol, max_steps=c.max_steps, max_time=c.max_time,
+                    stall_steps=c.stall_steps, stall_rtol=c.stall_rtol)
+    return Problem(SwarmState.create(positions, thrust), goal, CONTROLLERS[c.kind](c), stop, control)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """One run: its identity, its result (None if it failed) and what went wrong."""
+
+    key: str
+    spec: ExperimentSpec
+    result: RunResult | None
+    status: str
+    message: str
+    wall_seconds: float
+    started_at: datetime
+    error: str | None = None
+
+
+def execute(spec: ExperimentSpec, on_step: Callable[[int, float], None] | None = None) -> RunOutcome:
+    """Run one spec. An exception inside the run is caught and reported as ``failed``."""
+    key = run_key(spec)
+    started_at = datetime.now(timezone.utc)
+    start = time.perf_counter()
+    try:
+        problem = build(spec)
+        result = simulate(problem.state, problem.goal, problem.controller, problem.stop, problem.rng, on_step)
+    except Exception as exc:  # a failed run is data; the sweep goes on
+        return RunOutcome(key, spec, None, "failed", f"{type(exc).__name__}: {exc}",
+                          time.perf_counter() - start, started_at, traceback.format_exc())
+    return RunOutcome(key, spec, result, result.status, result.message, time.perf_counter() - start, started_at)
+
+
+def write_outputs(out_dir: Path, outcomes: list[RunOutcome], *, source: str, overrides: list[str],
+                  started_at: datetime) -> None:
+    """Write tables, recordings and the manifest, each file atomically (manifest last)."""
+    from .record import tables
+    from .record.manifest import build_manifest, write_manifest
+    from .record.rerun import write_recording
+
+    spec = outcomes[0].spec
+    rows = []
+    steps, trajectories = [], []
+    for outcome in outcomes:
+        result = outcome.result
+        rows.append(tables.RunRow(
+            run_key=outcome.key, experiment=spec.experiment, spec_hash=outcome.spec.spec_hash(),
+            seed=outcome.spec.seed, controller=outcome.spec.controller.kind, goal=outcome.spec.goal.kind,
+            n_agents=outcome.spec.swarm.n, dim=outcome.spec.swarm.dim, status=outcome.status,
+            message=outcome.message, steps=result.steps if result else 0,
+            total_time=result.total_time if result else float("nan"),
+            initial_objective=result.initial_objective if result else float("nan"),
+            final_objective=result.final_objective if result else float("nan"),
+            wall_seconds=outcome.wall_seconds, started_at=outcome.started_at, error=outcome.error,
+        ))
+        if result is None:
+            continue
+        steps.append(tables.steps_table(outcome.key, result))
+        if outcome.spec.record.trajectories:
+            trajectories.append(tables.trajectories_table(outcome.key, result))
+        if outcome.spec.record.rerun:
+            write_recording(out_dir / "recordings" / f"{outcome.key}.rrd", result, run_key=outcome.key,
+                            experiment=spec.experiment, description=spec.description)
+    import pyarrow as pa
+
+    tables.write_table(out_dir / "runs.parquet", tables.runs_table(rows))
+    tables.write_table(out_dir / "steps.parquet",
+                       pa.concat_tables(steps) if steps else tables.empty(tables.STEPS_SCHEMA))
+    if spec.record.trajectories:
+        tables.write_table(out_dir / "trajectories.parquet", pa.concat_tables(trajectories)
+                           if trajectories else tables.empty(tables.TRAJECTORIES_SCHEMA))
+    manifest = build_manifest(spec=spec.model_dump(mode="json"), spec_hash=spec.spec_hash(), source=source,
+                              overrides=overrides, run_keys=[o.key for o in outcomes], started_at=started_at,
+                              finished_at=datetime.now(timezone.utc))
+    write_manifest(out_dir / "manifest.json", manifest)

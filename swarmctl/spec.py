@@ -1,0 +1,285 @@
+"""The experiment spec: pydantic models of the YAML file.
+
+A run is fully described by its spec and its seed. Vectors (initial positions,
+thrust, goal targets) are either explicit lists of ``n`` rows of ``d`` numbers or a
+sampler ``{sample: normal, scale: 5}``. Loading, line numbers, overrides and the
+wording of errors live in :mod:`swarmctl.specfile`; this module only says what
+a valid spec is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    field_validator,
+    model_validator,
+)
+
+
+class _Model(BaseModel):
+    # Unknown keys are errors (with a did-you-mean, see specfile); NaN and inf are
+    # never valid numbers in a spec.
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_default=True)
+
+
+# --- vectors: explicit or sampled -------------------------------------------------
+
+
+class NormalSampler(_Model):
+    """Independent normal coordinates, ``mean + scale * N(0, 1)``."""
+
+    sample: Literal["normal"]
+    scale: float = Field(1.0, gt=0)
+    mean: float = 0.0
+
+
+class UniformSampler(_Model):
+    """Independent uniform coordinates on ``[low, high)``."""
+
+    sample: Literal["uniform"]
+    low: float = -1.0
+    high: float = 1.0
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.high > self.low:
+            raise ValueError(f"expected high > low, got low = {self.low}, high = {self.high}")
+        return self
+
+
+class PositiveOctantSampler(_Model):
+    """Unit vectors in the positive octant, ``rand(3, n)`` normalized (reference code)."""
+
+    sample: Literal["positive-octant"]
+
+
+class SphereSampler(_Model):
+    """Points uniform on the sphere of the given radius (unit: directions)."""
+
+    sample: Literal["sphere"]
+    radius: float = Field(1.0, gt=0)
+
+
+Sampler = Annotated[
+    Union[NormalSampler, UniformSampler, PositiveOctantSampler, SphereSampler],
+    Field(discriminator="sample"),
+]
+
+ExplicitVectors = list[list[float]]
+
+
+def _vector_kind(value: Any) -> str | None:
+    if isinstance(value, list):
+        return "explicit"
+    if isinstance(value, (dict, BaseModel)):  # a mapping when validating, a model when serializing
+        return "sampler"
+    return None
+
+
+Vectors = Annotated[
+    Union[Annotated[ExplicitVectors, Tag("explicit")], Annotated[Sampler, Tag("sampler")]],
+    Discriminator(
+        _vector_kind,
+        custom_error_type="vectors_type",
+        custom_error_message="expected a list of rows or a sampler mapping such as {sample: normal, scale: 1}",
+    ),
+]
+
+
+# --- the swarm --------------------------------------------------------------------
+
+
+class SwarmSpec(_Model):
+    """The agents: how many, in which dimension, where they start and how they thrust."""
+
+    n: int = Field(3, ge=1, description="number of agents")
+    dim: Literal[2, 3] = Field(3, description="3 for space, 2 for the planar model of the paper's section II")
+    positions: Vectors = Field(
+        default_factory=lambda: NormalSampler(sample="normal", scale=5.0),
+        description="initial positions: n rows of dim numbers, or a sampler",
+    )
+    thrust: Vectors = Field(
+        default_factory=lambda: PositiveOctantSampler(sample="positive-octant"),
+        description="body-frame thrust vectors: n rows (any non-zero length = speed), or a sampler "
+        "(sampled vectors are scaled to `speed`)",
+    )
+    speed: float = Field(1.0, gt=0, description="speed |v_i| of sampled thrust vectors")
+
+
+# --- goals ------------------------------------------------------------------------
+
+
+class PointsGoal(_Model):
+    """Every agent to its own fixed target."""
+
+    kind: Literal["points"]
+    targets: Vectors = Field(
+        default_factory=lambda: NormalSampler(sample="normal", scale=2.0),
+        description="goal positions: n rows of dim numbers, or a sampler",
+    )
+
+
+class OriginGoal(_Model):
+    """All agents to the origin."""
+
+    kind: Literal["origin"]
+
+
+class MeanGoal(_Model):
+    """All agents meet at their running mean (reduce the spread)."""
+
+    kind: Literal["mean"]
+
+
+class AgentGoal(_Model):
+    """All agents meet agent ``agent`` (0-based), which moves too."""
+
+    kind: Literal["agent"]
+    agent: int = Field(ge=0)
+
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class CoordinateTarget(_Model):
+    """One coordinate of one agent to a value."""
+
+    agent: int = Field(ge=0)
+    axis: Literal["x", "y", "z"]
+    value: float = 0.0
+
+
+class CoordinatesGoal(_Model):
+    """Per-coordinate targets, e.g. agents 0-2 to x = 0 (reference NineDoF.m)."""
+
+    kind: Literal["coordinates"]
+    targets: list[CoordinateTarget] = Field(min_length=1)
+
+
+Goal = Annotated[
+    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal],
+    Field(discriminator="kind"),
+]
+
+
+# --- controllers ------------------------------------------------------------------
+
+
+class _ControllerBase(_Model):
+    tol: float = Field(1e-6, ge=0, description="converged when the objective is <= tol")
+    max_steps: int = Field(10000, ge=1, description="stop after this many control steps")
+    max_time: float | None = Field(None, gt=0, description="stop when the actuation time reaches this")
+    stall_steps: int = Field(50, ge=1, description="stalled when the objective fell by less than "
+                             "stall_rtol (relative) over this many steps")
+    stall_rtol: float = Field(1e-9, ge=0)
+
+
+class GreedyController(_ControllerBase):
+    """Closed-loop greedy control (paper section III-F) with eq. (31)'s step."""
+
+    kind: Literal["greedy"]
+    solver: Literal["exact"] = Field("exact", description="exact: Wahba's problem, one 3x3 SVD per step")
+
+
+Controller = Annotated[Union[GreedyController], Field(discriminator="kind")]
+
+
+# --- records ----------------------------------------------------------------------
+
+
+class RecordSpec(_Model):
+    """What is written besides the runs and steps tables."""
+
+    trajectories: bool = Field(True, description="write the per-agent trajectories table")
+    rerun: bool = Field(True, description="write one Rerun .rrd recording per run")
+
+
+# --- the whole spec ---------------------------------------------------------------
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+class ExperimentSpec(_Model):
+    """One experiment: a swarm, a goal and a controller; ``seed`` fixes every random draw."""
+
+    experiment: str = Field(description="name; outputs go to results/<experiment>/")
+    description: str = ""
+    seed: int = Field(0, ge=0, description="root seed of the run's numpy Generator")
+    swarm: SwarmSpec = Field(default_factory=SwarmSpec)
+    goal: Goal
+    controller: Controller
+    record: RecordSpec = Field(default_factory=RecordSpec)
+
+    @field_validator("experiment")
+    @classmethod
+    def _safe_name(cls, value: str) -> str:
+        if not _NAME.match(value):
+            raise ValueError(
+                f"expected a name of letters, digits, '_', '-' or '.' that starts with a letter or digit, got {value!r}"
+            )
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        n, dim = self.swarm.n, self.swarm.dim
+        problems: list[tuple[tuple, str]] = []
+        for loc, vectors in (
+            (("swarm", "positions"), self.swarm.positions),
+            (("swarm", "thrust"), self.swarm.thrust),
+            (("goal", "targets"), getattr(self.goal, "targets", None)),
+        ):
+            if not isinstance(vectors, list) or (loc[0] == "goal" and self.goal.kind != "points"):
+                continue
+            if len(vectors) != n:
+                problems.append((loc, f"expected {n} rows (swarm.n = {n}), got {len(vectors)}"))
+                continue
+            for i, row in enumerate(vectors):
+                if len(row) != dim:
+                    problems.append((loc + (i,), f"expected {dim} numbers (swarm.dim = {dim}), got {len(row)}"))
+                elif loc[1] == "thrust" and not any(row):
+                    problems.append((loc + (i,), f"expected a non-zero thrust vector, got {row}"))
+        if self.goal.kind == "agent" and self.goal.agent >= n:
+            problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), "
+                             f"got {self.goal.agent}"))
+        if self.goal.kind == "coordinates":
+            seen = set()
+            for i, target in enumerate(self.goal.targets):
+                if target.agent >= n:
+                    problems.append((("goal", "targets", i, "agent"),
+                                     f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {target.agent}"))
+                if AXES[target.axis] >= dim:
+                    problems.append((("goal", "targets", i, "axis"),
+                                     f"expected axis x or y for a planar swarm (swarm.dim = 2), got {target.axis!r}"))
+                if (target.agent, target.axis) in seen:
+                    problems.append((("goal", "targets", i),
+                                     f"expected each (agent, axis) at most once, got agent {target.agent} "
+                                     f"axis {target.axis} again"))
+                seen.add((target.agent, target.axis))
+        if problems:
+            raise SpecConsistencyError(problems)
+        return self
+
+    def canonical_json(self) -> str:
+        """The resolved spec as canonical JSON (sorted keys, no whitespace): what is hashed."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def spec_hash(self) -> str:
+        """SHA-256 of the canonical resolved spec (first 16 hex digits)."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+
+
+class SpecConsistencyError(ValueError):
+    """Cross-field problems, each with the key path it belongs to."""
+
+    def __init__(self, problems: list[tuple[tuple, str]]):
+        self.problems = problems
+        super().__init__("; ".join(f"{'.'.join(map(str, loc))}: {msg}" for loc, msg in problems))

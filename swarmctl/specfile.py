@@ -1,0 +1,319 @@
+"""Reading a spec file: YAML with line numbers, Hydra-style overrides, readable errors.
+
+Every problem becomes one line ``FILE:LINE: KEY.PATH: expected ..., got ...``; all
+problems of a file are reported together, as :class:`SpecError`, and nothing is run
+or written. Unknown keys get a did-you-mean suggestion.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+import typing
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ValidationError
+
+from .spec import ExperimentSpec, SpecConsistencyError
+
+
+class SpecError(Exception):
+    """Bad input: one line per problem; the CLI prints them and exits with code 2."""
+
+    def __init__(self, lines: list[str]):
+        self.lines = lines
+        super().__init__("\n".join(lines))
+
+
+# --- YAML with line numbers -------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads ``1e-6`` as a float (YAML 1.2), not as a string."""
+
+
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+_Loader.yaml_implicit_resolvers = {
+    key: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:float"]
+    for key, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def _lines(node: yaml.Node, path: tuple, out: dict, problems: list[str], source: str) -> None:
+    """Map each key path to its 1-based line; flag duplicate keys, which YAML would silently drop."""
+    out[path] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        seen: dict[Any, int] = {}
+        for key_node, value_node in node.value:
+            key = key_node.value
+            line = key_node.start_mark.line + 1
+            if key in seen:
+                where = ".".join(map(str, path + (key,)))
+                problems.append(f"{source}:{line}: {where}: duplicate key (first given on line {seen[key]})")
+            seen[key] = line
+            _lines(value_node, path + (key,), out, problems, source)
+            out[path + (key,)] = line
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _lines(item, path + (i,), out, problems, source)
+
+
+@dataclass
+class RawSpec:
+    """A spec as read from a file, before validation, with where each key came from."""
+
+    data: dict
+    source: str
+    lines: dict  # key path -> line in the file
+    overridden: dict  # key path -> the override text that set it
+
+    def where(self, loc: tuple) -> str:
+        """``file:line`` of the deepest known prefix of ``loc``, or the override that set it."""
+        for k in range(len(loc), 0, -1):
+            if loc[:k] in self.overridden:
+                return f"override '{self.overridden[loc[:k]]}'"
+            if loc[:k] in self.lines:
+                return f"{self.source}:{self.lines[loc[:k]]}"
+        return self.source
+
+
+def read_yaml(path: str | Path) -> RawSpec:
+    """Read a YAML mapping; raise SpecError for missing, non-text, malformed or empty files."""
+    path = Path(path)
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise SpecError([f"{source}: spec file not found"]) from None
+    except IsADirectoryError:
+        raise SpecError([f"{source}: expected a YAML file, got a directory"]) from None
+    except OSError as exc:
+        raise SpecError([f"{source}: cannot read the spec file ({exc.strerror})"]) from None
+    if b"\x00" in raw:
+        raise SpecError([f"{source}: expected a YAML text file, got binary data"])
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SpecError([f"{source}: expected a UTF-8 text file, got undecodable bytes at offset {exc.start}"]) from None
+    try:
+        node = yaml.compose(text, Loader=_Loader)
+        data = yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
+        raise SpecError([f"{source}{line}: invalid YAML: {exc.problem or exc.context}"]) from None
+    except yaml.YAMLError as exc:
+        raise SpecError([f"{source}: invalid YAML: {exc}"]) from None
+    if data is None:
+        raise SpecError([f"{source}: expected a mapping with keys experiment, swarm, goal, controller, got an empty file"])
+    if not isinstance(data, dict):
+        raise SpecError([f"{source}:1: expected a mapping with keys experiment, swarm, goal, controller, "
+                         f"got {_describe(data)}"])
+    lines: dict = {}
+    problems: list[str] = []
+    _lines(node, (), lines, problems, source)
+    if problems:
+        raise SpecError(problems)
+    return RawSpec(data, source, lines, {})
+
+
+# --- overrides --------------------------------------------------------------------
+
+
+def _parse_key(text: str, override: str) -> tuple:
+    parts = text.split(".")
+    if not text or any(not p for p in parts):
+        raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got an empty key part"])
+    return tuple(int(p) if p.isdigit() else p for p in parts)
+
+
+def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
+    """Set ``key.path=value`` pairs (Hydra style); values are YAML (``0.01``, ``[1, 2]``, ``null``)."""
+    for override in overrides:
+        key_text, sep, value_text = override.partition("=")
+        if not sep:
+            raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got no '='"])
+        key = _parse_key(key_text.strip(), override)
+        try:
+            value = yaml.load(value_text, Loader=_Loader) if value_text.strip() else None
+        except yaml.YAMLError as exc:
+            raise SpecError([f"override '{override}': expected a YAML value, got {value_text!r} ({exc})"]) from None
+        node = raw.data
+        for depth, part in enumerate(key[:-1]):
+            where = ".".join(map(str, key[: depth + 1]))
+            if isinstance(node, dict):
+                node = node.setdefault(part, {})
+            elif isinstance(node, list) and isinstance(part, int) and part < len(node):
+                node = node[part]
+            else:
+                raise SpecError([f"override '{override}': {where}: expected a mapping to set a key in, "
+                                 f"got {_describe(node)}"])
+        last = key[-1]
+        if isinstance(node, dict):
+            node[last] = value
+        elif isinstance(node, list) and isinstance(last, int) and last < len(node):
+            node[last] = value
+        else:
+            where = ".".join(map(str, key[:-1])) or "the spec"
+            raise SpecError([f"override '{override}': {where}: expected a mapping to set a key in, "
+                             f"got {_describe(node)}"])
+        raw.overridden[key] = override
+    return raw
+
+
+# --- validation and the wording of errors -----------------------------------------
+
+
+def _describe(value: Any) -> str:
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, str):
+        return repr(value)
+    if value is None:
+        return "null"
+    return repr(value)
+
+
+def _clean_loc(data: Any, loc: tuple) -> tuple:
+    """Drop the union tags pydantic puts in error paths ('points', 'sampler', ...) by walking the data."""
+    clean: list = []
+    node = data
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            clean.append(part)
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            clean.append(part)
+            node = node[part]
+        elif isinstance(node, dict) and isinstance(part, str) and node.get("kind", node.get("sample")) == part:
+            continue  # a discriminated-union tag
+        elif part in ("explicit", "sampler") or (isinstance(part, str) and ("[" in part or "-" in part)):
+            continue
+        else:
+            clean.append(part)  # a missing or unknown key: keep it, it is the point of the error
+            node = None
+    return tuple(clean)
+
+
+def _model_members(annotation: Any) -> list[type[BaseModel]]:
+    """All BaseModel classes inside an annotation (through Annotated, Union, Optional, list)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return [annotation]
+    members: list[type[BaseModel]] = []
+    for arg in typing.get_args(annotation):
+        members.extend(_model_members(arg))
+    return members
+
+
+def _allowed_keys(data: Any, path: tuple) -> list[str]:
+    """The keys that the model at ``path`` accepts, choosing union members by their tag in the data."""
+    models: list[type[BaseModel]] = [ExperimentSpec]
+    node = data
+    for part in path:
+        if isinstance(part, int):
+            node = node[part] if isinstance(node, list) and part < len(node) else None
+            continue
+        candidates = []
+        for model in models:
+            if part in model.model_fields:
+                candidates.extend(_model_members(model.model_fields[part].annotation))
+        node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            tag = node.get("kind", node.get("sample"))
+            tagged = [m for m in candidates if any(
+                tag in typing.get_args(m.model_fields[f].annotation) for f in ("kind", "sample") if f in m.model_fields)]
+            candidates = tagged or candidates
+        models = candidates
+    keys: list[str] = []
+    for model in models:
+        keys.extend(k for k in model.model_fields if k not in keys)
+    return keys
+
+
+def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
+    """(clean key path, 'expected ..., got ...') for one pydantic error."""
+    loc = _clean_loc(raw.data, tuple(error["loc"]))
+    kind = error["type"]
+    ctx = error.get("ctx", {})
+    given = error.get("input")
+    if kind == "extra_forbidden":
+        allowed = _allowed_keys(raw.data, loc[:-1])
+        close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        return loc, f"unknown key{hint} (expected one of: {', '.join(allowed)})"
+    if kind == "missing":
+        return loc, "required key is missing"
+    if kind in ("union_tag_invalid", "literal_error"):
+        options = ctx.get("expected_tags") or ctx.get("expected", "")
+        tag = ctx.get("tag", given)
+        names = re.findall(r"'([^']*)'", str(options)) or [str(options)]
+        close = difflib.get_close_matches(str(tag), names, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        if kind == "union_tag_invalid":
+            loc = loc + (ctx.get("discriminator", "").strip("'"),) if loc and loc[-1] != "kind" else loc
+        return loc, f"expected one of {options}, got {tag!r}{hint}"
+    if kind == "union_tag_not_found":
+        return loc, f"expected a mapping with key {ctx.get('discriminator')}, got {_describe(given)}"
+    if kind == "finite_number":
+        return loc, f"expected a finite number, got {given!r}"
+    if kind in ("float_type", "float_parsing"):
+        return loc, f"expected a number, got {_describe(given)}"
+    if kind in ("int_type", "int_parsing", "int_from_float"):
+        return loc, f"expected an integer, got {_describe(given)}"
+    if kind in ("bool_type", "bool_parsing"):
+        return loc, f"expected true or false, got {_describe(given)}"
+    if kind in ("string_type",):
+        return loc, f"expected a string, got {_describe(given)}"
+    if kind in ("list_type",):
+        return loc, f"expected a list, got {_describe(given)}"
+    if kind in ("model_type", "model_attributes_type", "dict_type"):
+        return loc, f"expected a mapping, got {_describe(given)}"
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+        bound = next(iter(ctx.values()))
+        return loc, f"expected a number {op} {bound}, got {given!r}"
+    if kind == "too_short":
+        return loc, f"expected at least {ctx.get('min_length')} items, got {ctx.get('actual_length')}"
+    if kind == "vectors_type":
+        return loc, f"expected a list of rows or a sampler mapping such as {{sample: normal, scale: 1}}, " \
+                    f"got {_describe(given)}"
+    message = error["msg"]
+    message = message.removeprefix("Value error, ")
+    return loc, message if "got" in message else f"{message[0].lower()}{message[1:]}, got {_describe(given)}"
+
+
+def validate(raw: RawSpec) -> ExperimentSpec:
+    """Validate a raw spec; raise SpecError with one line per problem."""
+    try:
+        return ExperimentSpec.model_validate(raw.data)
+    except ValidationError as exc:
+        lines: list[str] = []
+        for error in exc.errors():
+            original = error.get("ctx", {}).get("error")
+            if isinstance(original, SpecConsistencyError):
+                base = tuple(error["loc"])
+                for loc, msg in original.problems:
+                    full = base + loc
+                    lines.append(f"{raw.where(full)}: {'.'.join(map(str, full))}: {msg}")
+                continue
+            loc, msg = _message(error, raw)
+            lines.append(f"{raw.where(loc)}: {'.'.join(map(str, loc)) or '(top level)'}: {msg}")
+        raise SpecError(lines) from None
+
+
+def load(path: str | Path, overrides: list[str] | None = None) -> ExperimentSpec:
+    """Read, override and validate a spec file."""
+    return validate(apply_overrides(read_yaml(path), list(overrides or [])))

@@ -1,0 +1,142 @@
+"""Rerun recordings: written atomically, valid per `rerun rrd verify`, and the data reads back."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+pytest.importorskip("rerun")
+
+from rerun.chunk import RrdReader  # noqa: E402
+
+from swarmctl.controllers import Greedy  # noqa: E402
+from swarmctl.goals import Goal  # noqa: E402
+from swarmctl.model import SwarmState  # noqa: E402
+from swarmctl.record.rerun import write_recording  # noqa: E402
+from swarmctl.simulate import RunResult, StopRule, simulate  # noqa: E402
+
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def _run(dim: int, goal: Goal, seed: int = 1, max_steps: int = 1000) -> RunResult:
+    rng = np.random.default_rng(seed)
+    n = goal.n_agents
+    x = rng.normal(size=(n, dim)) * 5
+    v = rng.random((n, dim))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return simulate(SwarmState.create(x, v), goal, Greedy(), StopRule(tol=1e-6, max_steps=max_steps), rng)
+
+
+@pytest.fixture(scope="module")
+def spatial() -> RunResult:
+    rng = np.random.default_rng(1)
+    return _run(3, Goal.points(rng.normal(size=(3, 3)) * 2))
+
+
+@pytest.fixture(scope="module")
+def planar() -> RunResult:
+    return _run(2, Goal.meet_mean(4, dim=2), seed=2, max_steps=40)
+
+
+def _write(tmp_path: Path, result: RunResult, name: str = "run.rrd") -> Path:
+    path = tmp_path / name
+    write_recording(path, result, run_key="exp-0001", experiment="exp", description="a test run")
+    return path
+
+
+def _temporal(path: Path, entity: str, component: str) -> tuple[np.ndarray, pa.Array]:
+    """The ``step`` values and the list-typed ``component`` column of ``entity``'s temporal rows."""
+    chunks = RrdReader(path).stream().filter(content=entity, is_static=False).to_chunks()
+    assert chunks, f"no temporal data at {entity}"
+    batches = [c.to_record_batch() for c in chunks]
+    steps = np.concatenate([b.column("step").to_numpy() for b in batches])
+    values = pa.concat_arrays([b.column(component) for b in batches])
+    order = np.argsort(steps, kind="stable")
+    return steps[order], values.take(pa.array(order))
+
+
+def _vec3(column: pa.Array) -> np.ndarray:
+    """A list<fixed_size_list<float32, 3>> column as a float64 ``(points, 3)`` array."""
+    return column.flatten().flatten().to_numpy().astype(np.float64).reshape(-1, 3)
+
+
+def _verify(path: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+
+
+def test_recording_reads_back(tmp_path, spatial):
+    path = _write(tmp_path, spatial)
+    reader = RrdReader(path)
+    (recording,) = reader.recordings()
+    assert (recording.application_id, recording.recording_id) == ("swarmctl", "exp-0001")
+    assert len(reader.blueprints()) == 1
+
+    entities = {c.entity_path for c in reader.stream().to_chunks()}
+    assert {"/world/agents", "/world/thrust", "/world/goals", "/world/trails", "/objective", "/tau",
+            "/run/summary"} <= entities
+
+    K, n = spatial.steps, spatial.n_agents
+    steps, positions = _temporal(path, "/world/agents", "Points3D:positions")
+    np.testing.assert_array_equal(steps, np.arange(K + 1))  # one row per step, none doubled
+    assert positions.value_lengths().to_pylist() == [n] * (K + 1)
+    xyz = _vec3(positions).reshape(K + 1, n, 3)
+    np.testing.assert_allclose(xyz, spatial.positions, rtol=1e-6, atol=1e-6)
+
+    steps, objective = _temporal(path, "/objective", "Scalars:scalars")
+    np.testing.assert_array_equal(steps, np.arange(K + 1))
+    np.testing.assert_allclose(objective.flatten().to_numpy(), spatial.objective, rtol=1e-12)
+
+    t = RrdReader(path).stream().filter(content="/objective", is_static=False).to_chunks()[0]
+    t_ns = t.to_record_batch().column("t").cast(pa.int64()).to_numpy()
+    np.testing.assert_allclose(np.sort(t_ns) * 1e-9, spatial.time, atol=1e-8)
+
+
+def test_recording_verifies(tmp_path, spatial):
+    result = _verify(_write(tmp_path, spatial))
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_planar_recording(tmp_path, planar):
+    assert planar.dim == 2 and len(planar.markers) == 0
+    path = _write(tmp_path, planar)
+    result = _verify(path)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+    K, n = planar.steps, planar.n_agents
+    steps, positions = _temporal(path, "/world/agents", "Points3D:positions")
+    np.testing.assert_array_equal(steps, np.arange(K + 1))
+    xyz = _vec3(positions).reshape(K + 1, n, 3)
+    np.testing.assert_allclose(xyz[..., :2], planar.positions, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(xyz[..., 2], 0.0)
+    entities = {c.entity_path for c in RrdReader(path).stream().to_chunks()}
+    assert "/world/goals" not in entities  # nothing to draw, so nothing logged
+
+
+def test_no_temp_file_and_replaces(tmp_path, spatial, planar):
+    path = _write(tmp_path, planar)
+    first = path.read_bytes()
+    _write(tmp_path, spatial)
+    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
+    assert path.read_bytes() != first
+    steps, _ = _temporal(path, "/world/agents", "Points3D:positions")
+    assert len(steps) == spatial.steps + 1  # the new run, not the old one or a mix
+
+
+def test_failed_write_leaves_nothing(tmp_path, spatial, monkeypatch):
+    import swarmctl.record.rerun as module
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    path = _write(tmp_path, spatial)
+    before = path.read_bytes()
+    monkeypatch.setattr(module, "_log", boom)
+    with pytest.raises(RuntimeError, match="boom"):
+        write_recording(path, spatial, run_key="exp-0002", experiment="exp")
+    assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
+    assert path.read_bytes() == before
