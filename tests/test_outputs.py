@@ -1,0 +1,145 @@
+"""End to end through `swarmctl run`: the Parquet tables, the manifest, the recording, determinism."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from rerun.chunk import RrdReader
+from typer.testing import CliRunner
+
+from swarmctl.cli import app
+from swarmctl.record import tables
+from swarmctl.runner import build, execute
+from swarmctl.specfile import load
+
+ROOT = Path(__file__).resolve().parents[1]
+GREEDY = ROOT / "experiments" / "greedy.yaml"
+
+
+def _run(out: Path, *overrides: str) -> Path:
+    result = CliRunner().invoke(app, ["run", str(GREEDY), *overrides, "--out", str(out), "--quiet"])
+    assert result.exit_code == 0, result.output
+    return out
+
+
+@pytest.fixture(scope="module")
+def outputs(tmp_path_factory) -> Path:
+    return _run(tmp_path_factory.mktemp("greedy") / "out")
+
+
+@pytest.mark.parametrize("name, schema", [
+    ("runs", tables.RUNS_SCHEMA), ("steps", tables.STEPS_SCHEMA), ("trajectories", tables.TRAJECTORIES_SCHEMA),
+])
+def test_tables_have_the_documented_typed_columns(outputs, name, schema):
+    table = pq.read_table(outputs / f"{name}.parquet")
+    assert table.schema.names == schema.names
+    assert [f.type for f in table.schema] == [f.type for f in schema]
+    for field in table.schema:  # each column carries its description
+        assert field.metadata[b"description"]
+    frame = pd.read_parquet(outputs / f"{name}.parquet")
+    assert list(frame.columns) == schema.names
+    assert all(c == c.lower() and " " not in c for c in frame.columns)
+
+
+def test_tables_hold_the_simulated_run(outputs):
+    spec = load(GREEDY)
+    outcome = execute(spec)
+    result = outcome.result
+    runs = pd.read_parquet(outputs / "runs.parquet")
+    steps = pd.read_parquet(outputs / "steps.parquet")
+    traj = pd.read_parquet(outputs / "trajectories.parquet")
+
+    (row,) = runs.itertuples()
+    assert row.run_key == outcome.key and row.experiment == "greedy" and row.seed == 1
+    assert row.spec_hash == spec.spec_hash()
+    assert row.status == "converged" and row.final_objective <= spec.controller.tol
+    assert row.steps == result.steps == len(steps) - 1
+    assert row.total_time == pytest.approx(steps["tau"].sum(), rel=1e-12)
+    assert row.initial_objective == steps["objective"].iloc[0]
+    assert pd.isna(row.error)
+
+    np.testing.assert_array_equal(steps["step"], np.arange(result.steps + 1))
+    np.testing.assert_array_equal(steps["objective"], result.objective)
+    np.testing.assert_array_equal(steps["t"], result.time)
+    quat = steps[["qx", "qy", "qz", "qw"]].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-12)
+    assert (quat[:, 3] >= 0).all()
+
+    positions = traj.sort_values(["step", "agent"])[["x", "y", "z"]].to_numpy()
+    np.testing.assert_array_equal(positions.reshape(result.positions.shape), result.positions)
+    thrust = traj[["thrust_x", "thrust_y", "thrust_z"]].to_numpy()
+    np.testing.assert_allclose(np.linalg.norm(thrust, axis=1), 1.0, atol=1e-12)  # unit thrust by default
+
+
+def test_initial_conditions_come_from_the_seed():
+    spec = load(GREEDY)
+    a, b = build(spec), build(load(GREEDY, ["seed=2"]))
+    assert not np.allclose(a.state.positions, b.state.positions)
+    again = build(spec)
+    np.testing.assert_array_equal(a.state.positions, again.state.positions)
+    np.testing.assert_array_equal(a.goal.d, again.goal.d)
+    # positive-octant thrust, normalized as in the reference code
+    assert (a.state.thrust > 0).all()
+    np.testing.assert_allclose(np.linalg.norm(a.state.thrust, axis=1), 1.0)
+
+
+def test_manifest_records_what_ran(outputs):
+    manifest = json.loads((outputs / "manifest.json").read_text())
+    for key in ("spec", "spec_hash", "swarmctl_version", "git", "packages", "host", "started_at", "finished_at",
+                "run_keys", "python"):
+        assert key in manifest
+    assert manifest["spec"] == load(GREEDY).model_dump(mode="json")
+    assert manifest["packages"]["rerun-sdk"].startswith("0.41.")
+    assert manifest["started_at"] <= manifest["finished_at"]
+
+
+def test_recording_matches_the_trajectories_table(outputs):
+    traj = pd.read_parquet(outputs / "trajectories.parquet")
+    (key,) = pd.read_parquet(outputs / "runs.parquet")["run_key"]
+    path = outputs / "recordings" / f"{key}.rrd"
+    chunks = RrdReader(path).stream().filter(content="/world/agents", is_static=False).to_chunks()
+    batches = [c.to_record_batch() for c in chunks]
+    step = np.concatenate([b.column("step").to_numpy() for b in batches])
+    column = pa.concat_arrays([b.column("Points3D:positions") for b in batches])
+    n = traj["agent"].nunique()
+    assert sorted(step.tolist()) == sorted(traj["step"].unique().tolist())  # one position row per step
+    assert column.value_lengths().to_numpy().tolist() == [n] * len(step)
+    recorded = column.flatten().flatten().to_numpy().reshape(len(step), n, 3)[np.argsort(step)]
+    expected = traj.sort_values(["step", "agent"])[["x", "y", "z"]].to_numpy().reshape(-1, n, 3)
+    np.testing.assert_allclose(recorded, expected, rtol=1e-6, atol=1e-5)  # Rerun stores float32
+
+
+def test_no_temporary_files_are_left(outputs):
+    leftovers = [p for p in outputs.rglob("*") if p.name.startswith(".") or "tmp" in p.name]
+    assert leftovers == []
+
+
+def test_same_spec_and_seed_give_the_same_bytes(tmp_path):
+    first = _run(tmp_path / "a")
+    second = _run(tmp_path / "b")
+    for name in ("steps.parquet", "trajectories.parquet"):
+        assert (first / name).read_bytes() == (second / name).read_bytes(), name
+    runs_a = pd.read_parquet(first / "runs.parquet").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
+    runs_b = pd.read_parquet(second / "runs.parquet").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
+    pd.testing.assert_frame_equal(runs_a, runs_b)
+    # ... and a different seed gives a different run
+    third = _run(tmp_path / "c", "seed=7")
+    assert (first / "steps.parquet").read_bytes() != (third / "steps.parquet").read_bytes()
+    assert pd.read_parquet(third / "runs.parquet")["run_key"][0] != runs_a["run_key"][0]
+
+
+def test_planar_swarm_runs_through_the_same_path(tmp_path):
+    out = _run(tmp_path / "planar", "swarm.dim=2", "swarm.n=1", "goal.targets={sample: normal, scale: 2}")
+    traj = pd.read_parquet(out / "trajectories.parquet")
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert runs["dim"][0] == 2 and runs["status"][0] == "converged"
+    assert (traj["z"] == 0).all() and (traj["thrust_z"] == 0).all()
+    steps = pd.read_parquet(out / "steps.parquet")
+    # a planar orientation is a rotation about z
+    np.testing.assert_allclose(steps[["qx", "qy"]].to_numpy(), 0.0, atol=1e-15)
