@@ -76,6 +76,8 @@ def run(
     overrides: Overrides = None,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
                                                     show_default=False)] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace results of a different spec in the output "
+                                                         "directory.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")] = False,
 ) -> None:
     """Run an experiment and write its tables, recordings and manifest.
@@ -89,7 +91,7 @@ def run(
     Outputs: `runs.parquet`, `steps.parquet`, `trajectories.parquet`, `manifest.json` and
     `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
     """
-    from .runner import execute, run_key, write_outputs
+    from .runner import OutputConflict, check_target, execute, run_key, write_outputs
 
     try:
         spec = load(spec_path, overrides)
@@ -98,6 +100,10 @@ def run(
     target = out_dir if out_dir is not None else Path("results") / spec.experiment
     if target.exists() and not target.is_dir():
         _bad_input([f"--out: expected a directory, got the file {target}"])
+    try:
+        check_target(target, spec, force)
+    except OutputConflict as exc:
+        _bad_input([str(exc)])
     started_at = datetime.now(timezone.utc)
     progress = _Progress(spec.controller.max_steps, f"{spec.experiment} {run_key(spec)[:8]}", enabled=not quiet)
     try:

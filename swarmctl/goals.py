@@ -115,17 +115,29 @@ class Goal:
         """Per-agent residual ``r = C^T (d - C x)``, ``(n, d)``; zero exactly at a minimum of V."""
         return (self.C.T @ self.error(positions)).reshape(self.n_agents, self.dim)
 
+    def _velocities(self, velocities: np.ndarray) -> np.ndarray:
+        velocities = np.asarray(velocities, dtype=float)
+        if velocities.shape != (self.n_agents, self.dim):
+            raise ValueError(
+                f"Expected velocities of shape ({self.n_agents}, {self.dim}) for this goal, got {velocities.shape}"
+            )
+        return velocities.reshape(-1)
+
     def rate(self, positions: np.ndarray, velocities: np.ndarray) -> float:
         """``-dV/dt = sum_i r_i . w_i`` when the agents move with world velocities ``w`` (n, d)."""
-        return float(np.sum(self.residual(positions) * velocities))
+        return float(self.residual(positions).reshape(-1) @ self._velocities(velocities))
 
     def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> float:
         """The hold time minimizing ``V(x + tau w)`` over ``tau >= 0`` (eq. 31 generalised)."""
-        Cw = self.C @ np.asarray(velocities, dtype=float).reshape(-1)
+        w = self._velocities(velocities)
+        Cw = self.C @ w
+        numerator = float(self.error(positions) @ Cw)
         denominator = float(Cw @ Cw)
-        if denominator == 0.0:
-            return 0.0  # moving along w does not change V at all
-        return max(0.0, float(self.error(positions) @ Cw) / denominator)
+        # |C w| at round-off level relative to |w| means w does not move V (e.g. identical
+        # thrusts under a meeting goal); dividing would give an absurd step.
+        if numerator <= 0.0 or denominator <= 1e-24 * float(w @ w):
+            return 0.0
+        return numerator / denominator
 
     def rate_depends_on_rotation(self) -> bool:
         """True when ``|C R V|`` changes with R (coordinate masks): the greedy step

@@ -80,6 +80,9 @@ class SwarmState:
 
     def rotate(self, dR: np.ndarray, frame: Frame = "body") -> SwarmState:
         """Instantaneous rotation: ``R <- R dR`` (body axes) or ``R <- dR R`` (world axes)."""
+        dR = np.asarray(dR, dtype=float)
+        if dR.shape != (self.dim, self.dim) or not rotations.is_rotation(dR, atol=1e-8):
+            raise ValueError(f"Expected dR to be a rotation of shape ({self.dim}, {self.dim}), got {dR.tolist()}")
         return replace(self, orientation=rotations.compose(self.orientation, dR, frame))
 
     def translate(self, duration: float) -> SwarmState:
@@ -102,16 +105,17 @@ class SwarmState:
         """
         if not rate > 0.0 or not np.isfinite(rate):
             raise ValueError(f"Expected a revolution rate > 0, got {rate}")
+        if not np.isfinite(angle):
+            raise ValueError(f"Expected a finite revolution angle, got {angle}")
         R0 = self.orientation
         if self.dim == 2:
             # Planar: revolution about the out-of-plane axis; K is the 2x2 generator.
             K = np.array([[0.0, -1.0], [1.0, 0.0]])
             dR = rotations.rot2(angle)
         else:
+            dR = rotations.axis_angle(axis, angle)  # checks the axis
             a = np.asarray(axis, dtype=float)
-            a = a / np.linalg.norm(a)
-            K = rotations.skew(a)
-            dR = rotations.axis_angle(a, angle)
+            K = rotations.skew(a / np.linalg.norm(a))
         A, s = abs(angle), np.sign(angle)
         integral = (A * np.eye(self.dim) + s * (1.0 - np.cos(A)) * K + (A - np.sin(A)) * (K @ K)) / rate
         if frame == "body":

@@ -127,6 +127,38 @@ def execute(spec: ExperimentSpec, on_step: Callable[[int, float], None] | None =
     return RunOutcome(key, spec, result, result.status, result.message, time.perf_counter() - start, started_at)
 
 
+class OutputConflict(Exception):
+    """The output directory holds results of a different spec."""
+
+
+def check_target(out_dir: Path, spec: ExperimentSpec, force: bool) -> None:
+    """Refuse to mix the results of two different specs in one directory (unless ``force``)."""
+    import json
+
+    manifest = out_dir / "manifest.json"
+    if force or not manifest.is_file():
+        return
+    try:
+        existing = json.loads(manifest.read_text()).get("spec_hash")
+    except (OSError, ValueError):
+        existing = None
+    if existing != spec.spec_hash():
+        raise OutputConflict(
+            f"--out: {out_dir} holds results of another spec (spec hash {existing}, this one "
+            f"{spec.spec_hash()}); expected an empty directory or one of the same spec, "
+            "pass --force to replace them or choose another --out"
+        )
+
+
+def _remove_stale(out_dir: Path, keep: set[str], spec: ExperimentSpec) -> None:
+    """After a forced replacement, drop outputs of the old spec that this one did not write."""
+    for recording in (out_dir / "recordings").glob("*.rrd"):
+        if recording.stem not in keep:
+            recording.unlink()
+    if not spec.record.trajectories:
+        (out_dir / "trajectories.parquet").unlink(missing_ok=True)
+
+
 def write_outputs(out_dir: Path, outcomes: list[RunOutcome], *, source: str, overrides: list[str],
                   started_at: datetime) -> None:
     """Write tables, recordings and the manifest, each file atomically (manifest last)."""
@@ -169,3 +201,4 @@ def write_outputs(out_dir: Path, outcomes: list[RunOutcome], *, source: str, ove
                               overrides=overrides, run_keys=[o.key for o in outcomes], started_at=started_at,
                               finished_at=datetime.now(timezone.utc))
     write_manifest(out_dir / "manifest.json", manifest)
+    _remove_stale(out_dir, {o.key for o in outcomes if o.result is not None and o.spec.record.rerun}, spec)

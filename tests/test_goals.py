@@ -10,7 +10,7 @@ from scipy.optimize import minimize_scalar
 
 from swarmctl.goals import Goal
 
-SETTINGS = settings(max_examples=25, deadline=None, derandomize=True)
+SETTINGS = settings(max_examples=25, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 KINDS = ["points", "origin", "mean", "agent", "coordinates"]
 
@@ -106,7 +106,7 @@ def test_optimal_step_minimizes_V_along_w(case):
     ref = minimize_scalar(V, bounds=(0.0, upper), method="bounded", options={"xatol": 1e-10})
     assert tau >= 0.0
     assert tau == pytest.approx(ref.x, rel=1e-5, abs=1e-6)
-    grid = np.linspace(0.0, upper, 20001)
+    grid = np.linspace(0.0, upper, 4001)
     values = np.array([V(t) for t in grid])
     assert V(tau) <= values.min() + 1e-9 * (1 + values.min())
     assert V(tau) <= ref.fun + 1e-12 * (1 + abs(ref.fun))

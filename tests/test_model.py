@@ -15,7 +15,7 @@ from swarmctl import rotations
 from swarmctl.model import SwarmState
 
 PI = np.pi
-SETTINGS = settings(max_examples=30, deadline=None, derandomize=True)
+SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
 rates = st.sampled_from([0.25, 0.5, 1.0, 2.0, 8.0])
 X, Y = np.eye(3)[0], np.eye(3)[1]
