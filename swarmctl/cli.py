@@ -20,7 +20,9 @@ from .specfile import SpecError, load
 
 app = typer.Typer(
     name="swarmctl",
-    help="Experiments in broadcast control of self-propelled micro-robot swarms.",
+    help="Experiments in broadcast control of self-propelled micro-robot swarms.\n\n"
+    "Example: `swarmctl run experiments/greedy.yaml controller.tol=0.01`, then "
+    "`swarmctl show results/greedy` and `rerun results/greedy/recordings/*.rrd`.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -174,7 +176,10 @@ def list_specs(
     """
     if not directory.is_dir():
         _bad_input([f"DIRECTORY: expected a directory of specs, got {directory} (not found)"])
-    table = Table("spec", "experiment", "description", box=None, pad_edge=False)
+    table = Table(box=None, pad_edge=False)
+    table.add_column("spec", no_wrap=True)
+    table.add_column("experiment", no_wrap=True)
+    table.add_column("description")
     for path in sorted(directory.rglob("*.yaml")):
         try:
             spec = load(path)

@@ -230,40 +230,8 @@ class ExperimentSpec(_Model):
 
     @model_validator(mode="after")
     def _consistent(self):
-        n, dim = self.swarm.n, self.swarm.dim
-        problems: list[tuple[tuple, str]] = []
-        for loc, vectors in (
-            (("swarm", "positions"), self.swarm.positions),
-            (("swarm", "thrust"), self.swarm.thrust),
-            (("goal", "targets"), getattr(self.goal, "targets", None)),
-        ):
-            if not isinstance(vectors, list) or (loc[0] == "goal" and self.goal.kind != "points"):
-                continue
-            if len(vectors) != n:
-                problems.append((loc, f"expected {n} rows (swarm.n = {n}), got {len(vectors)}"))
-                continue
-            for i, row in enumerate(vectors):
-                if len(row) != dim:
-                    problems.append((loc + (i,), f"expected {dim} numbers (swarm.dim = {dim}), got {len(row)}"))
-                elif loc[1] == "thrust" and not any(row):
-                    problems.append((loc + (i,), f"expected a non-zero thrust vector, got {row}"))
-        if self.goal.kind == "agent" and self.goal.agent >= n:
-            problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), "
-                             f"got {self.goal.agent}"))
-        if self.goal.kind == "coordinates":
-            seen = set()
-            for i, target in enumerate(self.goal.targets):
-                if target.agent >= n:
-                    problems.append((("goal", "targets", i, "agent"),
-                                     f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {target.agent}"))
-                if AXES[target.axis] >= dim:
-                    problems.append((("goal", "targets", i, "axis"),
-                                     f"expected axis x or y for a planar swarm (swarm.dim = 2), got {target.axis!r}"))
-                if (target.agent, target.axis) in seen:
-                    problems.append((("goal", "targets", i),
-                                     f"expected each (agent, axis) at most once, got agent {target.agent} "
-                                     f"axis {target.axis} again"))
-                seen.add((target.agent, target.axis))
+        goal = self.goal.model_dump(mode="json")
+        problems = consistency_problems(self.swarm.n, self.swarm.dim, self.swarm.model_dump(mode="json"), goal)
         if problems:
             raise SpecConsistencyError(problems)
         return self
@@ -275,6 +243,55 @@ class ExperimentSpec(_Model):
     def spec_hash(self) -> str:
         """SHA-256 of the canonical resolved spec (first 16 hex digits)."""
         return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+
+
+def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list[tuple[tuple, str]]:
+    if not isinstance(rows, list):
+        return []  # a sampler, or a type error reported elsewhere
+    if len(rows) != n:
+        return [(loc, f"expected {n} rows (swarm.n = {n}), got {len(rows)}")]
+    problems = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list):
+            continue
+        if len(row) != dim:
+            problems.append((loc + (i,), f"expected {dim} numbers (swarm.dim = {dim}), got {len(row)}"))
+        elif thrust and all(isinstance(c, (int, float)) and c == 0 for c in row):
+            problems.append((loc + (i,), f"expected a non-zero thrust vector, got {[float(c) for c in row]}"))
+    return problems
+
+
+def consistency_problems(n: int, dim: int, swarm: dict, goal: dict) -> list[tuple[tuple, str]]:
+    """Problems between fields: row counts and lengths against ``swarm.n`` and ``swarm.dim``,
+    zero thrust, agent indices. Works on plain data, so the spec loader can also run it
+    on a spec whose other fields are invalid and report everything at once."""
+    problems = _row_problems(("swarm", "positions"), swarm.get("positions"), n, dim, thrust=False)
+    problems += _row_problems(("swarm", "thrust"), swarm.get("thrust"), n, dim, thrust=True)
+    if not isinstance(goal, dict):
+        return problems
+    kind = goal.get("kind")
+    if kind == "points":
+        problems += _row_problems(("goal", "targets"), goal.get("targets"), n, dim, thrust=False)
+    agent = goal.get("agent")
+    if kind == "agent" and isinstance(agent, int) and agent >= n:
+        problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+    if kind == "coordinates" and isinstance(goal.get("targets"), list):
+        seen = set()
+        for i, target in enumerate(goal["targets"]):
+            if not isinstance(target, dict):
+                continue
+            agent, axis = target.get("agent"), target.get("axis")
+            if isinstance(agent, int) and agent >= n:
+                problems.append((("goal", "targets", i, "agent"),
+                                 f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+            if axis in AXES and AXES[axis] >= dim:
+                problems.append((("goal", "targets", i, "axis"),
+                                 f"expected axis x or y for a planar swarm (swarm.dim = 2), got {axis!r}"))
+            if (agent, axis) in seen:
+                problems.append((("goal", "targets", i),
+                                 f"expected each (agent, axis) at most once, got agent {agent} axis {axis} again"))
+            seen.add((agent, axis))
+    return problems
 
 
 class SpecConsistencyError(ValueError):

@@ -17,7 +17,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ValidationError
 
-from .spec import ExperimentSpec, SpecConsistencyError
+from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
 
 
 class SpecError(Exception):
@@ -50,8 +50,14 @@ _Loader.yaml_implicit_resolvers = {
 _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 
 
+def _key(loc: tuple) -> tuple:
+    """Paths are compared as text: YAML keys may load as numbers or booleans."""
+    return tuple(str(part) for part in loc)
+
+
 def _lines(node: yaml.Node, path: tuple, out: dict, problems: list[str], source: str) -> None:
-    """Map each key path to its 1-based line; flag duplicate keys, which YAML would silently drop."""
+    """Map each key path (as text, see _key) to its 1-based line; flag duplicate keys,
+    which YAML would silently drop."""
     out[path] = node.start_mark.line + 1
     if isinstance(node, yaml.MappingNode):
         seen: dict[Any, int] = {}
@@ -66,7 +72,7 @@ def _lines(node: yaml.Node, path: tuple, out: dict, problems: list[str], source:
             out[path + (key,)] = line
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
-            _lines(item, path + (i,), out, problems, source)
+            _lines(item, path + (str(i),), out, problems, source)
 
 
 @dataclass
@@ -75,16 +81,21 @@ class RawSpec:
 
     data: dict
     source: str
-    lines: dict  # key path -> line in the file
-    overridden: dict  # key path -> the override text that set it
+    lines: dict  # key path (as text) -> line in the file
+    overridden: dict  # key path (as text) -> the override text that set it
 
     def where(self, loc: tuple) -> str:
-        """``file:line`` of the deepest known prefix of ``loc``, or the override that set it."""
+        """``file:line`` of the deepest known prefix of ``loc``, or the override that set or created it."""
+        loc = _key(loc)
         for k in range(len(loc), 0, -1):
-            if loc[:k] in self.overridden:
-                return f"override '{self.overridden[loc[:k]]}'"
-            if loc[:k] in self.lines:
-                return f"{self.source}:{self.lines[loc[:k]]}"
+            prefix = loc[:k]
+            if prefix in self.overridden:
+                return f"override '{self.overridden[prefix]}'"
+            if prefix in self.lines:
+                return f"{self.source}:{self.lines[prefix]}"
+            created = [text for key, text in self.overridden.items() if key[:k] == prefix]
+            if created:  # the override made this section, which the file does not have
+                return f"override '{created[-1]}'"
         return self.source
 
 
@@ -148,10 +159,11 @@ def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
         try:
             value = yaml.load(value_text, Loader=_Loader) if value_text.strip() else None
         except yaml.YAMLError as exc:
-            raise SpecError([f"override '{override}': expected a YAML value, got {value_text!r} ({exc})"]) from None
+            problem = getattr(exc, "problem", None) or type(exc).__name__
+            raise SpecError([f"override '{override}': expected a YAML value, got {value_text!r} ({problem})"]) from None
         node = raw.data
         for depth, part in enumerate(key[:-1]):
-            where = ".".join(map(str, key[: depth + 1]))
+            where = ".".join(map(str, key[:depth])) or "the spec"
             if isinstance(node, dict):
                 node = node.setdefault(part, {})
             elif isinstance(node, list) and isinstance(part, int) and part < len(node):
@@ -168,7 +180,7 @@ def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
             where = ".".join(map(str, key[:-1])) or "the spec"
             raise SpecError([f"override '{override}': {where}: expected a mapping to set a key in, "
                              f"got {_describe(node)}"])
-        raw.overridden[key] = override
+        raw.overridden[_key(key)] = override
     return raw
 
 
@@ -184,27 +196,44 @@ def _describe(value: Any) -> str:
         return repr(value)
     if value is None:
         return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
     return repr(value)
 
 
+def _tag(node: Any) -> Any:
+    return node.get("kind", node.get("sample")) if isinstance(node, dict) else None
+
+
 def _clean_loc(data: Any, loc: tuple) -> tuple:
-    """Drop the union tags pydantic puts in error paths ('points', 'sampler', ...) by walking the data."""
+    """Drop the union tags pydantic puts in error paths by walking the data.
+
+    Right after a key whose value is a tagged union pydantic inserts the member's
+    tag ('points', 'normal') and, for vectors, 'explicit' or 'sampler'. Only there is
+    a part a tag; elsewhere the same word is a real key (the ``agent`` goal has a
+    field ``agent``).
+    """
     clean: list = []
     node = data
+    tag_pending = False
     for part in loc:
+        if part in ("explicit", "sampler") and isinstance(node, (dict, list)):
+            continue
+        if tag_pending and part == _tag(node):
+            tag_pending = False
+            continue
+        if isinstance(part, str) and "[" in part:  # a union member's type name
+            continue
         if isinstance(node, dict) and part in node:
             clean.append(part)
             node = node[part]
         elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
             clean.append(part)
             node = node[part]
-        elif isinstance(node, dict) and isinstance(part, str) and node.get("kind", node.get("sample")) == part:
-            continue  # a discriminated-union tag
-        elif part in ("explicit", "sampler") or (isinstance(part, str) and ("[" in part or "-" in part)):
-            continue
         else:
             clean.append(part)  # a missing or unknown key: keep it, it is the point of the error
             node = None
+        tag_pending = _tag(node) is not None
     return tuple(clean)
 
 
@@ -243,6 +272,21 @@ def _allowed_keys(data: Any, path: tuple) -> list[str]:
     return keys
 
 
+def _tags(data: Any, loc: tuple, key: str) -> list[str]:
+    """The values that the tag ``key`` of the union at ``loc`` accepts."""
+    models: list[type[BaseModel]] = [ExperimentSpec]
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        models = [m for model in models if part in model.model_fields
+                  for m in _model_members(model.model_fields[part].annotation)]
+    tags: list[str] = []
+    for model in models:
+        if key in model.model_fields:
+            tags.extend(typing.get_args(model.model_fields[key].annotation))
+    return tags
+
+
 def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
     """(clean key path, 'expected ..., got ...') for one pydantic error."""
     loc = _clean_loc(raw.data, tuple(error["loc"]))
@@ -266,7 +310,13 @@ def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
             loc = loc + (ctx.get("discriminator", "").strip("'"),) if loc and loc[-1] != "kind" else loc
         return loc, f"expected one of {options}, got {tag!r}{hint}"
     if kind == "union_tag_not_found":
-        return loc, f"expected a mapping with key {ctx.get('discriminator')}, got {_describe(given)}"
+        key = str(ctx.get("discriminator", "kind")).strip("'")
+        if isinstance(given, dict):
+            tags = _tags(raw.data, loc, key)
+            return loc + (key,), f"required key is missing (expected one of {', '.join(map(repr, tags))})"
+        return loc, f"expected a mapping with key {key}, got {_describe(given)}"
+    if kind == "invalid_key":
+        return loc, f"expected a string key, got {_describe(given)}"
     if kind == "finite_number":
         return loc, f"expected a finite number, got {given!r}"
     if kind in ("float_type", "float_parsing"):
@@ -286,7 +336,8 @@ def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
         bound = next(iter(ctx.values()))
         return loc, f"expected a number {op} {bound}, got {given!r}"
     if kind == "too_short":
-        return loc, f"expected at least {ctx.get('min_length')} items, got {ctx.get('actual_length')}"
+        least = ctx.get("min_length")
+        return loc, f"expected at least {least} item{'' if least == 1 else 's'}, got {ctx.get('actual_length')}"
     if kind == "vectors_type":
         return loc, f"expected a list of rows or a sampler mapping such as {{sample: normal, scale: 1}}, " \
                     f"got {_describe(given)}"
@@ -295,22 +346,36 @@ def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
     return loc, message if "got" in message else f"{message[0].lower()}{message[1:]}, got {_describe(given)}"
 
 
+def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
+    """Cross-field problems of a spec whose fields did not all validate (pydantic runs its
+    own cross-field check only on fully valid specs); ``n`` and ``dim`` must be sound."""
+    swarm = data.get("swarm", {})
+    if not isinstance(swarm, dict):
+        return []
+    n, dim = swarm.get("n", 3), swarm.get("dim", 3)
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1 and dim in (2, 3)):
+        return []
+    return consistency_problems(n, dim, swarm, data.get("goal", {}))
+
+
 def validate(raw: RawSpec) -> ExperimentSpec:
     """Validate a raw spec; raise SpecError with one line per problem."""
     try:
         return ExperimentSpec.model_validate(raw.data)
     except ValidationError as exc:
-        lines: list[str] = []
+        problems: list[tuple[tuple, str]] = []
+        consistency_checked = False
         for error in exc.errors():
             original = error.get("ctx", {}).get("error")
             if isinstance(original, SpecConsistencyError):
-                base = tuple(error["loc"])
-                for loc, msg in original.problems:
-                    full = base + loc
-                    lines.append(f"{raw.where(full)}: {'.'.join(map(str, full))}: {msg}")
-                continue
-            loc, msg = _message(error, raw)
-            lines.append(f"{raw.where(loc)}: {'.'.join(map(str, loc)) or '(top level)'}: {msg}")
+                consistency_checked = True
+                problems.extend((tuple(error["loc"]) + loc, msg) for loc, msg in original.problems)
+            else:
+                problems.append(_message(error, raw))
+        if not consistency_checked:
+            reported = {loc for loc, _ in problems}
+            problems.extend(p for p in _raw_consistency(raw.data) if p[0] not in reported)
+        lines = [f"{raw.where(loc)}: {'.'.join(map(str, loc)) or '(top level)'}: {msg}" for loc, msg in problems]
         raise SpecError(lines) from None
 
 

@@ -244,7 +244,7 @@ def test_unknown_kind_is_rejected_with_a_suggestion(write, old, new, needle, key
                  "agent: 0", "goal.targets.1", "expected each (agent, axis) at most once", "got agent 0 axis x again",
                  id="coordinate-twice"),
     pytest.param([(GOAL, "  kind: coordinates\n  targets: []")], "targets:", "goal.targets",
-                 "expected at least 1 items", "got 0", id="no-coordinate-targets"),
+                 "expected at least 1 item", "got 0", id="no-coordinate-targets"),
 ])
 def test_invalid_value_is_rejected_naming_the_key(write, replacements, needle, key, expected, got):
     text = edited(*replacements)
@@ -285,14 +285,12 @@ def test_missing_controller_kind_names_the_key(write):
     text = edited(("  kind: greedy\n", ""))
     path = write(text)
     line = only_error(path)
-    assert line.startswith(f"{path}:{line_of(text, 'controller:')}: controller"), line
-    assert "'kind'" in line and "expected" in line and "got" in line
+    assert line.startswith(f"{path}:{line_of(text, 'controller:')}: controller.kind: required key is missing"), line
+    assert "expected one of 'greedy'" in line
 
 
-@pytest.mark.xfail(strict=True, reason="bug: _clean_loc confuses AgentGoal's field 'agent' with the union tag "
-                                       "'agent' (reports 'goal' or 'goal.agent.agent')")
 @pytest.mark.parametrize("goal, needle, message", [
-    pytest.param("  kind: agent", "kind: agent", "goal.agent: required key is missing", id="missing"),
+    pytest.param("  kind: agent", "goal:", "goal.agent: required key is missing", id="missing"),
     pytest.param("  kind: agent\n  agent: -1", "agent: -1", "goal.agent: expected a number >= 0, got -1",
                  id="negative"),
 ])
@@ -302,8 +300,6 @@ def test_goal_agent_errors_name_the_key(write, goal, needle, message):
     assert only_error(path) == f"{path}:{line_of(text, needle)}: {message}"
 
 
-@pytest.mark.xfail(strict=True, reason="bug: YAML keys that are not strings get no line (lines are keyed by the "
-                                       "key's text, the data by the parsed key) and the message lacks 'expected'")
 def test_non_string_key_has_a_line(write):
     text = BASE + "1: 2\n"
     path = write(text)
@@ -340,9 +336,6 @@ def test_all_consistency_problems_are_reported_one_line_each(write):
     ]
 
 
-@pytest.mark.xfail(strict=True, reason="limitation: cross-field checks (ExperimentSpec._consistent, mode='after') "
-                                       "run only once every field is valid, so a shape error is hidden by any "
-                                       "field error")
 def test_field_and_shape_problems_are_reported_together(write):
     text = edited((TOL, "  tol: -1"), (POSITIONS, "  positions: [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]"))
     path = write(text)
@@ -402,7 +395,7 @@ def test_overrides_change_the_spec_hash(write):
     pytest.param("seed.x=1", "seed: expected a mapping to set a key in, got 1", id="key-in-int"),
     pytest.param("controller.tol.x=1", "controller.tol: expected a mapping to set a key in, got 1e-06",
                  id="key-in-float"),
-    pytest.param("record.rerun.x=1", "record.rerun: expected a mapping to set a key in, got False", id="key-in-bool"),
+    pytest.param("record.rerun.x=1", "record.rerun: expected a mapping to set a key in, got false", id="key-in-bool"),
 ])
 def test_bad_override_names_the_override(write, override, message):
     line = only_error(write(BASE), [override])
@@ -424,24 +417,17 @@ def test_all_bad_overrides_are_reported(write):
     ])
 
 
-@pytest.mark.xfail(strict=True, reason="bug: apply_overrides names the path one level too deep when an inner "
-                                       "key part meets a scalar ('experiment.x' instead of 'experiment')")
 def test_override_through_a_scalar_names_the_scalar(write):
     line = only_error(write(BASE), ["experiment.x.y=1"])
     assert line == "override 'experiment.x.y=1': experiment: expected a mapping to set a key in, got 'greedy'"
 
 
-@pytest.mark.xfail(strict=True, reason="bug: RawSpec.where finds no override for a key that the override created "
-                                       "above its own path (apply_overrides records only the full path), so the "
-                                       "error points at the file")
 @pytest.mark.parametrize("override, key", [("swram.n=3", "swram"), ("controller.foo.bar=1", "controller.foo")])
 def test_override_of_unknown_section_names_the_override(write, override, key):
     line = only_error(write(BASE), [override])
     assert line.startswith(f"override '{override}': {key}: unknown key"), line
 
 
-@pytest.mark.xfail(strict=True, reason="bug: apply_overrides puts str(yaml.YAMLError) in the message, which spans "
-                                       "several lines")
 def test_override_with_invalid_yaml_value_is_one_line(write):
     line = only_error(write(BASE), ["swarm.n=[1"])
     assert line.startswith("override 'swarm.n=[1': expected a YAML value, got '[1'"), line

@@ -6,16 +6,18 @@ is the whole protocol (compare Gymnasium's ``reset``/``step``)::
 
     controller.reset(state, goal, rng)        # once per run, with the run's generator
     commands = controller(state, goal)        # once per step; [] means "nothing left to do"
+    report = controller.report(result)        # optional, once at the end (see Report)
 
-Open-loop planners return their segments one step at a time; feedback controllers
+Open-loop planners (``open_loop = True``) return their segments one step at a time
+and are not stopped early by the convergence or stall rules; feedback controllers
 recompute from the state they are given. Controllers never mutate the state and do
 no I/O.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol, Sequence, Union, runtime_checkable
+from dataclasses import dataclass, field
+from typing import Mapping, Protocol, Sequence, Union, runtime_checkable
 
 import numpy as np
 
@@ -66,9 +68,27 @@ def apply(state: SwarmState, commands: Sequence[Command]) -> SwarmState:
     return state
 
 
+@dataclass(frozen=True)
+class Report:
+    """What a controller adds to a finished run.
+
+    ``status``/``message`` replace the stop rule's when set (an LP that is
+    ``infeasible`` says so and why); ``metrics`` become typed columns of the runs
+    table (names documented in ``swarmctl.record.tables.METRICS``).
+    """
+
+    status: str | None = None
+    message: str | None = None
+    metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)
+
+
 @runtime_checkable
 class Controller(Protocol):
-    """What every controller implements."""
+    """What every controller implements.
+
+    Optional members: ``open_loop: bool`` (default False) and
+    ``report(result: RunResult) -> Report``.
+    """
 
     name: str
 
