@@ -180,6 +180,7 @@ def write_outputs(out_dir: Path, outcomes: list[RunOutcome], *, source: str, ove
             initial_objective=result.initial_objective if result else float("nan"),
             final_objective=result.final_objective if result else float("nan"),
             wall_seconds=outcome.wall_seconds, started_at=outcome.started_at, error=outcome.error,
+            metrics=dict(result.metrics) if result else {},
         ))
         if result is None:
             continue

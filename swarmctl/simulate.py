@@ -6,8 +6,8 @@ them into Parquet tables and Rerun recordings at the edge.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Callable
+from dataclasses import dataclass, field, replace
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -16,8 +16,12 @@ from .goals import Goal
 from .model import SwarmState
 from .rotations import as_quaternion
 
-#: Words used in ``RunResult.status`` and in the runs table.
+#: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
+#: that raised, and planner statuses such as ``infeasible`` reported by controllers).
 STATUSES = ("converged", "stalled", "max_steps", "max_time", "done")
+
+#: A disturbance acts on the state after every control step: ``(state, rng) -> state``.
+Disturbance = Callable[[SwarmState, np.random.Generator], SwarmState]
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,11 @@ class StopRule:
     * ``max_steps``: ``max_steps`` control steps were taken;
     * ``max_time``: the actuation time reached ``max_time`` (the last step is cut short
       so that the run ends exactly there);
-    * ``done``: an open-loop controller had no commands left.
+    * ``done``: the controller had no commands left (an open-loop plan that ended
+      with the objective above ``tol``; one that ends at or below it is ``converged``).
+
+    Open-loop controllers (``open_loop = True``) are never stopped early by the
+    convergence or stall rules: their plan runs to its end.
     """
 
     tol: float = 1e-6
@@ -70,6 +78,7 @@ class RunResult:
     positions: np.ndarray
     world_thrust: np.ndarray
     markers: np.ndarray  # static goal points to draw, (k, d)
+    metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)  # from the controller
 
     @property
     def steps(self) -> int:
@@ -131,18 +140,25 @@ def simulate(
     stop: StopRule,
     rng: np.random.Generator,
     on_step: Callable[[int, float], None] | None = None,
+    disturbances: Sequence[Disturbance] = (),
+    noise_rng: np.random.Generator | None = None,
 ) -> RunResult:
     """Run ``controller`` from ``state`` until ``stop`` says so.
 
-    ``rng`` is handed to the controller at reset, so a run is a pure function of its
-    inputs and the generator's seed. ``on_step(step, objective)``, when given, is
-    called after every step (progress display); it must not change anything.
+    ``rng`` is handed to the controller at reset; ``disturbances`` (see
+    ``swarmctl.perturb``) act after every step with ``noise_rng``, a separate stream,
+    so a run is a pure function of its inputs and the generators' seeds.
+    ``on_step(step, objective)``, when given, is called after every step (progress
+    display); it must not change anything.
     """
     if (state.n_agents, state.dim) != (goal.n_agents, goal.dim):
         raise ValueError(
             f"Expected a goal for {state.n_agents} agents in {state.dim}D, "
             f"got one for {goal.n_agents} agents in {goal.dim}D"
         )
+    if disturbances and noise_rng is None:
+        raise ValueError("Expected a noise_rng for the disturbances, got None")
+    open_loop = bool(getattr(controller, "open_loop", False))
     controller.reset(state, goal, rng)
     history = [state]
     objectives = [goal.objective(state.positions)]
@@ -151,10 +167,10 @@ def simulate(
     while True:
         step = len(history) - 1
         value = objectives[-1]
-        if value <= stop.tol:
+        if value <= stop.tol and not open_loop:
             status, message = "converged", f"objective {value:.6g} <= tol {stop.tol:g} after {step} steps"
             break
-        if step >= stop.stall_steps:
+        if step >= stop.stall_steps and not open_loop:
             before = objectives[-1 - stop.stall_steps]
             if before - value <= stop.stall_rtol * before:
                 status = "stalled"
@@ -171,17 +187,24 @@ def simulate(
             break
         commands = controller(state, goal)
         if not commands:
-            status, message = "done", f"the controller's plan is complete at objective {value:.6g}"
+            if value <= stop.tol:
+                status, message = "converged", f"plan complete after {step} steps at objective {value:.6g} " \
+                                               f"<= tol {stop.tol:g}"
+            else:
+                status, message = "done", f"plan complete after {step} steps at objective {value:.6g} " \
+                                          f"(> tol {stop.tol:g})"
             break
         if stop.max_time is not None:
             commands = _clip_to(commands, stop.max_time - state.time)
         state = apply(state, commands)
+        for disturb in disturbances:
+            state = disturb(state, noise_rng)
         durations.append(_duration(commands))
         history.append(state)
         objectives.append(goal.objective(state.positions))
         if on_step is not None:
             on_step(len(history) - 1, objectives[-1])
-    return RunResult(
+    result = RunResult(
         status=status,
         message=message,
         time=np.array([s.time for s in history]),
@@ -192,3 +215,9 @@ def simulate(
         world_thrust=np.stack([s.world_thrust() for s in history]),
         markers=goal.markers,
     )
+    report = getattr(controller, "report", None)
+    if report is None:
+        return result
+    extra = report(result)
+    return replace(result, status=extra.status or result.status, message=extra.message or result.message,
+                   metrics=dict(extra.metrics))

@@ -43,6 +43,24 @@ RUNS_SCHEMA = _schema(
     ("error", pa.string(), "the exception and traceback of a failed run, else null"),
 )
 
+#: Run-level numbers that controllers report (``Report.metrics``). A runs table carries
+#: the metric columns of the controllers it holds, after the fixed columns, in this order.
+METRICS: dict[str, tuple[pa.DataType, str]] = {
+    "solver_status": (pa.string(), "planner's solver status: optimal, optimal_inaccurate, infeasible, "
+                                   "unbounded or solver_error"),
+    "segments": (pa.int64(), "segments of an open-loop plan with non-zero duration (the paper's N_k)"),
+    "plan_time": (pa.float64(), "total duration of the planned segments"),
+    "residual": (pa.float64(), "|C x - d| after the plan was executed by the simulator"),
+    "lp_solves": (pa.int64(), "linear programs solved during the run"),
+    "drift_per_cycle": (pa.float64(), "orbit: largest distance of an agent from its start after a cycle, "
+                                      "divided by the number of cycles"),
+    "max_deviation": (pa.float64(), "orbit: largest distance of any agent from its start along the path"),
+    "max_deviation_x_rate": (pa.float64(), "orbit: max_deviation times the revolution rate w "
+                                           "(constant across w when the deviation scales as 1/w)"),
+    "controllable_dof": (pa.int64(), "position degrees of freedom the shared rotation can control, "
+                                     "rank of R_v in eq. (14)"),
+}
+
 #: Columns that depend on the wall clock and so differ between identical runs.
 WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at")
 
@@ -92,11 +110,21 @@ class RunRow:
     wall_seconds: float
     started_at: object  # datetime (UTC)
     error: str | None = None
+    metrics: dict = None  # name -> value, names from METRICS
 
 
 def runs_table(rows: list[RunRow]) -> pa.Table:
     columns = {name: [getattr(row, name) for row in rows] for name in RUNS_SCHEMA.names}
-    return pa.table(columns, schema=RUNS_SCHEMA)
+    present = {name for row in rows for name in (row.metrics or {})}
+    unknown = present - set(METRICS)
+    if unknown:
+        raise ValueError(f"Expected metrics named in tables.METRICS, got {sorted(unknown)}")
+    fields = list(RUNS_SCHEMA)
+    for name, (kind, doc) in METRICS.items():
+        if name in present:
+            columns[name] = [(row.metrics or {}).get(name) for row in rows]
+            fields.append(pa.field(name, kind, nullable=True, metadata={"description": doc}))
+    return pa.table(columns, schema=pa.schema(fields))
 
 
 def _pad3(array: np.ndarray) -> np.ndarray:
