@@ -1,6 +1,8 @@
-# Paper Fig. 6a: three agents steered to random goals by closed-loop greedy control.
+# Paper Fig. 6a-b: three agents steered to random goals by closed-loop greedy control,
+# once with the exact rotation (Wahba's problem) and once with the reference code's
+# Nelder-Mead search over XYX angles. Both variants start from the same seed.
 experiment: greedy
-description: Three agents to random goals by exact greedy feedback (paper Fig. 6a-b)
+description: Three agents to random goals by greedy feedback, exact vs Nelder-Mead (paper Fig. 6a-b)
 seed: 1
 swarm:
   n: 3
@@ -19,3 +21,6 @@ controller:
 record:
   trajectories: true
   rerun: true
+variants:
+  exact: {}
+  nelder_mead: {controller: {solver: nelder-mead, mode: 3}}

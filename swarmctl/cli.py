@@ -94,11 +94,13 @@ def run(
     `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
     """
     from .runner import OutputConflict, check_target, execute, run_key, write_outputs
+    from .specfile import load_experiment
 
     try:
-        spec = load(spec_path, overrides)
+        experiment = load_experiment(spec_path, overrides)
     except SpecError as exc:
         _bad_input(exc.lines)
+    spec = experiment.spec
     target = out_dir if out_dir is not None else Path("results") / spec.experiment
     if target.exists() and not target.is_dir():
         _bad_input([f"--out: expected a directory, got the file {target}"])
@@ -107,28 +109,43 @@ def run(
     except OutputConflict as exc:
         _bad_input([str(exc)])
     started_at = datetime.now(timezone.utc)
-    progress = _Progress(spec.controller.max_steps, f"{spec.experiment} {run_key(spec)[:8]}", enabled=not quiet)
-    try:
-        outcome = execute(spec, on_step=progress)
-    finally:
-        progress.close()
-    write_outputs(target, [outcome], source=str(spec_path), overrides=list(overrides or []), started_at=started_at)
+    outcomes = []
+    for variant, run_spec in experiment.runs:
+        label = f"{spec.experiment}{f' [{variant}]' if variant else ''}"
+        progress = _Progress(run_spec.controller.max_steps, f"{label} {run_key(run_spec)[:8]}", enabled=not quiet)
+        try:
+            outcome = execute(run_spec, on_step=progress, variant=variant)
+        finally:
+            progress.close()
+        outcomes.append(outcome)
+        if not quiet:
+            _summarize(label, outcome)
+    write_outputs(target, spec, outcomes, source=str(spec_path), overrides=list(overrides or []),
+                  started_at=started_at)
+    recorded = [o for o in outcomes if o.result is not None and o.spec.record.rerun]
     if not quiet:
-        if outcome.result is not None:
-            r = outcome.result
-            out.print(f"{spec.experiment} run {outcome.key}: {outcome.status} after {r.steps} steps, "
-                      f"actuation time {r.total_time:.6g}, objective {r.initial_objective:.6g} -> "
-                      f"{r.final_objective:.6g} ({outcome.wall_seconds:.3f} s)", markup=False)
-            out.print(f"  {outcome.message}", markup=False)
         out.print(f"wrote {target}/ (runs.parquet, steps.parquet"
-                  f"{', trajectories.parquet' if spec.record.trajectories else ''}, manifest.json"
-                  f"{', recordings/' if spec.record.rerun and outcome.result is not None else ''})", markup=False)
-        if spec.record.rerun and outcome.result is not None:
-            out.print(f"view: rerun {target / 'recordings' / (outcome.key + '.rrd')}", markup=False)
-    if outcome.status == "failed":
+                  f"{', trajectories.parquet' if any(o.spec.record.trajectories for o in outcomes) else ''}, "
+                  f"manifest.json{', recordings/' if recorded else ''})", markup=False)
+        if recorded:
+            shown = target / "recordings" / (recorded[0].key + ".rrd") if len(recorded) == 1 \
+                else target / "recordings" / "*.rrd"
+            out.print(f"view: rerun {shown}", markup=False)
+    failed = [o for o in outcomes if o.status == "failed"]
+    for outcome in failed:
         err.print(f"error: run {outcome.key} failed: {outcome.message} (traceback in runs.parquet, column error)",
                   markup=False)
+    if failed:
         raise typer.Exit(1)
+
+
+def _summarize(label: str, outcome) -> None:
+    if outcome.result is not None:
+        r = outcome.result
+        out.print(f"{label} run {outcome.key}: {outcome.status} after {r.steps} steps, "
+                  f"actuation time {r.total_time:.6g}, objective {r.initial_objective:.6g} -> "
+                  f"{r.final_objective:.6g} ({outcome.wall_seconds:.3f} s)", markup=False)
+    out.print(f"  {outcome.message}", markup=False)
 
 
 @app.command()
@@ -145,6 +162,57 @@ def validate(
     except SpecError as exc:
         _bad_input(exc.lines)
     out.print(f"{spec_path}: valid (experiment {spec.experiment}, spec hash {spec.spec_hash()})", markup=False)
+
+
+@app.command()
+def analyze(
+    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    overrides: Overrides = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+) -> None:
+    """Controllability of a spec's swarm and goal, from its initial state (nothing is run).
+
+    Reports the rank of R_v (eq. 14) and the controllable position DOF (at most 9 in
+    space), the number of goal equations, the least objective any command can reach
+    (0 when the goal is reachable), the four-agent meeting point of eq. (26), the
+    fastest meeting time of two agents, and all pairwise meeting points of a planar
+    swarm (Fig. 2).
+
+    Example: `swarmctl analyze experiments/meet_mean.yaml`
+    """
+    from .controllability import analyze as analyze_swarm
+    from .runner import build
+    from .specfile import load_experiment
+
+    try:
+        experiment = load_experiment(spec_path, overrides)
+    except SpecError as exc:
+        _bad_input(exc.lines)
+    reports = {}
+    for variant, run_spec in experiment.runs:
+        problem = build(run_spec)
+        reports[variant or experiment.spec.experiment] = analyze_swarm(problem.state, problem.goal)
+    if as_json:
+        sys.stdout.write(json.dumps(reports, indent=2) + "\n")
+        return
+    for name, report in reports.items():
+        out.print(f"{name}: {report['n_agents']} agents in {report['dim']}D", markup=False)
+        out.print(f"  rank of R_v (eq. 14): {report['rv_rank']}; controllable position DOF: "
+                  f"{report['controllable_dof']}; goal equations: {report['goal_equations']}", markup=False)
+        verdict = "reachable" if report["reachable"] else "not reachable by any command sequence"
+        out.print(f"  objective {report['objective']:.6g}; least reachable objective {report['objective_floor']:.6g} "
+                  f"({verdict})", markup=False)
+        if "meeting_point" in report:
+            out.print(f"  four-agent meeting point (eq. 26): {report['meeting_point']}", markup=False)
+        for key in ("meeting_point_error", "meeting_error"):
+            if key in report:
+                out.print(f"  {report[key]}", markup=False)
+        if "fastest_meeting_time" in report:
+            out.print(f"  fastest meeting time |x1 - x2| / |v1 - v2|: {report['fastest_meeting_time']:.6g}",
+                      markup=False)
+        for m in report.get("pairwise_meetings", []):
+            out.print(f"  agents {m['i']} and {m['j']} meet at ({m['x']:.6g}, {m['y']:.6g}) "
+                      f"after {m['time']:.6g} at the earliest", markup=False)
 
 
 @app.command()

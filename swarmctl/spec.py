@@ -158,6 +158,12 @@ class CoordinateTarget(_Model):
     value: float = 0.0
 
 
+class StartGoal(_Model):
+    """Station keeping: every agent back to where it started (orbits)."""
+
+    kind: Literal["start"]
+
+
 class CoordinatesGoal(_Model):
     """Per-coordinate targets, e.g. agents 0-2 to x = 0 (reference NineDoF.m)."""
 
@@ -166,7 +172,7 @@ class CoordinatesGoal(_Model):
 
 
 Goal = Annotated[
-    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal],
+    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal, StartGoal],
     Field(discriminator="kind"),
 ]
 
@@ -187,10 +193,77 @@ class GreedyController(_ControllerBase):
     """Closed-loop greedy control (paper section III-F) with eq. (31)'s step."""
 
     kind: Literal["greedy"]
-    solver: Literal["exact"] = Field("exact", description="exact: Wahba's problem, one 3x3 SVD per step")
+    solver: Literal["exact", "nelder-mead"] = Field(
+        "exact", description="exact: Wahba's problem, one 3x3 SVD per step; nelder-mead: the reference code's "
+        "fminsearch over XYX angles")
+    mode: Literal[1, 2, 3] = Field(3, description="nelder-mead only: 1 = Rx or Ry alternating, 2 = Rx Ry, "
+                                   "3 = Rx Ry Rx")
 
 
-Controller = Annotated[Union[GreedyController], Field(discriminator="kind")]
+class RandomController(_ControllerBase):
+    """Feedback with random rotations held for eq. (31)'s step (paper Fig. 7b, method i)."""
+
+    kind: Literal["random"]
+    sampler: Literal["haar", "euler-xyx"] = Field("haar", description="haar: uniform rotations; euler-xyx: "
+                                                  "Rx Ry Rx with angles uniform on [0, 2 pi]")
+
+
+RotationSampler = Literal["euler-xyx", "chain", "haar"]
+
+
+class LPController(_ControllerBase):
+    """Open-loop minimum-time LP (eq. 27) over N candidate rotations, solved with cvxpy."""
+
+    kind: Literal["lp"]
+    sampler: RotationSampler = Field("euler-xyx", description="euler-xyx: paper section IV; chain: the reference "
+                                     "code's alternating Rx/Ry chain from I; haar: uniform rotations")
+    rotations: int = Field(200, ge=1, description="number N of candidate rotations")
+    order: Literal["solved", "sorted"] = Field("solved", description="segment order: as solved, or sorted by "
+                                               "decreasing duration (final positions do not depend on it)")
+
+
+class LPSelectController(_ControllerBase):
+    """Feedback over LP-selected rotations (reference ClosedloopLP, paper Fig. 7b, method ii)."""
+
+    kind: Literal["lp_select"]
+    sampler: RotationSampler = "euler-xyx"
+    candidates: int = Field(51, ge=1, description="candidate rotations per LP solve")
+    min_step: float = Field(0.02, ge=0, description="re-solve the LP when the best step falls below this")
+    max_resolves: int = Field(20, ge=1, description="at most this many LP re-solves per control step")
+
+
+class OrbitController(_ControllerBase):
+    """Station keeping by revolutions at a constant rate (paper section III-B, Fig. 3 and 4)."""
+
+    kind: Literal["orbit"]
+    sequence: Literal["single-axis", "eq7"] = Field("eq7", description="single-axis: one revolution about `axis` "
+                                                    "per cycle (Fig. 3); eq7: the eight half-revolutions of eq. (7)")
+    axis: Literal["x", "y", "z"] = "x"
+    rate: float = Field(1.0, gt=0, description="revolution rate w (rad per time unit)")
+    cycles: int = Field(1, ge=1)
+    frame: Literal["body", "world"] = Field("body", description="revolve about the current body axes or the "
+                                            "fixed world axes")
+    substeps: int = Field(16, ge=1, description="recorded steps per revolution (each integrated exactly)")
+
+
+class SteerController(_ControllerBase):
+    """Single-agent steering (eq. 4-6): turn the thrust towards the goal, then translate."""
+
+    kind: Literal["steer"]
+
+
+Controller = Annotated[
+    Union[GreedyController, RandomController, LPController, LPSelectController, OrbitController, SteerController],
+    Field(discriminator="kind"),
+]
+
+
+class NoiseSpec(_Model):
+    """Disturbances after every control step (paper section III-G)."""
+
+    thrust_sigma: float = Field(0.0, ge=0, description="eq. (36): std of the thrust-vector perturbation per agent "
+                                "and step")
+    position_sigma: float = Field(0.0, ge=0, description="std of the position process noise per agent and step")
 
 
 # --- records ----------------------------------------------------------------------
@@ -217,7 +290,12 @@ class ExperimentSpec(_Model):
     swarm: SwarmSpec = Field(default_factory=SwarmSpec)
     goal: Goal
     controller: Controller
+    noise: NoiseSpec = Field(default_factory=NoiseSpec)
     record: RecordSpec = Field(default_factory=RecordSpec)
+    variants: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="named partial specs; each is merged over the rest of the spec and run with the same seed "
+        "(same initial conditions), e.g. {random: {controller: {kind: random}}, greedy: {}}")
 
     @field_validator("experiment")
     @classmethod
@@ -228,10 +306,19 @@ class ExperimentSpec(_Model):
             )
         return value
 
+    @field_validator("variants")
+    @classmethod
+    def _variant_names(cls, value: dict) -> dict:
+        for name in value:
+            if not _NAME.match(name):
+                raise ValueError(f"expected variant names of letters, digits, '_', '-' or '.', got {name!r}")
+        return value
+
     @model_validator(mode="after")
     def _consistent(self):
         goal = self.goal.model_dump(mode="json")
-        problems = consistency_problems(self.swarm.n, self.swarm.dim, self.swarm.model_dump(mode="json"), goal)
+        problems = consistency_problems(self.swarm.n, self.swarm.dim, self.swarm.model_dump(mode="json"), goal,
+                                        self.controller.model_dump(mode="json"))
         if problems:
             raise SpecConsistencyError(problems)
         return self
@@ -261,12 +348,39 @@ def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list
     return problems
 
 
-def consistency_problems(n: int, dim: int, swarm: dict, goal: dict) -> list[tuple[tuple, str]]:
+def _controller_problems(n: int, dim: int, goal: dict, controller: dict) -> list[tuple[tuple, str]]:
+    kind = controller.get("kind")
+    problems = []
+    if dim == 2:
+        if kind in ("lp", "lp_select", "random"):
+            problems.append((("controller", "kind"), f"expected a controller for planar swarms (greedy, orbit, "
+                             f"steer) with swarm.dim = 2, got {kind!r} (it samples 3D rotations)"))
+        if kind == "greedy" and controller.get("solver") == "nelder-mead":
+            problems.append((("controller", "solver"), "expected solver 'exact' for a planar swarm (swarm.dim = 2), "
+                             "got 'nelder-mead' (it searches XYX angles)"))
+        if kind == "orbit" and (controller.get("sequence", "eq7") != "single-axis" or controller.get("axis", "x") != "z"):
+            problems.append((("controller", "sequence"), "expected sequence single-axis about axis z for a planar "
+                             f"swarm (swarm.dim = 2), got {controller.get('sequence', 'eq7')} about "
+                             f"{controller.get('axis', 'x')}"))
+    if kind == "steer":
+        if n != 1:
+            problems.append((("swarm", "n"), f"expected 1 agent for the steer controller (eq. 4-6), got {n}"))
+        if isinstance(goal, dict) and goal.get("kind") != "points":
+            problems.append((("goal", "kind"), f"expected goal kind 'points' for the steer controller, "
+                             f"got {goal.get('kind')!r}"))
+    return problems
+
+
+def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: dict | None = None
+                         ) -> list[tuple[tuple, str]]:
     """Problems between fields: row counts and lengths against ``swarm.n`` and ``swarm.dim``,
-    zero thrust, agent indices. Works on plain data, so the spec loader can also run it
-    on a spec whose other fields are invalid and report everything at once."""
+    zero thrust, agent indices, controllers that do not fit the swarm. Works on plain
+    data, so the spec loader can also run it on a spec whose other fields are invalid
+    and report everything at once."""
     problems = _row_problems(("swarm", "positions"), swarm.get("positions"), n, dim, thrust=False)
     problems += _row_problems(("swarm", "thrust"), swarm.get("thrust"), n, dim, thrust=True)
+    if isinstance(controller, dict):
+        problems += _controller_problems(n, dim, goal, controller)
     if not isinstance(goal, dict):
         return problems
     kind = goal.get("kind")

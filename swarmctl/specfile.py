@@ -7,6 +7,7 @@ or written. Unknown keys get a did-you-mean suggestion.
 
 from __future__ import annotations
 
+import copy
 import difflib
 import re
 import typing
@@ -355,13 +356,13 @@ def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
     n, dim = swarm.get("n", 3), swarm.get("dim", 3)
     if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1 and dim in (2, 3)):
         return []
-    return consistency_problems(n, dim, swarm, data.get("goal", {}))
+    return consistency_problems(n, dim, swarm, data.get("goal", {}), data.get("controller"))
 
 
-def validate(raw: RawSpec) -> ExperimentSpec:
-    """Validate a raw spec; raise SpecError with one line per problem."""
+def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, str]]]:
+    """Validate; return the spec or the problems as (key path, message) pairs."""
     try:
-        return ExperimentSpec.model_validate(raw.data)
+        return ExperimentSpec.model_validate(raw.data), []
     except ValidationError as exc:
         problems: list[tuple[tuple, str]] = []
         consistency_checked = False
@@ -375,8 +376,103 @@ def validate(raw: RawSpec) -> ExperimentSpec:
         if not consistency_checked:
             reported = {loc for loc, _ in problems}
             problems.extend(p for p in _raw_consistency(raw.data) if p[0] not in reported)
-        lines = [f"{raw.where(loc)}: {'.'.join(map(str, loc)) or '(top level)'}: {msg}" for loc, msg in problems]
-        raise SpecError(lines) from None
+        return None, problems
+
+
+def _format(raw: RawSpec, problems: list[tuple[tuple, str]], prefix: tuple = ()) -> list[str]:
+    return [f"{raw.where(loc)}: {'.'.join(map(str, prefix + loc)) or '(top level)'}: {msg}" for loc, msg in problems]
+
+
+def _merge(base: Any, patch: Any, path: tuple = ()) -> Any:
+    """A variant over the base spec: mappings merge key by key, anything else is replaced.
+
+    Where the variant changes a mapping's ``kind`` or ``sample`` (``controller: {kind:
+    random}`` over a greedy controller), the base keys that the new kind does not
+    accept (``solver``) are dropped and the shared ones (``tol``, ``max_steps``) kept.
+    """
+    if not (isinstance(base, dict) and isinstance(patch, dict)):
+        return copy.deepcopy(patch)
+    merged = copy.deepcopy(base)
+    for tag in ("kind", "sample"):
+        if tag in patch and tag in base and patch[tag] != base[tag]:
+            probe: Any = patch
+            for part in reversed(path):
+                probe = {part: probe}
+            allowed = set(_allowed_keys(probe, path)) - {tag}
+            merged = {k: v for k, v in merged.items() if k in allowed}
+    for key, value in patch.items():
+        merged[key] = _merge(merged[key], value, path + (key,)) if key in merged else copy.deepcopy(value)
+    return merged
+
+
+def _variant_raw(raw: RawSpec, name: str) -> RawSpec:
+    """The merged data of one variant, with line numbers from the variant where it set a key."""
+    base = {k: v for k, v in raw.data.items() if k != "variants"}
+    prefix = _key(("variants", name))
+    lines = {k: v for k, v in raw.lines.items() if k[:1] != ("variants",)}
+    lines.update({k[2:]: v for k, v in raw.lines.items() if k[:2] == prefix and len(k) > 2})
+    overridden = {k: v for k, v in raw.overridden.items() if k[:1] != ("variants",)}
+    overridden.update({k[2:]: v for k, v in raw.overridden.items() if k[:2] == prefix and len(k) > 2})
+    return RawSpec(_merge(base, raw.data["variants"][name]), raw.source, lines, overridden)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A validated spec and the runs it describes: one per variant, or the spec itself."""
+
+    spec: ExperimentSpec
+    runs: list[tuple[str | None, ExperimentSpec]]
+
+
+def validate_experiment(raw: RawSpec) -> Experiment:
+    """Validate a raw spec and each of its variants; raise SpecError with one line per problem."""
+    spec, problems = _problems(raw)
+    if problems:
+        raise SpecError(_format(raw, problems))
+    if not spec.variants:
+        return Experiment(spec, [(None, spec)])
+    lines: list[str] = []
+    runs = []
+    for name, patch in spec.variants.items():
+        if "variants" in patch:
+            lines.append(f"{raw.where(('variants', name, 'variants'))}: variants.{name}.variants: "
+                         "expected no variants inside a variant, got a mapping")
+            continue
+        merged = _variant_raw(raw, name)
+        variant, problems = _problems(merged)
+        if problems:
+            # Keys the variant set are named under variants.NAME; the others as in the base.
+            patch_keys = _flat_keys(patch)
+            for loc, msg in problems:
+                text = _key(loc)
+                own = any(text[: len(k)] == k or k[: len(text)] == text for k in patch_keys)
+                where = raw.where(("variants", name) + loc) if own else merged.where(loc)
+                lines.append(f"{where}: variants.{name}: {'.'.join(map(str, loc))}: {msg}")
+            continue
+        runs.append((name, variant.model_copy(update={"variants": {}})))
+    if lines:
+        raise SpecError(lines)
+    return Experiment(spec, runs)
+
+
+def _flat_keys(data: Any, path: tuple = ()) -> list[tuple]:
+    """Every key path (as text) in a nested mapping."""
+    keys = []
+    if isinstance(data, dict):
+        for key, value in data.items():
+            keys.append(_key(path + (key,)))
+            keys.extend(_flat_keys(value, path + (key,)))
+    return keys
+
+
+def validate(raw: RawSpec) -> ExperimentSpec:
+    """Validate a raw spec (and its variants); raise SpecError with one line per problem."""
+    return validate_experiment(raw).spec
+
+
+def load_experiment(path: str | Path, overrides: list[str] | None = None) -> Experiment:
+    """Read, override and validate a spec file and its variants."""
+    return validate_experiment(apply_overrides(read_yaml(path), list(overrides or [])))
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> ExperimentSpec:

@@ -22,7 +22,9 @@ ROOT = Path(__file__).resolve().parents[1]
 GREEDY = ROOT / "experiments" / "greedy.yaml"
 
 
-def _run(out: Path, *overrides: str) -> Path:
+def _run(out: Path, *overrides: str, single: bool = True) -> Path:
+    """Run greedy.yaml; ``single`` drops its variants and runs the exact solver alone."""
+    overrides = ("variants={}", *overrides) if single else overrides
     result = CliRunner().invoke(app, ["run", str(GREEDY), *overrides, "--out", str(out), "--quiet"])
     assert result.exit_code == 0, result.output
     return out
@@ -48,7 +50,7 @@ def test_tables_have_the_documented_typed_columns(outputs, name, schema):
 
 
 def test_tables_hold_the_simulated_run(outputs):
-    spec = load(GREEDY)
+    spec = load(GREEDY, ["variants={}"])
     outcome = execute(spec)
     result = outcome.result
     runs = pd.read_parquet(outputs / "runs.parquet")
@@ -78,8 +80,8 @@ def test_tables_hold_the_simulated_run(outputs):
 
 
 def test_initial_conditions_come_from_the_seed():
-    spec = load(GREEDY)
-    a, b = build(spec), build(load(GREEDY, ["seed=2"]))
+    spec = load(GREEDY, ["variants={}"])
+    a, b = build(spec), build(load(GREEDY, ["variants={}", "seed=2"]))
     assert not np.allclose(a.state.positions, b.state.positions)
     again = build(spec)
     np.testing.assert_array_equal(a.state.positions, again.state.positions)
@@ -94,7 +96,7 @@ def test_manifest_records_what_ran(outputs):
     for key in ("spec", "spec_hash", "swarmctl_version", "git", "packages", "host", "started_at", "finished_at",
                 "run_keys", "python"):
         assert key in manifest
-    assert manifest["spec"] == load(GREEDY).model_dump(mode="json")
+    assert manifest["spec"] == load(GREEDY, ["variants={}"]).model_dump(mode="json")
     assert manifest["packages"]["rerun-sdk"].startswith("0.41.")
     assert manifest["started_at"] <= manifest["finished_at"]
 
@@ -143,3 +145,20 @@ def test_planar_swarm_runs_through_the_same_path(tmp_path):
     steps = pd.read_parquet(out / "steps.parquet")
     # a planar orientation is a rotation about z
     np.testing.assert_allclose(steps[["qx", "qy"]].to_numpy(), 0.0, atol=1e-15)
+
+
+def test_variants_run_from_the_same_problem(tmp_path):
+    out = _run(tmp_path / "variants", single=False)
+    runs = pd.read_parquet(out / "runs.parquet")
+    assert runs["variant"].tolist() == ["exact", "nelder_mead"]
+    assert runs["run_key"].nunique() == 2 and runs["spec_hash"].nunique() == 1
+    assert (runs["status"] == "converged").all()
+    assert runs["initial_objective"].nunique() == 1  # the same seed gives the same initial conditions
+    traj = pd.read_parquet(out / "trajectories.parquet")
+    first = traj[traj["step"] == 0].sort_values(["run_key", "agent"])
+    a, b = (g[["x", "y", "z"]].to_numpy() for _, g in first.groupby("run_key"))
+    np.testing.assert_array_equal(a, b)
+    assert sorted(p.stem for p in (out / "recordings").glob("*.rrd")) == sorted(runs["run_key"])
+    # Nelder-Mead never beats the exact rotation's time by more than its tolerance
+    exact, nm = runs.set_index("variant").loc[["exact", "nelder_mead"], "total_time"]
+    assert exact <= nm * (1 + 1e-3)

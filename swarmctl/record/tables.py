@@ -26,7 +26,8 @@ def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
 RUNS_SCHEMA = _schema(
     ("run_key", pa.string(), "hash of the resolved run config and its seed; names the run's files"),
     ("experiment", pa.string(), "the spec's experiment name"),
-    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved spec"),
+    ("variant", pa.string(), "the spec's variant this run is (null for a spec without variants)"),
+    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved experiment spec"),
     ("seed", pa.int64(), "root seed of the run's numpy Generator"),
     ("controller", pa.string(), "controller kind"),
     ("goal", pa.string(), "goal kind"),
@@ -95,6 +96,7 @@ class RunRow:
 
     run_key: str
     experiment: str
+    variant: str | None
     spec_hash: str
     seed: int
     controller: str

@@ -1,0 +1,87 @@
+"""Feedback over LP-selected rotations: the reference ``ClosedloopLP.m`` (paper §IV, Fig. 7b (ii)).
+
+The controller keeps a current set of rotations: those with non-zero duration in the
+minimum-time LP (``swarmctl.lp``) solved from the current state over a fresh set of
+``candidates`` random rotations. Each step it holds the rotation of that set with the
+largest eq.-(31) step. When the best step falls below ``min_step`` it re-solves the
+LP from the current state with a fresh candidate set (at most ``max_resolves`` times
+in one step) and picks again. One :class:`~swarmctl.lp.TimeLP` (cvxpy Parameters)
+serves every re-solve of a run.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..goals import Goal
+from ..lp import TimeLP
+from ..model import SwarmState
+from ..rotation_sets import check_kind, sample_rotations
+from .base import Command, Report, Rotate, Translate
+
+
+class LPSelect:
+    """Hold the LP-selected rotation with the largest eq.-(31) step; re-solve when it gets short."""
+
+    name = "lp_select"
+
+    def __init__(self, sampler: str = "euler-xyx", candidates: int = 51, min_step: float = 0.02,
+                 max_resolves: int = 20):
+        check_kind(sampler)
+        if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) or candidates < 1:
+            raise ValueError(f"Expected candidates to be an integer >= 1, got {candidates!r}")
+        if not (np.isfinite(min_step) and min_step >= 0):
+            raise ValueError(f"Expected min_step >= 0, got {min_step}")
+        if isinstance(max_resolves, bool) or not isinstance(max_resolves, (int, np.integer)) or max_resolves < 1:
+            raise ValueError(f"Expected max_resolves to be an integer >= 1, got {max_resolves!r}")
+        self.sampler, self.candidates = sampler, int(candidates)
+        self.min_step, self.max_resolves = float(min_step), int(max_resolves)
+        self._lps: dict[tuple[int, int], TimeLP] = {}
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        if state.dim != 3:
+            raise ValueError(f"Expected a 3D swarm for LP-selected rotations, got dim {state.dim}")
+        self.rng = rng
+        shape = (goal.C.shape[0], self.candidates)
+        if shape not in self._lps:
+            self._lps[shape] = TimeLP(*shape)
+        self.lp = self._lps[shape]
+        self.selected = np.zeros((0, 3, 3))  # empty: the first step solves the LP
+        self.lp_solves = 0
+        self.fallbacks = 0
+
+    def _resolve(self, state: SwarmState, goal: Goal) -> None:
+        candidates = sample_rotations(self.sampler, self.candidates, self.rng)
+        solution = self.lp.solve_goal(goal, state.positions, state.thrust, candidates)
+        self.lp_solves += 1
+        if solution.ok and solution.segments > 0:
+            self.selected = candidates[solution.support]
+        else:
+            # The LP is infeasible (e.g. more than 9 position equations, §III-C), failed, or
+            # selects nothing: fall back to the whole candidate set so the controller still
+            # moves, like random-rotation feedback with the best of `candidates` rotations.
+            self.selected = candidates
+            self.fallbacks += 1
+
+    def _best(self, state: SwarmState, goal: Goal) -> tuple[np.ndarray | None, float]:
+        best, best_tau = None, -1.0
+        for R in self.selected:
+            tau = goal.optimal_step(state.positions, state.world_thrust(R))
+            if tau > best_tau:
+                best, best_tau = R, tau
+        return best, best_tau
+
+    def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        best, tau = self._best(state, goal)
+        for _ in range(self.max_resolves):
+            if tau >= self.min_step:
+                break
+            self._resolve(state, goal)
+            R, step = self._best(state, goal)
+            if step > tau:  # keep the best rotation seen this step, old set or new
+                best, tau = R, step
+        # Body-frame increment that lands on the absolute orientation: R_now (R_now^T R) = R.
+        return [Rotate(state.orientation.T @ best), Translate(max(tau, 0.0))]
+
+    def report(self, result) -> Report:
+        return Report(metrics={"lp_solves": self.lp_solves})

@@ -1,0 +1,86 @@
+"""Variants: named partial specs merged over the base, run from the same seed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarmctl.runner import build, run_key
+from swarmctl.specfile import SpecError, load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()
+
+
+@pytest.fixture
+def write(tmp_path):
+    def write(text: str) -> Path:
+        path = tmp_path / "spec.yaml"
+        path.write_text(text)
+        return path
+
+    return write
+
+
+def test_variants_merge_over_the_base(write):
+    path = write(BASE + "variants:\n  loose: {controller: {tol: 0.1}}\n  base: {}\n"
+                 "  rand: {controller: {kind: random}}\n")
+    experiment = load_experiment(path)
+    names = [name for name, _ in experiment.runs]
+    assert names == ["loose", "base", "rand"]
+    runs = dict(experiment.runs)
+    assert runs["loose"].controller.tol == 0.1 and runs["loose"].controller.kind == "greedy"
+    assert runs["base"].controller.tol == experiment.spec.controller.tol
+    # a new kind drops the keys the old kind had alone (solver) and keeps the shared ones
+    assert runs["rand"].controller.kind == "random"
+    assert runs["rand"].controller.max_steps == experiment.spec.controller.max_steps
+    assert all(spec.variants == {} for spec in runs.values())
+    assert len({run_key(spec) for spec in runs.values()}) == 3
+
+
+def test_variants_share_the_initial_conditions(write):
+    path = write(BASE + "variants:\n  a: {}\n  b: {controller: {kind: random}}\n  c: {noise: {thrust_sigma: 0.2}}\n")
+    problems = [build(spec) for _, spec in load_experiment(path).runs]
+    for p in problems[1:]:
+        np.testing.assert_array_equal(p.state.positions, problems[0].state.positions)
+        np.testing.assert_array_equal(p.state.thrust, problems[0].state.thrust)
+        np.testing.assert_array_equal(p.goal.d, problems[0].goal.d)
+
+
+def test_variant_errors_name_the_variant_and_its_line(write):
+    text = BASE + "variants:\n  ok: {}\n  bad:\n    controller: {tl: 3}\n  worse: {swarm: {n: 0}}\n"
+    path = write(text)
+    with pytest.raises(SpecError) as info:
+        load_experiment(path)
+    lines = info.value.lines
+    bad_line = text.splitlines().index("    controller: {tl: 3}") + 1
+    assert f"{path}:{bad_line}: variants.bad: controller.tl: unknown key; did you mean 'tol'?" in lines[0]
+    assert any("variants.worse: swarm.n: expected a number >= 1, got 0" in line for line in lines)
+    assert len(lines) == 2
+
+
+def test_variant_that_breaks_a_base_constraint_is_reported(write):
+    # A planar variant of a spec with explicit 3D rows: the rows are the base's, the problem the variant's.
+    text = BASE.replace("  positions: {sample: normal, scale: 5}", "  positions: [[0, 0, 0], [1, 0, 0], [0, 1, 0]]")
+    path = write(text + "variants:\n  flat: {swarm: {dim: 2}}\n")
+    with pytest.raises(SpecError) as info:
+        load_experiment(path)
+    assert all("variants.flat: swarm.positions." in line and "expected 2 numbers" in line
+               for line in info.value.lines)
+
+
+def test_nested_variants_are_rejected(write):
+    path = write(BASE + "variants:\n  a: {variants: {b: {}}}\n")
+    with pytest.raises(SpecError) as info:
+        load_experiment(path)
+    assert "variants.a.variants: expected no variants inside a variant" in info.value.lines[0]
+
+
+def test_every_shipped_spec_is_valid():
+    specs = sorted((ROOT / "experiments").rglob("*.yaml"))
+    assert len(specs) >= 10
+    for path in specs:
+        experiment = load_experiment(path)
+        assert experiment.runs, path
