@@ -272,10 +272,11 @@ def show(
     if not path.is_file():
         _bad_input([f"RESULTS_DIR: expected a directory with runs.parquet, got {results_dir}"])
     runs = pd.read_parquet(path)
-    table = Table("run_key", "status", "steps", "total_time", "initial_objective", "final_objective",
+    table = Table("run_key", "variant", "status", "steps", "total_time", "initial_objective", "final_objective",
                   "wall_seconds", box=None, pad_edge=False)
     for row in runs.itertuples():
-        table.add_row(row.run_key, row.status, str(row.steps), f"{row.total_time:.6g}",
+        variant = "" if pd.isna(row.variant) else row.variant
+        table.add_row(row.run_key, variant, row.status, str(row.steps), f"{row.total_time:.6g}",
                       f"{row.initial_objective:.6g}", f"{row.final_objective:.6g}", f"{row.wall_seconds:.3f}")
     Console(highlight=False, width=max(160, out.width)).print(table)
 

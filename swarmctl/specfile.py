@@ -218,8 +218,9 @@ def _clean_loc(data: Any, loc: tuple) -> tuple:
     node = data
     tag_pending = False
     for part in loc:
-        if part in ("explicit", "sampler") and isinstance(node, (dict, list)):
-            continue
+        if (part == "explicit" and isinstance(node, list)) or (
+                part == "sampler" and isinstance(node, dict) and "sample" in node):
+            continue  # the tag of a Vectors union (explicit rows or a sampler mapping)
         if tag_pending and part == _tag(node):
             tag_pending = False
             continue

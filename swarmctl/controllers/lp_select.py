@@ -30,8 +30,8 @@ class LPSelect:
         check_kind(sampler)
         if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) or candidates < 1:
             raise ValueError(f"Expected candidates to be an integer >= 1, got {candidates!r}")
-        if not (np.isfinite(min_step) and min_step >= 0):
-            raise ValueError(f"Expected min_step >= 0, got {min_step}")
+        if not min_step >= 0:  # inf re-solves every step (the reference's LP_mode = 1)
+            raise ValueError(f"Expected min_step >= 0 (inf: re-solve every step), got {min_step}")
         if isinstance(max_resolves, bool) or not isinstance(max_resolves, (int, np.integer)) or max_resolves < 1:
             raise ValueError(f"Expected max_resolves to be an integer >= 1, got {max_resolves!r}")
         self.sampler, self.candidates = sampler, int(candidates)
@@ -50,18 +50,21 @@ class LPSelect:
         self.lp_solves = 0
         self.fallbacks = 0
 
-    def _resolve(self, state: SwarmState, goal: Goal) -> None:
+    def _resolve(self, state: SwarmState, goal: Goal) -> float:
+        """Re-solve from ``state`` over fresh candidates; return the LP's total time (inf if none)."""
         candidates = sample_rotations(self.sampler, self.candidates, self.rng)
         solution = self.lp.solve_goal(goal, state.positions, state.thrust, candidates)
         self.lp_solves += 1
         if solution.ok and solution.segments > 0:
             self.selected = candidates[solution.support]
+            return solution.total_time
         else:
             # The LP is infeasible (e.g. more than 9 position equations, §III-C), failed, or
             # selects nothing: fall back to the whole candidate set so the controller still
             # moves, like random-rotation feedback with the best of `candidates` rotations.
             self.selected = candidates
             self.fallbacks += 1
+            return float("inf")
 
     def _best(self, state: SwarmState, goal: Goal) -> tuple[np.ndarray | None, float]:
         best, best_tau = None, -1.0
@@ -76,10 +79,16 @@ class LPSelect:
         for _ in range(self.max_resolves):
             if tau >= self.min_step:
                 break
-            self._resolve(state, goal)
+            plan_time = self._resolve(state, goal)
             R, step = self._best(state, goal)
             if step > tau:  # keep the best rotation seen this step, old set or new
                 best, tau = R, step
+            if plan_time < self.min_step:
+                # The whole minimum-time plan from here is shorter than min_step, so no hold
+                # can be expected to reach it (for goals with |C R V| independent of R, as
+                # for fixed points with equal speeds, tau <= |e| / |C w| <= minimum time):
+                # stop re-solving in this step. Near the goal this is every step.
+                break
         # Body-frame increment that lands on the absolute orientation: R_now (R_now^T R) = R.
         return [Rotate(state.orientation.T @ best), Translate(max(tau, 0.0))]
 
