@@ -115,6 +115,12 @@ def _steer(c):
     return SteerOne()
 
 
+def _optimal(c):
+    from .controllers.optimal import OptimalPlan
+
+    return OptimalPlan(mode=c.mode, solver=c.solver)
+
+
 #: controller kind -> factory from its validated spec section
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "greedy": _greedy,
@@ -123,6 +129,7 @@ CONTROLLERS: dict[str, Callable[..., Controller]] = {
     "lp_select": _lp_select,
     "orbit": _orbit,
     "steer": _steer,
+    "optimal": _optimal,
 }
 
 

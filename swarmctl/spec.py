@@ -246,6 +246,17 @@ class OrbitController(_ControllerBase):
     substeps: int = Field(16, ge=1, description="recorded steps per revolution (each integrated exactly)")
 
 
+class OptimalController(_ControllerBase):
+    """Time-optimal open loop (beyond the paper, DESIGN.md section 5): the least total time
+    T* = s1 + s2 - sign(det S) s3 in closed form for three agents, an SDP for any linear
+    goal, plans of at most 4 segments."""
+
+    kind: Literal["optimal"]
+    mode: Literal["exact", "closest"] = Field("exact", description="exact: reach the goal or report infeasible; "
+                                              "closest: least residual first, then least time")
+    solver: Literal["CLARABEL", "SCS"] = Field("CLARABEL", description="SDP solver (SCS is the fallback)")
+
+
 class SteerController(_ControllerBase):
     """Single-agent steering (eq. 4-6): turn the thrust towards the goal, then translate."""
 
@@ -253,7 +264,8 @@ class SteerController(_ControllerBase):
 
 
 Controller = Annotated[
-    Union[GreedyController, RandomController, LPController, LPSelectController, OrbitController, SteerController],
+    Union[GreedyController, RandomController, LPController, LPSelectController, OrbitController, SteerController,
+          OptimalController],
     Field(discriminator="kind"),
 ]
 
@@ -352,7 +364,7 @@ def _controller_problems(n: int, dim: int, goal: dict, controller: dict) -> list
     kind = controller.get("kind")
     problems = []
     if dim == 2:
-        if kind in ("lp", "lp_select", "random"):
+        if kind in ("lp", "lp_select", "random", "optimal"):
             problems.append((("controller", "kind"), f"expected a controller for planar swarms (greedy, orbit, "
                              f"steer) with swarm.dim = 2, got {kind!r} (it samples 3D rotations)"))
         if kind == "greedy" and controller.get("solver") == "nelder-mead":

@@ -390,7 +390,7 @@ def test_overrides_change_the_spec_hash(write):
     pytest.param("controller.tol=-1", "controller.tol: expected a number >= 0.0, got -1", id="negative-tol"),
     pytest.param("swarm.n=0", "swarm.n: expected a number >= 1, got 0", id="n-0"),
     pytest.param("controller.kind=gredy", "controller.kind: expected one of 'greedy', 'random', 'lp', "
-                 "'lp_select', 'orbit', 'steer', got 'gredy'; did you mean 'greedy'?", id="kind"),
+                 "'lp_select', 'orbit', 'steer', 'optimal', got 'gredy'; did you mean 'greedy'?", id="kind"),
     pytest.param("swarm.positions.sample=normall", "swarm.positions.sample: expected one of", id="sampler"),
     pytest.param("seed.x=1", "seed: expected a mapping to set a key in, got 1", id="key-in-int"),
     pytest.param("controller.tol.x=1", "controller.tol: expected a mapping to set a key in, got 1e-06",

@@ -58,6 +58,8 @@ METRICS: dict[str, tuple[pa.DataType, str]] = {
     "max_deviation": (pa.float64(), "orbit: largest distance of any agent from its start along the path"),
     "max_deviation_x_rate": (pa.float64(), "orbit: max_deviation times the revolution rate w "
                                            "(constant across w when the deviation scales as 1/w)"),
+    "optimal_time": (pa.float64(), "T*: the least total actuation time that realizes the goal (DESIGN.md section 5)"),
+    "time_ratio": (pa.float64(), "plan_time / optimal_time: how far a plan is from the minimum time"),
     "controllable_dof": (pa.int64(), "position degrees of freedom the shared rotation can control, "
                                      "rank of R_v in eq. (14)"),
 }
