@@ -3,7 +3,7 @@
 # All variants start from the same problem (same seed).
 experiment: feedback
 description: Feedback with random, LP-selected and greedy rotations for three agents (paper Fig. 7b)
-seed: 1
+seed: 3
 swarm:
   n: 3
   positions: {sample: normal, scale: 5}

@@ -3,7 +3,7 @@
 # Nelder-Mead search over XYX angles. Both variants start from the same seed.
 experiment: greedy
 description: Three agents to random goals by greedy feedback, exact vs Nelder-Mead (paper Fig. 6a-b)
-seed: 1
+seed: 3
 swarm:
   n: 3
   dim: 3

@@ -1,6 +1,7 @@
 # Paper section III-D and IV, Fig. 5 and 7a: open-loop minimum-time LP (eq. 27) over N
 # candidate rotations, three samplers. The plan is executed by the simulator and the
-# runs table reports the solver status, N_k (segments), the plan time and the residual.
+# runs table reports the solver status, N_k (segments), the plan time and the residual,
+# and T* (optimal_time) with time_ratio = plan time / T*; variant optimal plans T* itself.
 experiment: lp
 description: Open-loop LP (eq. 27) for three agents over N candidate rotations, three samplers (paper Fig. 5)
 seed: 1
@@ -22,3 +23,4 @@ variants:
   chain: {controller: {sampler: chain, rotations: 201}}
   haar: {controller: {sampler: haar}}
   euler_xyx_sorted: {controller: {order: sorted}}
+  optimal: {controller: {kind: optimal}}         # the exact minimum time T* (DESIGN.md section 5)

@@ -72,17 +72,80 @@ class _Progress:
             self.bar.stop()
 
 
+def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None):
+    from .sweep import load_plan
+
+    if repetitions is not None and repetitions < 1:
+        _bad_input([f"--repetitions: expected an integer >= 1, got {repetitions}"])
+    try:
+        return load_plan(spec_path, overrides, repetitions)
+    except SpecError as exc:
+        _bad_input(exc.lines)
+
+
+class _SweepProgress:
+    """Done, failed, skipped, running and ETA for a plan of many runs (rich)."""
+
+    def __init__(self, label: str, enabled: bool, workers: int):
+        self.label, self.enabled, self.workers = label, enabled, workers
+        self.bar = None
+        self.done = self.failed = self.skipped = self.todo = 0
+
+    def start(self, todo: int, skipped: int) -> None:
+        self.todo, self.skipped = todo, skipped
+        if not self.enabled or todo <= 1:
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("{task.fields[counts]}"), TextColumn("ETA"), TimeRemainingColumn(),
+                            console=err, transient=True)
+        self.bar.start()
+        self.task = self.bar.add_task(self.label, total=todo, counts=self._counts())
+
+    def _counts(self) -> str:
+        running = min(self.workers, self.todo - self.done - self.failed)
+        return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}"
+
+    def finished(self, record: dict) -> None:
+        if record["status"] == "failed":
+            self.failed += 1
+        else:
+            self.done += 1
+        if self.bar is not None:
+            self.bar.update(self.task, completed=self.done + self.failed, counts=self._counts())
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+
 @app.command()
 def run(
     spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
     overrides: Overrides = None,
     out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
                                                     show_default=False)] = None,
+    repetitions: Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid point "
+                                                       "and variant (overrides the spec's repetitions).",
+                                                       show_default=False)] = None,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
+    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
+                                                     "workers; an address (tcp://HOST:8786) uses a running "
+                                                     "scheduler. Workers need the output directory on a shared "
+                                                     "filesystem.", show_default=False)] = None,
+    retry_failed: Annotated[bool, typer.Option("--retry-failed", help="Run again the runs recorded as failed.")]
+    = False,
     force: Annotated[bool, typer.Option("--force", help="Replace results of a different spec in the output "
                                                          "directory.")] = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan (as `swarmctl plan`) and stop.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")] = False,
 ) -> None:
-    """Run an experiment and write its tables, recordings and manifest.
+    """Run an experiment (every grid point, variant and repetition) and write its datasets.
+
+    Runs that are already done in the output directory are skipped, so an interrupted
+    sweep resumes where it stopped; a run that raises is recorded as failed and the
+    others go on (exit code 1 at the end).
 
     Examples:
 
@@ -90,62 +153,150 @@ def run(
 
         swarmctl run experiments/greedy.yaml controller.tol=0.01 swarm.n=4 --out results/try
 
-    Outputs: `runs.parquet`, `steps.parquet`, `trajectories.parquet`, `manifest.json` and
-    `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
-    """
-    from .runner import OutputConflict, check_target, execute, run_key, write_outputs
-    from .specfile import load_experiment
+        swarmctl run experiments/perturbation.yaml noise.thrust_sigma=0,0.05,0.1 --repetitions 50 --jobs 2
 
+    Outputs: the datasets `runs/`, `steps/`, `trajectories/` (read each with
+    `pandas.read_parquet(DIR)`), `manifest.json` and `recordings/RUN_KEY.rrd` (open with
+    `rerun FILE.rrd`).
+    """
+    from .campaign import OutputConflict, run_plan
+    from .executors import make_executor, parse_scheduler
+    from .record.manifest import environment
+    from .record.store import Busy
+
+    plan = _load_plan(spec_path, overrides, repetitions)
     try:
-        experiment = load_experiment(spec_path, overrides)
-    except SpecError as exc:
-        _bad_input(exc.lines)
-    spec = experiment.spec
-    target = out_dir if out_dir is not None else Path("results") / spec.experiment
+        scheduler = parse_scheduler(scheduler)
+    except ValueError as exc:
+        _bad_input([str(exc)])
+    if scheduler is not None and jobs > 1:
+        _bad_input([f"--jobs: expected 1 together with --scheduler (the scheduler's workers run the runs), got {jobs}"])
+    target = out_dir if out_dir is not None else Path("results") / plan.spec.experiment
     if target.exists() and not target.is_dir():
         _bad_input([f"--out: expected a directory, got the file {target}"])
+    if dry_run:
+        _print_plan(plan, target)
+        return
+    executor_name = scheduler or (f"processes:{jobs}" if jobs > 1 else "inline")
+    base = environment(source=str(spec_path), overrides=list(overrides or []), executor=executor_name)
+    workers = int(scheduler.partition(":")[2]) if scheduler and scheduler.startswith("local") else jobs
+    sweep_progress = _SweepProgress(plan.spec.experiment, enabled=not quiet, workers=workers)
+    step_progress = _Progress(plan.tasks[0].spec.controller.max_steps, plan.spec.experiment, enabled=not quiet)
+    few = len(plan.tasks) <= 12
+
+    def done(record: dict) -> None:
+        sweep_progress.finished(record)
+        if few and not quiet:
+            step_progress.close()
+            _summarize(record)
+
     try:
-        check_target(target, spec, force)
-    except OutputConflict as exc:
+        with make_executor(jobs, scheduler) as (executor, dashboard):
+            if dashboard and not quiet:
+                out.print(f"Dask dashboard: {dashboard}", markup=False)
+            summary = run_plan(plan, target, executor, manifest=base, force=force, retry_failed=retry_failed,
+                               on_start=sweep_progress.start, on_done=done, on_step=step_progress)
+    except (OutputConflict, Busy) as exc:
         _bad_input([str(exc)])
-    started_at = datetime.now(timezone.utc)
-    outcomes = []
-    for variant, run_spec in experiment.runs:
-        label = f"{spec.experiment}{f' [{variant}]' if variant else ''}"
-        progress = _Progress(run_spec.controller.max_steps, f"{label} {run_key(run_spec)[:8]}", enabled=not quiet)
-        try:
-            outcome = execute(run_spec, on_step=progress, variant=variant)
-        finally:
-            progress.close()
-        outcomes.append(outcome)
-        if not quiet:
-            _summarize(label, outcome)
-    write_outputs(target, spec, outcomes, source=str(spec_path), overrides=list(overrides or []),
-                  started_at=started_at)
-    recorded = [o for o in outcomes if o.result is not None and o.spec.record.rerun]
+    finally:
+        sweep_progress.close()
+        step_progress.close()
     if not quiet:
-        out.print(f"wrote {target}/ (runs.parquet, steps.parquet"
-                  f"{', trajectories.parquet' if any(o.spec.record.trajectories for o in outcomes) else ''}, "
-                  f"manifest.json{', recordings/' if recorded else ''})", markup=False)
-        if recorded:
-            shown = target / "recordings" / (recorded[0].key + ".rrd") if len(recorded) == 1 \
-                else target / "recordings" / "*.rrd"
-            out.print(f"view: rerun {shown}", markup=False)
-    failed = [o for o in outcomes if o.status == "failed"]
-    for outcome in failed:
-        err.print(f"error: run {outcome.key} failed: {outcome.message} (traceback in runs.parquet, column error)",
-                  markup=False)
-    if failed:
+        if not summary.executed:
+            out.print(f"nothing to do: all {summary.planned} runs of {target} are done "
+                      f"(--retry-failed reruns failed ones, --force starts over)", markup=False)
+        else:
+            out.print(f"{len(summary.executed)} runs executed ({len(summary.failed)} failed), {summary.skipped} "
+                      f"already done; wrote {target}/ (runs/, steps/, trajectories/, manifest.json, recordings/)",
+                      markup=False)
+            recorded = [r for r in summary.executed if r.get("recorded")]
+            if len(recorded) == 1:
+                out.print(f"view: rerun {target / 'recordings' / (recorded[0]['run_key'] + '.rrd')}", markup=False)
+            elif recorded:
+                out.print(f"view: rerun {target / 'recordings'}/*.rrd", markup=False)
+    for record in summary.failed[:10]:
+        err.print(f"error: run {record['run_key']} failed: {record['message']} (traceback in "
+                  f"{target}/parts/{record['run_key']}/record.json)", markup=False)
+    if len(summary.failed) > 10:
+        err.print(f"error: ... and {len(summary.failed) - 10} more failed runs", markup=False)
+    if summary.failed:
         raise typer.Exit(1)
 
 
-def _summarize(label: str, outcome) -> None:
-    if outcome.result is not None:
-        r = outcome.result
-        out.print(f"{label} run {outcome.key}: {outcome.status} after {r.steps} steps, "
-                  f"actuation time {r.total_time:.6g}, objective {r.initial_objective:.6g} -> "
-                  f"{r.final_objective:.6g} ({outcome.wall_seconds:.3f} s)", markup=False)
-    out.print(f"  {outcome.message}", markup=False)
+def _summarize(record: dict) -> None:
+    label = record["experiment"] + (f" [{record['variant']}]" if record["variant"] else "")
+    if record["params"]:
+        label += " " + " ".join(f"{k}={v}" for k, v in record["params"].items())
+    if record["total_time"] is not None:
+        out.print(f"{label} run {record['run_key']}: {record['status']} after {record['steps']} steps, "
+                  f"actuation time {record['total_time']:.6g}, objective {record['initial_objective']:.6g} -> "
+                  f"{record['final_objective']:.6g} ({record['wall_seconds']:.3f} s)", markup=False)
+    else:
+        out.print(f"{label} run {record['run_key']}: {record['status']}", markup=False)
+    out.print(f"  {record['message']}", markup=False)
+
+
+def _print_plan(plan, target: Path) -> None:
+    from .campaign import status_of
+
+    states = status_of(plan, target)
+    counts = {state: sum(1 for s in states.values() if s == state) for state in ("done", "failed", "todo")}
+    out.print(f"{plan.spec.experiment}: {len(plan.tasks)} runs = {plan.grid_points} grid points x "
+              f"{max(1, len(plan.spec.variants))} variants x {plan.spec.repetitions} repetitions", markup=False)
+    for path, values in plan.axes.items():
+        out.print(f"  sweep {path}: {values}", markup=False)
+    if plan.spec.variants:
+        out.print(f"  variants: {', '.join(plan.spec.variants)}", markup=False)
+    out.print(f"  in {target}: {counts['done']} done, {counts['failed']} failed, {counts['todo']} to run",
+              markup=False)
+
+
+@app.command("plan")
+def plan_command(
+    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    overrides: Overrides = None,
+    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
+                                                    show_default=False)] = None,
+    repetitions: Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
+                                                       "point and variant.", show_default=False)] = None,
+) -> None:
+    """Print the runs a spec asks for: the grid, the variants, and how many are already done.
+
+    Example: `swarmctl plan experiments/perturbation.yaml noise.thrust_sigma=0,0.1 -r 50`
+    """
+    plan = _load_plan(spec_path, overrides, repetitions)
+    _print_plan(plan, out_dir if out_dir is not None else Path("results") / plan.spec.experiment)
+
+
+@app.command()
+def compact(
+    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.",
+                                                show_default=False)],
+) -> None:
+    """Rebuild the datasets of a results directory from its run records (after a crash).
+
+    `swarmctl run` compacts at its end; this is for a sweep that was killed before.
+
+    Example: `swarmctl compact results/perturbation`
+    """
+    from .record import tables
+    from .record.store import Busy, ResultsDir
+
+    store = ResultsDir(results_dir)
+    manifest = store.manifest()
+    if manifest is None:
+        _bad_input([f"RESULTS_DIR: expected a results directory with manifest.json, got {results_dir}"])
+    try:
+        with store.lock():
+            keys = manifest["run_keys"]
+            records = store.records(keys)
+            done = [k for k in keys if k in records]
+            runs = tables.runs_table([records[k] for k in done], manifest["grid"]["axes"])
+            trajectories = (results_dir / "trajectories").exists() or any(results_dir.glob("parts/*/trajectories.parquet"))
+            store.compact(done, runs, trajectories=trajectories)
+    except Busy as exc:
+        _bad_input([str(exc)])
+    out.print(f"compacted {len(done)} of {len(keys)} runs in {results_dir}", markup=False)
 
 
 @app.command()
@@ -261,24 +412,48 @@ def list_specs(
 def show(
     results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.",
                                                 show_default=False)],
+    runs_only: Annotated[bool, typer.Option("--runs", help="List every run instead of aggregating.")] = False,
 ) -> None:
-    """Show the runs table of a results directory.
+    """Show a results directory: its runs, or per grid point and variant, aggregates over repetitions.
 
-    Example: `swarmctl show results/greedy`
+    With repetitions, each row gives the number of runs, the fraction converged, and the
+    mean, standard deviation and 5/50/95 % quantiles of the final objective, plus the
+    mean and standard deviation of the actuation time and the steps.
+
+    Example: `swarmctl show results/perturbation`
     """
     import pandas as pd
 
-    path = results_dir / "runs.parquet"
-    if not path.is_file():
-        _bad_input([f"RESULTS_DIR: expected a directory with runs.parquet, got {results_dir}"])
+    from .aggregate import aggregate, group_columns
+
+    path = results_dir / "runs"
+    if not path.is_dir():
+        _bad_input([f"RESULTS_DIR: expected a results directory with a runs/ dataset, got {results_dir}"])
     runs = pd.read_parquet(path)
-    table = Table("run_key", "variant", "status", "steps", "total_time", "initial_objective", "final_objective",
-                  "wall_seconds", box=None, pad_edge=False)
-    for row in runs.itertuples():
-        variant = "" if pd.isna(row.variant) else row.variant
-        table.add_row(row.run_key, variant, row.status, str(row.steps), f"{row.total_time:.6g}",
-                      f"{row.initial_objective:.6g}", f"{row.final_objective:.6g}", f"{row.wall_seconds:.3f}")
-    Console(highlight=False, width=max(160, out.width)).print(table)
+    console = Console(highlight=False, width=max(240, out.width))
+    if runs_only or runs["repetition"].max() == 0:
+        table = Table("run_key", "variant", *group_columns(runs, with_variant=False), "status", "steps",
+                      "total_time", "initial_objective", "final_objective", "wall_seconds", box=None, pad_edge=False)
+        for _, row in runs.iterrows():
+            params = [str(row[c]) for c in group_columns(runs, with_variant=False)]
+            table.add_row(row["run_key"], "" if pd.isna(row["variant"]) else row["variant"], *params, row["status"],
+                          str(row["steps"]), _fmt(row["total_time"]), _fmt(row["initial_objective"]),
+                          _fmt(row["final_objective"]), f"{row['wall_seconds']:.3f}")
+        console.print(table)
+        return
+    summary = aggregate(runs)
+    table = Table(*summary.columns, box=None, pad_edge=False)
+    for _, row in summary.iterrows():
+        table.add_row(*[_fmt(v) for v in row])
+    console.print(table)
+
+
+def _fmt(value) -> str:
+    import pandas as pd
+
+    if isinstance(value, float):
+        return "" if pd.isna(value) else f"{value:.4g}"
+    return "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
 
 
 def main() -> None:

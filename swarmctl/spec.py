@@ -14,6 +14,8 @@ import json
 import re
 from typing import Annotated, Any, Literal, Union
 
+import numpy as np
+
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -285,7 +287,76 @@ class RecordSpec(_Model):
     """What is written besides the runs and steps tables."""
 
     trajectories: bool = Field(True, description="write the per-agent trajectories table")
-    rerun: bool = Field(True, description="write one Rerun .rrd recording per run")
+    rerun: Literal["first", "all", "none"] = Field(
+        "first", description="Rerun .rrd recordings: of the first repetition of each grid point and variant, "
+        "of every run, or none (true means first, false none)")
+
+    @field_validator("rerun", mode="before")
+    @classmethod
+    def _boolean(cls, value: Any) -> Any:
+        if value is True:
+            return "first"
+        if value is False:
+            return "none"
+        return value
+
+
+class RangeAxis(_Model):
+    """``range: [start, stop, step]``: like Python's range, stop excluded (numbers may be floats)."""
+
+    range: list[float] = Field(min_length=2, max_length=3)
+
+    @model_validator(mode="after")
+    def _values(self):
+        step = self.range[2] if len(self.range) == 3 else 1.0
+        if step == 0 or (self.range[1] - self.range[0]) / step <= 0:
+            raise ValueError(f"expected [start, stop, step] with at least one value, got {self.range}")
+        return self
+
+    def values(self) -> list:
+        start, stop = self.range[0], self.range[1]
+        step = self.range[2] if len(self.range) == 3 else 1
+        count = int(np.ceil((stop - start) / step - 1e-12))
+        values = [start + k * step for k in range(count)]
+        return [int(v) for v in values] if all(float(x).is_integer() for x in self.range) else values
+
+
+class LinspaceAxis(_Model):
+    """``linspace: [start, stop, num]``: ``num`` evenly spaced values, both ends included."""
+
+    linspace: tuple[float, float, int]
+
+    @model_validator(mode="after")
+    def _count(self):
+        if self.linspace[2] < 1:
+            raise ValueError(f"expected num >= 1 in [start, stop, num], got {self.linspace[2]}")
+        return self
+
+    def values(self) -> list:
+        return [float(v) for v in np.linspace(*self.linspace)]
+
+
+class LogspaceAxis(_Model):
+    """``logspace: [start, stop, num]``: ``num`` values from 10^start to 10^stop, evenly spaced in log."""
+
+    logspace: tuple[float, float, int]
+
+    @model_validator(mode="after")
+    def _count(self):
+        if self.logspace[2] < 1:
+            raise ValueError(f"expected num >= 1 in [start, stop, num], got {self.logspace[2]}")
+        return self
+
+    def values(self) -> list:
+        return [float(v) for v in np.logspace(*self.logspace)]
+
+
+SweepAxis = Union[Annotated[list[Any], Field(min_length=1)], RangeAxis, LinspaceAxis, LogspaceAxis]
+
+
+def axis_values(axis: Any) -> list:
+    """The values of one sweep axis."""
+    return list(axis) if isinstance(axis, list) else axis.values()
 
 
 # --- the whole spec ---------------------------------------------------------------
@@ -308,6 +379,22 @@ class ExperimentSpec(_Model):
         default_factory=dict,
         description="named partial specs; each is merged over the rest of the spec and run with the same seed "
         "(same initial conditions), e.g. {random: {controller: {kind: random}}, greedy: {}}")
+    sweep: dict[str, SweepAxis] = Field(
+        default_factory=dict,
+        description="a grid: key path -> values (a list, {range: [start, stop, step]}, {linspace: [a, b, num]} "
+        "or {logspace: [a, b, num]}); every combination is run, e.g. {noise.thrust_sigma: [0, 0.05, 0.1]}")
+    repetitions: int = Field(1, ge=1, description="Monte Carlo runs per grid point and variant, each with its "
+                             "own independent seed stream")
+
+    @field_validator("sweep")
+    @classmethod
+    def _sweep_keys(cls, value: dict) -> dict:
+        for key in value:
+            head = key.split(".")[0]
+            if head in ("sweep", "repetitions", "variants", "seed", "experiment"):
+                raise ValueError(f"expected a key path inside the run config, got {key!r} (use repetitions for "
+                                 "Monte Carlo seeds)")
+        return value
 
     @field_validator("experiment")
     @classmethod
@@ -340,8 +427,12 @@ class ExperimentSpec(_Model):
         return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
 
     def spec_hash(self) -> str:
-        """SHA-256 of the canonical resolved spec (first 16 hex digits)."""
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+        """SHA-256 (first 16 hex digits) of the canonical resolved spec *without* its grid
+        (``sweep``, ``repetitions``): a results directory belongs to one base experiment, and
+        growing its grid or its repetitions reuses every run already done (runs are
+        identified by their run keys)."""
+        data = self.model_dump(mode="json", exclude={"sweep", "repetitions"})
+        return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
 
 
 def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list[tuple[tuple, str]]:

@@ -128,7 +128,7 @@ def test_run_with_overrides_takes_effect(cwd):
     result = invoke("run", "spec.yaml", "controller.tol=0.01", "swarm.n=4", "--out", out)
     assert result.exit_code == 0, result.output
     assert result.stderr == ""
-    runs = pd.read_parquet(out / "runs.parquet")
+    runs = pd.read_parquet(out / "runs")
     assert len(runs) == 1
     assert runs.n_agents.tolist() == [4]
     assert runs.status.iloc[0] != "failed"
@@ -147,8 +147,8 @@ def test_run_writes_to_results_experiment_by_default(cwd):
     assert result.exit_code == 0, result.output
     assert result.output == ""
     target = cwd / "results" / "greedy"
-    assert {"runs.parquet", "steps.parquet", "trajectories.parquet", "manifest.json", "recordings"} <= written(target)
-    key = pd.read_parquet(target / "runs.parquet").run_key.iloc[0]
+    assert {"runs", "steps", "trajectories", "manifest.json", "recordings"} <= written(target)
+    key = pd.read_parquet(target / "runs").run_key.iloc[0]
     assert (target / "recordings" / f"{key}.rrd").is_file()
 
 
@@ -182,7 +182,7 @@ def test_failed_run_exits_1_and_is_recorded(cwd, monkeypatch):
     result = invoke("run", "spec.yaml", "--out", out)
     assert result.exit_code == 1, result.output
     assert "failed" in result.stderr and "RuntimeError: simulated blow-up in the test" in result.stderr
-    runs = pd.read_parquet(out / "runs.parquet")
+    runs = pd.read_parquet(out / "runs")
     assert runs.status.tolist() == ["failed"]
     assert "RuntimeError: simulated blow-up in the test" in runs.message.iloc[0]
     assert "Traceback" in runs.error.iloc[0] and "simulated blow-up in the test" in runs.error.iloc[0]
@@ -247,8 +247,8 @@ def test_list_missing_directory_exits_2(cwd):
 
 
 def test_show_lists_the_runs_of_a_results_dir(cwd):
-    assert invoke("run", "spec.yaml", "--out", "out", "-q").exit_code == 0
-    runs = pd.read_parquet(cwd / "out" / "runs.parquet")
+    assert invoke("run", "spec.yaml", "seed=3", "--out", "out", "-q").exit_code == 0
+    runs = pd.read_parquet(cwd / "out" / "runs")
     result = invoke("show", "out")
     assert result.exit_code == 0, result.output
     assert "run_key" in result.stdout and "status" in result.stdout
@@ -261,7 +261,7 @@ def test_show_without_runs_exits_2(cwd):
     result = invoke("show", "empty")
     assert result.exit_code == 2
     assert result.stdout == ""
-    assert result.stderr == "error: RESULTS_DIR: expected a directory with runs.parquet, got empty\n"
+    assert result.stderr == "error: RESULTS_DIR: expected a results directory with a runs/ dataset, got empty\n"
 
 
 @pytest.mark.parametrize("command, example", [

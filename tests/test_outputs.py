@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 from swarmctl.cli import app
 from swarmctl.record import tables
 from swarmctl.runner import build, execute
+from swarmctl.sweep import load_plan
 from swarmctl.specfile import load
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,26 +40,27 @@ def outputs(tmp_path_factory) -> Path:
     ("runs", tables.RUNS_SCHEMA), ("steps", tables.STEPS_SCHEMA), ("trajectories", tables.TRAJECTORIES_SCHEMA),
 ])
 def test_tables_have_the_documented_typed_columns(outputs, name, schema):
-    table = pq.read_table(outputs / f"{name}.parquet")
+    table = pq.read_table(outputs / name)
     assert table.schema.names == schema.names
     assert [f.type for f in table.schema] == [f.type for f in schema]
     for field in table.schema:  # each column carries its description
         assert field.metadata[b"description"]
-    frame = pd.read_parquet(outputs / f"{name}.parquet")
+    frame = pd.read_parquet(outputs / name)
     assert list(frame.columns) == schema.names
     assert all(c == c.lower() and " " not in c for c in frame.columns)
 
 
 def test_tables_hold_the_simulated_run(outputs):
     spec = load(GREEDY, ["variants={}"])
-    outcome = execute(spec)
-    result = outcome.result
-    runs = pd.read_parquet(outputs / "runs.parquet")
-    steps = pd.read_parquet(outputs / "steps.parquet")
-    traj = pd.read_parquet(outputs / "trajectories.parquet")
+    (task,) = load_plan(GREEDY, ["variants={}"]).tasks
+    result = execute(spec).result
+    runs = pd.read_parquet(outputs / "runs")
+    steps = pd.read_parquet(outputs / "steps")
+    traj = pd.read_parquet(outputs / "trajectories")
 
     (row,) = runs.itertuples()
-    assert row.run_key == outcome.key and row.experiment == "greedy" and row.seed == 1
+    assert row.run_key == task.key and row.experiment == "greedy" and row.seed == spec.seed
+    assert (row.grid_index, row.repetition) == (0, 0)
     assert row.spec_hash == spec.spec_hash()
     assert row.status == "converged" and row.final_objective <= spec.controller.tol
     assert row.steps == result.steps == len(steps) - 1
@@ -102,8 +104,8 @@ def test_manifest_records_what_ran(outputs):
 
 
 def test_recording_matches_the_trajectories_table(outputs):
-    traj = pd.read_parquet(outputs / "trajectories.parquet")
-    (key,) = pd.read_parquet(outputs / "runs.parquet")["run_key"]
+    traj = pd.read_parquet(outputs / "trajectories")
+    (key,) = pd.read_parquet(outputs / "runs")["run_key"]
     path = outputs / "recordings" / f"{key}.rrd"
     chunks = RrdReader(path).stream().filter(content="/world/agents", is_static=False).to_chunks()
     batches = [c.to_record_batch() for c in chunks]
@@ -118,43 +120,43 @@ def test_recording_matches_the_trajectories_table(outputs):
 
 
 def test_no_temporary_files_are_left(outputs):
-    leftovers = [p for p in outputs.rglob("*") if p.name.startswith(".") or "tmp" in p.name]
+    leftovers = [p for p in outputs.rglob("*") if (p.name.startswith(".") or "tmp" in p.name) and p.name != ".lock"]
     assert leftovers == []
 
 
 def test_same_spec_and_seed_give_the_same_bytes(tmp_path):
     first = _run(tmp_path / "a")
     second = _run(tmp_path / "b")
-    for name in ("steps.parquet", "trajectories.parquet"):
+    for name in ("steps/part-00000.parquet", "trajectories/part-00000.parquet"):
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
-    runs_a = pd.read_parquet(first / "runs.parquet").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
-    runs_b = pd.read_parquet(second / "runs.parquet").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
+    runs_a = pd.read_parquet(first / "runs").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
+    runs_b = pd.read_parquet(second / "runs").drop(columns=list(tables.WALL_CLOCK_COLUMNS))
     pd.testing.assert_frame_equal(runs_a, runs_b)
     # ... and a different seed gives a different run
     third = _run(tmp_path / "c", "seed=7")
-    assert (first / "steps.parquet").read_bytes() != (third / "steps.parquet").read_bytes()
-    assert pd.read_parquet(third / "runs.parquet")["run_key"][0] != runs_a["run_key"][0]
+    assert (first / "steps/part-00000.parquet").read_bytes() != (third / "steps/part-00000.parquet").read_bytes()
+    assert pd.read_parquet(third / "runs")["run_key"][0] != runs_a["run_key"][0]
 
 
 def test_planar_swarm_runs_through_the_same_path(tmp_path):
     out = _run(tmp_path / "planar", "swarm.dim=2", "swarm.n=1", "goal.targets={sample: normal, scale: 2}")
-    traj = pd.read_parquet(out / "trajectories.parquet")
-    runs = pd.read_parquet(out / "runs.parquet")
+    traj = pd.read_parquet(out / "trajectories")
+    runs = pd.read_parquet(out / "runs")
     assert runs["dim"][0] == 2 and runs["status"][0] == "converged"
     assert (traj["z"] == 0).all() and (traj["thrust_z"] == 0).all()
-    steps = pd.read_parquet(out / "steps.parquet")
+    steps = pd.read_parquet(out / "steps")
     # a planar orientation is a rotation about z
     np.testing.assert_allclose(steps[["qx", "qy"]].to_numpy(), 0.0, atol=1e-15)
 
 
 def test_variants_run_from_the_same_problem(tmp_path):
     out = _run(tmp_path / "variants", single=False)
-    runs = pd.read_parquet(out / "runs.parquet")
+    runs = pd.read_parquet(out / "runs")
     assert runs["variant"].tolist() == ["exact", "nelder_mead"]
     assert runs["run_key"].nunique() == 2 and runs["spec_hash"].nunique() == 1
     assert (runs["status"] == "converged").all()
     assert runs["initial_objective"].nunique() == 1  # the same seed gives the same initial conditions
-    traj = pd.read_parquet(out / "trajectories.parquet")
+    traj = pd.read_parquet(out / "trajectories")
     first = traj[traj["step"] == 0].sort_values(["run_key", "agent"])
     a, b = (g[["x", "y", "z"]].to_numpy() for _, g in first.groupby("run_key"))
     np.testing.assert_array_equal(a, b)

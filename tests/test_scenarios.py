@@ -22,7 +22,7 @@ def run(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
     result = CliRunner().invoke(app, ["run", str(EXPERIMENTS / f"{name}.yaml"), *overrides, "record.rerun=false",
                                       "--out", str(out), "--quiet"])
     assert result.exit_code == 0, result.output
-    return pd.read_parquet(out / "runs.parquet").set_index("variant")
+    return pd.read_parquet(out / "runs").set_index("variant")
 
 
 def test_orbit_scenario_reports_the_paper_claims(tmp_path):

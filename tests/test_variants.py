@@ -7,7 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmctl.runner import build, run_key
+from swarmctl.runner import build
+from swarmctl.sweep import run_key
 from swarmctl.specfile import SpecError, load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]

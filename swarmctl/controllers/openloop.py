@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import optimal
 from ..goals import Goal
 from ..lp import LPSolution, TimeLP, rank_of_rv
 from ..model import SwarmState
@@ -25,7 +26,9 @@ class LPPlan:
     ``order="solved"`` plays the selected segments in the candidates' index order,
     ``order="sorted"`` by decreasing duration. A plan that the LP could not produce
     (infeasible, unbounded, solver error) is empty, and :meth:`report` gives the LP's
-    status and its reason in words.
+    status and its reason in words. The report also carries ``optimal_time``, T* of the same
+    problem over all rotations (:func:`swarmctl.optimal.optimal_time`; null when the goal is
+    unreachable), and ``time_ratio`` = plan time / T* (>= 1: Fig. 7a with its limit).
     """
 
     name = "lp"
@@ -39,6 +42,7 @@ class LPPlan:
             raise ValueError(f"Expected order to be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
         self.sampler, self.rotations, self.order = sampler, int(rotations), order
         self._lps: dict[tuple[int, int], TimeLP] = {}  # one cvxpy problem per shape, reused across runs
+        self._sdp: optimal.TimeSDP | None = None  # for T*, where the closed form does not apply
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         if state.dim != 3:
@@ -51,6 +55,9 @@ class LPPlan:
         self.solution: LPSolution = self._lps[shape].solve_goal(goal, state.positions, state.thrust,
                                                                 self.candidates)
         self.controllable_dof = rank_of_rv(state.thrust, self.candidates)
+        if self._sdp is None:
+            self._sdp = optimal.TimeSDP()
+        self.optimal_time = optimal.optimal_time(state, goal, self._sdp)
         if self.solution.ok:
             support = self.solution.support  # index order
             if self.order == "sorted":
@@ -78,7 +85,10 @@ class LPPlan:
             "residual": residual,
             "lp_solves": 1,
             "controllable_dof": self.controllable_dof,
+            "optimal_time": self.optimal_time,
         }
+        if solution.ok and self.optimal_time:
+            metrics["time_ratio"] = solution.total_time / self.optimal_time
         if not solution.ok:
             return Report(status=solution.status, message=f"LP {solution.status}: {solution.message}",
                           metrics=metrics)

@@ -6,14 +6,14 @@ import json
 import platform
 import subprocess
 import sys
-from datetime import datetime
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from .. import __version__
 from .atomic import write_bytes
 
-KEY_PACKAGES = ("numpy", "scipy", "cvxpy", "rerun-sdk", "pandas", "pyarrow", "pydantic", "pyyaml", "typer")
+KEY_PACKAGES = ("numpy", "scipy", "cvxpy", "rerun-sdk", "pandas", "pyarrow", "pydantic", "pyyaml", "typer",
+                "dask", "distributed")
 
 
 def package_versions() -> dict[str, str | None]:
@@ -39,23 +39,18 @@ def git_commit() -> dict[str, object] | None:
     return {"commit": commit, "dirty": bool(dirty)}
 
 
-def build_manifest(*, spec: dict, spec_hash: str, source: str, overrides: list[str], run_keys: list[str],
-                   started_at: datetime, finished_at: datetime) -> dict:
+def environment(*, source: str, overrides: list[str], executor: str) -> dict:
+    """The run-independent part of a manifest: what code ran where, and how it was asked."""
     return {
-        "experiment": spec["experiment"],
-        "spec_hash": spec_hash,
         "spec_source": source,
         "overrides": overrides,
-        "spec": spec,
-        "run_keys": run_keys,
+        "executor": executor,
         "swarmctl_version": __version__,
         "git": git_commit(),
         "python": sys.version.split()[0],
         "packages": package_versions(),
         "host": platform.node(),
         "platform": platform.platform(),
-        "started_at": started_at.isoformat(),
-        "finished_at": finished_at.isoformat(),
     }
 
 

@@ -7,7 +7,8 @@ pyarrow, polars and DuckDB read the same typed, snake_case columns.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,11 @@ RUNS_SCHEMA = _schema(
     ("run_key", pa.string(), "hash of the resolved run config and its seed; names the run's files"),
     ("experiment", pa.string(), "the spec's experiment name"),
     ("variant", pa.string(), "the spec's variant this run is (null for a spec without variants)"),
-    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved experiment spec"),
-    ("seed", pa.int64(), "root seed of the run's numpy Generator"),
+    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved experiment spec "
+                               "without its grid"),
+    ("seed", pa.int64(), "root seed; the run's streams are SeedSequence(seed, spawn_key=(grid_index, repetition))"),
+    ("grid_index", pa.int64(), "index of the run's grid point (0 without a sweep)"),
+    ("repetition", pa.int64(), "Monte Carlo repetition at the grid point, 0-based"),
     ("controller", pa.string(), "controller kind"),
     ("goal", pa.string(), "goal kind"),
     ("n_agents", pa.int64(), "number of agents"),
@@ -92,41 +96,58 @@ TRAJECTORIES_SCHEMA = _schema(
 )
 
 
-@dataclass(frozen=True)
-class RunRow:
-    """What the runs table says about one run (a failed run has no RunResult)."""
-
-    run_key: str
-    experiment: str
-    variant: str | None
-    spec_hash: str
-    seed: int
-    controller: str
-    goal: str
-    n_agents: int
-    dim: int
-    status: str
-    message: str
-    steps: int
-    total_time: float
-    initial_objective: float
-    final_objective: float
-    wall_seconds: float
-    started_at: object  # datetime (UTC)
-    error: str | None = None
-    metrics: dict = None  # name -> value, names from METRICS
+def param_column(path: str) -> str:
+    """The runs-table column of a swept key path: ``noise.thrust_sigma`` -> ``noise_thrust_sigma``."""
+    name = path.replace(".", "_").replace("-", "_")
+    return f"sweep_{name}" if name in RUNS_SCHEMA.names or name in METRICS else name
 
 
-def runs_table(rows: list[RunRow]) -> pa.Table:
-    columns = {name: [getattr(row, name) for row in rows] for name in RUNS_SCHEMA.names}
-    present = {name for row in rows for name in (row.metrics or {})}
+def _param_type(values: list) -> pa.DataType:
+    if all(isinstance(v, bool) for v in values):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return pa.float64()
+    if all(isinstance(v, str) for v in values):
+        return pa.string()
+    return pa.string()  # lists and mappings: their JSON text
+
+
+def _param_value(value, kind: pa.DataType):
+    if kind == pa.float64():
+        return float(value)
+    if kind == pa.string() and not isinstance(value, str):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def runs_table(records: list[dict], axes: dict[str, list] | None = None) -> pa.Table:
+    """The runs table of run records (``swarmctl.campaign.run_task``), in the given order.
+
+    Swept parameters become typed columns after the fixed ones, then the metrics that
+    the runs' controllers reported.
+    """
+    axes = axes or {}
+    columns = {}
+    for name in RUNS_SCHEMA.names:
+        values = [record.get(name) for record in records]
+        if name == "started_at":
+            values = [datetime.fromisoformat(v) if isinstance(v, str) else v for v in values]
+        columns[name] = values
+    fields = list(RUNS_SCHEMA)
+    for path, values in axes.items():
+        kind = _param_type(values)
+        name = param_column(path)
+        columns[name] = [_param_value(record["params"][path], kind) for record in records]
+        fields.append(pa.field(name, kind, metadata={"description": f"swept parameter {path}"}))
+    present = {name for record in records for name in record.get("metrics", {})}
     unknown = present - set(METRICS)
     if unknown:
         raise ValueError(f"Expected metrics named in tables.METRICS, got {sorted(unknown)}")
-    fields = list(RUNS_SCHEMA)
     for name, (kind, doc) in METRICS.items():
         if name in present:
-            columns[name] = [(row.metrics or {}).get(name) for row in rows]
+            columns[name] = [record.get("metrics", {}).get(name) for record in records]
             fields.append(pa.field(name, kind, nullable=True, metadata={"description": doc}))
     return pa.table(columns, schema=pa.schema(fields))
 

@@ -1,0 +1,105 @@
+"""Where runs execute: in this process, in local processes, or on Dask distributed.
+
+All three are ``concurrent.futures.Executor``s, so a plan is run by one code path:
+submit every task, collect the small records as they finish. Workers write their
+own outputs into the results directory, which must therefore be on a filesystem
+that every worker sees (the same machine, or a shared filesystem for a cluster).
+
+BLAS is pinned to one thread per worker: runs are small and many, and threads of
+one run competing for the cores of another only slow both down.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from concurrent.futures import Executor, Future, ProcessPoolExecutor
+from typing import Callable, Iterator
+
+#: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
+ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                     "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
+
+
+class InlineExecutor(Executor):
+    """Runs each task at submission, in this process (the default: no server, no pool)."""
+
+    def submit(self, fn: Callable, /, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # the caller sees it through the future, as with any executor
+            future.set_exception(exc)
+        return future
+
+
+@contextlib.contextmanager
+def _pinned_environment() -> Iterator[None]:
+    """Set ONE_THREAD while worker processes start (they inherit it), then restore."""
+    saved = {name: os.environ.get(name) for name in ONE_THREAD}
+    os.environ.update(ONE_THREAD)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+@contextlib.contextmanager
+def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[Executor, str | None]]:
+    """The executor for ``--jobs`` / ``--scheduler``, and a dashboard link when there is one.
+
+    * ``scheduler=None, jobs=1``: :class:`InlineExecutor`;
+    * ``scheduler=None, jobs=N``: a ``ProcessPoolExecutor`` of N spawned processes;
+    * ``scheduler="local:N"``: a Dask ``LocalCluster`` of N single-threaded worker processes;
+    * ``scheduler="local-threads:N"``: a ``LocalCluster(processes=False)`` (one process);
+    * ``scheduler=ADDRESS``: an existing Dask scheduler, e.g. ``tcp://HOST:8786``.
+    """
+    if scheduler is None:
+        if jobs <= 1:
+            yield InlineExecutor(), None
+            return
+        import multiprocessing
+
+        with _pinned_environment():
+            pool = ProcessPoolExecutor(max_workers=jobs, mp_context=multiprocessing.get_context("spawn"))
+        with pool:
+            yield pool, None
+        return
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    if scheduler.startswith("local:") or scheduler.startswith("local-threads:"):
+        kind, _, count = scheduler.partition(":")
+        with _pinned_environment():
+            cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=(kind == "local"),
+                                   dashboard_address=":0", silence_logs=logging.ERROR)
+        client = Client(cluster)
+    else:
+        client = Client(scheduler)
+    try:
+        yield client.get_executor(), client.dashboard_link
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def parse_scheduler(value: str | None) -> str | None:
+    """Check ``--scheduler``: ``local:N``, ``local-threads:N`` (N >= 1) or an address; ValueError otherwise."""
+    if value is None:
+        return None
+    for prefix in ("local:", "local-threads:"):
+        if value.startswith(prefix):
+            count = value[len(prefix):]
+            if not count.isdigit() or int(count) < 1:
+                raise ValueError(f"--scheduler: expected {prefix}N with N >= 1 workers, got {value!r}")
+            return value
+    if "://" not in value and ":" not in value:
+        raise ValueError(f"--scheduler: expected local:N, local-threads:N or a scheduler address such as "
+                         f"tcp://HOST:8786, got {value!r}")
+    return value

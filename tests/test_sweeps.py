@@ -1,0 +1,221 @@
+"""Sweeps: grids, seed streams, resume after kill -9, failures, executors, aggregation."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from typer.testing import CliRunner
+
+from swarmctl.cli import app
+from swarmctl.record.store import ResultsDir
+from swarmctl.record.tables import WALL_CLOCK_COLUMNS
+from swarmctl.runner import build
+from swarmctl.sweep import load_plan
+
+SPEC = Path(__file__).parent / "data" / "sweep.yaml"
+SWARMCTL = str(Path(sys.executable).with_name("swarmctl"))
+GRID = ["noise.thrust_sigma=0.05,0.1", "controller.tol=0.5,1,2"]
+
+
+def invoke(*args: str):
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def dataset(out: Path, name: str) -> pd.DataFrame:
+    frame = pd.read_parquet(out / name)
+    return frame.drop(columns=[c for c in WALL_CLOCK_COLUMNS if c in frame.columns])
+
+
+def test_grid_with_repetitions_runs_once(tmp_path):
+    out = tmp_path / "out"
+    first = invoke("run", SPEC, *GRID, "--repetitions", "4", "--out", out)
+    assert first.exit_code == 0, first.output
+    assert "24 runs executed (0 failed), 0 already done" in first.stdout
+    runs = pd.read_parquet(out / "runs")
+    assert len(runs) == 24 and runs["run_key"].is_unique
+    # seed material: the root seed and a distinct spawn key per run
+    assert (runs["seed"] == 7).all()
+    assert len(set(zip(runs["grid_index"], runs["repetition"]))) == 24
+    assert sorted(runs["grid_index"].unique()) == list(range(6)) and sorted(runs["repetition"].unique()) == [0, 1, 2, 3]
+    # the swept parameters are typed columns
+    assert runs["noise_thrust_sigma"].dtype == np.float64 and runs["controller_tol"].dtype == np.float64
+    assert sorted(runs.groupby(["noise_thrust_sigma", "controller_tol"]).size().tolist()) == [4] * 6
+    assert set(pd.read_parquet(out / "steps")["run_key"]) == set(runs["run_key"])
+    # every run's initial conditions differ (independent streams)
+    initial = pd.read_parquet(out / "trajectories").query("step == 0 and agent == 0")
+    assert initial[["x", "y", "z"]].drop_duplicates().shape[0] == 24
+
+    again = invoke("run", SPEC, *GRID, "--repetitions", "4", "--out", out)
+    assert again.exit_code == 0
+    assert "nothing to do: all 24 runs" in again.stdout
+    plan = invoke("plan", SPEC, *GRID, "-r", "4", "--out", out)
+    assert "24 runs = 6 grid points x 1 variants x 4 repetitions" in plan.stdout
+    assert "24 done, 0 failed, 0 to run" in plan.stdout
+
+
+def test_recorded_seed_material_reproduces_a_run(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "noise.thrust_sigma=0.05,0.1", "-r", "2", "--out", out).exit_code == 0
+    runs = pd.read_parquet(out / "runs")
+    traj = pd.read_parquet(out / "trajectories")
+    row = runs.iloc[3]
+    plan = load_plan(SPEC, ["noise.thrust_sigma=0.05,0.1"], repetitions=2)
+    task = next(t for t in plan.tasks if t.key == row["run_key"])
+    problem = build(task.spec, (int(row["grid_index"]), int(row["repetition"])))
+    start = traj[(traj["run_key"] == row["run_key"]) & (traj["step"] == 0)].sort_values("agent")
+    np.testing.assert_array_equal(start[["x", "y", "z"]].to_numpy(), problem.state.positions)
+
+
+def test_growing_the_grid_reuses_done_runs(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "-r", "2", "--out", out).exit_code == 0
+    more = invoke("run", SPEC, "-r", "5", "--out", out)
+    assert more.exit_code == 0 and "3 runs executed (0 failed), 2 already done" in more.stdout
+    assert len(pd.read_parquet(out / "runs")) == 5
+
+
+def test_a_changed_spec_is_refused(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "--out", out).exit_code == 0
+    before = sorted(p.name for p in out.rglob("*"))
+    refused = invoke("run", SPEC, "controller.max_steps=301", "--out", out)
+    assert refused.exit_code == 2
+    assert "holds results of another spec" in refused.stderr and "--force" in refused.stderr
+    assert sorted(p.name for p in out.rglob("*")) == before
+    forced = invoke("run", SPEC, "controller.max_steps=301", "--out", out, "--force")
+    assert forced.exit_code == 0
+    assert len(pd.read_parquet(out / "runs")) == 1
+
+
+def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
+    import swarmctl.runner as runner
+
+    real = runner.simulate
+
+    def flaky(state, goal, controller, stop, rng, *args, **kwargs):
+        if stop.tol == 1.0:
+            raise RuntimeError("boom at tol 1")
+        return real(state, goal, controller, stop, rng, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "simulate", flaky)
+    out = tmp_path / "out"
+    result = invoke("run", SPEC, "controller.tol=0.5,1,2", "--out", out)
+    assert result.exit_code == 1
+    assert "3 runs executed (1 failed)" in result.stdout
+    assert "failed: RuntimeError: boom at tol 1" in result.stderr
+    runs = pd.read_parquet(out / "runs").set_index("controller_tol")
+    assert runs.loc[1.0, "status"] == "failed" and "boom at tol 1" in runs.loc[1.0, "error"]
+    assert (runs.drop(index=1.0)["status"] != "failed").all()
+    failed_key = runs.loc[1.0, "run_key"]
+    record = json.loads((out / "parts" / failed_key / "record.json").read_text())
+    assert "Traceback" in record["error"]
+
+    monkeypatch.setattr(runner, "simulate", real)
+    plain = invoke("run", SPEC, "controller.tol=0.5,1,2", "--out", out)
+    assert "nothing to do" in plain.stdout and plain.exit_code == 0
+    retried = invoke("run", SPEC, "controller.tol=0.5,1,2", "--out", out, "--retry-failed")
+    assert retried.exit_code == 0, retried.output
+    assert "1 runs executed (0 failed), 2 already done" in retried.stdout
+    runs = pd.read_parquet(out / "runs").set_index("controller_tol")
+    assert runs.loc[1.0, "status"] != "failed" and runs.loc[1.0, "run_key"] == failed_key
+
+
+def test_kill_minus_nine_then_resume_equals_an_uninterrupted_sweep(tmp_path):
+    grid = ["noise.thrust_sigma=0.05,0.1,0.15", "controller.tol=0.5,1", "-r", "4"]
+    reference = tmp_path / "reference"
+    assert invoke("run", SPEC, *grid, "--out", reference).exit_code == 0
+
+    out = tmp_path / "killed"
+    process = subprocess.Popen([SWARMCTL, "run", str(SPEC), *grid, "--out", str(out), "--quiet"],
+                               start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while len(list(out.glob("parts/*/record.json"))) < 5:
+        assert process.poll() is None, "the sweep finished before it could be killed"
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    done = len(list(out.glob("parts/*/record.json")))
+    assert 5 <= done < 24
+
+    resumed = invoke("run", SPEC, *grid, "--out", out)
+    assert resumed.exit_code == 0, resumed.output
+    assert f"{24 - done} runs executed (0 failed), {done} already done" in resumed.stdout
+    for name in ("runs", "steps", "trajectories"):
+        pd.testing.assert_frame_equal(dataset(out, name), dataset(reference, name))
+    assert not [p for p in out.rglob(".*") if p.name != ".lock"]  # no temporaries left
+    for name in ("steps", "trajectories"):
+        assert (out / name / "part-00000.parquet").read_bytes() == (reference / name / "part-00000.parquet").read_bytes()
+
+
+def test_a_busy_directory_is_refused(tmp_path):
+    out = tmp_path / "out"
+    with ResultsDir(out).lock():
+        result = invoke("run", SPEC, "--out", out)
+    assert result.exit_code == 2
+    assert "is in use by another swarmctl run" in result.stderr
+
+
+@pytest.mark.parametrize("how", [["--jobs", "2"], ["--scheduler", "local-threads:2"], ["--scheduler", "local:2"]],
+                         ids=["processes", "dask-threads", "dask-processes"])
+def test_every_executor_gives_the_same_bytes(tmp_path, how):
+    grid = ["noise.thrust_sigma=0.05,0.1", "-r", "3"]
+    inline = tmp_path / "inline"
+    assert invoke("run", SPEC, *grid, "--out", inline).exit_code == 0
+    other = tmp_path / "other"
+    result = invoke("run", SPEC, *grid, "--out", other, *how)
+    assert result.exit_code == 0, result.output
+    for name in ("steps", "trajectories"):
+        assert (other / name / "part-00000.parquet").read_bytes() == (inline / name / "part-00000.parquet").read_bytes()
+    pd.testing.assert_frame_equal(dataset(other, "runs"), dataset(inline, "runs"))
+
+
+def test_show_aggregates_over_repetitions(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "noise.thrust_sigma=0,0.1", "-r", "3", "--out", out).exit_code == 0
+    from swarmctl.aggregate import aggregate
+
+    summary = aggregate(pd.read_parquet(out / "runs"))
+    assert summary["runs"].tolist() == [3, 3]
+    by_sigma = summary.set_index("noise_thrust_sigma")
+    assert by_sigma.loc[0.0, "converged"] == 0.0  # no perturbations: greedy stalls (Fig. 7d)
+    runs = pd.read_parquet(out / "runs")
+    expected = runs[runs["noise_thrust_sigma"] == 0.1]["final_objective"]
+    assert by_sigma.loc[0.1, "objective_mean"] == pytest.approx(expected.mean())
+    assert by_sigma.loc[0.1, "objective_std"] == pytest.approx(expected.std())
+    shown = invoke("show", out)
+    assert shown.exit_code == 0 and "objective_mean" in shown.stdout and "noise_thrust_sigma" in shown.stdout
+
+
+def test_recordings_of_the_first_repetition_only(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "noise.thrust_sigma=0.05,0.1", "-r", "3", "record.rerun=first", "--out",
+                  out).exit_code == 0
+    runs = pd.read_parquet(out / "runs")
+    recorded = {p.stem for p in (out / "recordings").glob("*.rrd")}
+    assert recorded == set(runs[runs["repetition"] == 0]["run_key"])
+
+
+def test_sweep_definitions_in_the_spec(tmp_path):
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(SPEC.read_text() + "sweep:\n  noise.thrust_sigma: {linspace: [0, 0.2, 3]}\n"
+                    "  swarm.n: {range: [4, 10, 3]}\nrepetitions: 2\n")
+    plan = load_plan(spec)
+    assert plan.axes == {"noise.thrust_sigma": [0.0, 0.1, 0.2], "swarm.n": [4, 7]}
+    assert len(plan.tasks) == 12
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(SPEC.read_text() + "sweep:\n  noise.thrust_sigma: [0.1, -1]\n")
+    result = invoke("run", bad, "--out", tmp_path / "never")
+    assert result.exit_code == 2
+    assert "noise.thrust_sigma: expected a number >= 0.0, got -1" in result.stderr
+    assert "sweep point 1" in result.stderr
+    assert not (tmp_path / "never").exists()
