@@ -2,10 +2,12 @@
 # rotations against the exact minimum time T* = s1 + s2 - sign(det S) s3 of the same
 # three-agent problem (DESIGN.md section 5). Every LP run reports optimal_time and
 # time_ratio = LP(N) / T* (>= 1, approaching 1 as N grows); the optimal variant gives 1.
-# One problem per seed: `swarmctl run experiments/lp_vs_optimal.yaml seed=7`.
+# Five problems (repetitions), the same five for every variant; a small N may give an
+# infeasible LP (its candidates do not positively span the goal), reported as such.
 experiment: lp_vs_optimal
 description: LP(N) total time over the minimum time T* for N = 20 ... 5000 (paper Fig. 7a and its limit)
 seed: 1
+repetitions: 5
 swarm:
   n: 3
   positions: {sample: normal, scale: 5}   # reference code: randn * 5

@@ -71,6 +71,19 @@ class Goal:
                    np.zeros((0, dim)))
 
     @classmethod
+    def meet_pair(cls, n_agents: int, first: int, second: int, dim: int = 3) -> Goal:
+        """Two agents meet, the others are free: ``V = 1/2 |x_first - x_second|^2`` (paper Fig. 2)."""
+        for agent in (first, second):
+            if not 0 <= agent < n_agents:
+                raise ValueError(f"Expected agent index in [0, {n_agents - 1}], got {agent}")
+        if first == second:
+            raise ValueError(f"Expected two different agents, got {first} twice")
+        D = np.zeros((1, n_agents))
+        D[0, first], D[0, second] = 1.0, -1.0
+        C = np.kron(D, np.eye(dim))
+        return cls("pair", C, np.zeros(dim), n_agents, dim, f"agents {first} and {second} meet", np.zeros((0, dim)))
+
+    @classmethod
     def coordinates(cls, n_agents: int, targets, dim: int = 3) -> Goal:
         """Per-coordinate targets: ``targets`` is a list of ``(agent, axis, value)``.
 

@@ -57,6 +57,8 @@ def _goal(spec: ExperimentSpec, rng: np.random.Generator, positions: np.ndarray)
         return Goal.meet_mean(n, dim)
     if goal.kind == "agent":
         return Goal.meet_agent(n, goal.agent, dim)
+    if goal.kind == "pair":
+        return Goal.meet_pair(n, goal.agents[0], goal.agents[1], dim)
     if goal.kind == "coordinates":
         targets = [(t.agent, AXES[t.axis], t.value) for t in goal.targets]
         return Goal.coordinates(n, targets, dim)
@@ -125,10 +127,13 @@ def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> Problem:
     into three independent streams: the initial conditions (positions, then thrust,
     then goal targets), the controller, and the noise. Changing the controller or the
     noise therefore never changes the initial conditions, so controllers are compared
-    on the same problems.
+    on the same problems. With ``problem_seed`` set, the initial conditions come from
+    ``SeedSequence(problem_seed)`` instead, the same for every run.
     """
     root = np.random.SeedSequence(spec.seed, spawn_key=tuple(spawn_key))
     initial, control, noise = (np.random.default_rng(s) for s in root.spawn(3))
+    if spec.problem_seed is not None:
+        initial = np.random.default_rng(np.random.SeedSequence(spec.problem_seed).spawn(3)[0])
     n, dim = spec.swarm.n, spec.swarm.dim
     positions = _vectors(spec.swarm.positions, initial, n, dim)
     thrust = _vectors(spec.swarm.thrust, initial, n, dim)

@@ -149,6 +149,13 @@ class AgentGoal(_Model):
     agent: int = Field(ge=0)
 
 
+class PairGoal(_Model):
+    """Two agents meet; the others move freely (paper Fig. 2, right)."""
+
+    kind: Literal["pair"]
+    agents: tuple[int, int] = Field(description="the two agents, 0-based")
+
+
 AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -174,7 +181,7 @@ class CoordinatesGoal(_Model):
 
 
 Goal = Annotated[
-    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal, StartGoal],
+    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal, StartGoal, PairGoal],
     Field(discriminator="kind"),
 ]
 
@@ -370,6 +377,10 @@ class ExperimentSpec(_Model):
     experiment: str = Field(description="name; outputs go to results/<experiment>/")
     description: str = ""
     seed: int = Field(0, ge=0, description="root seed of the run's numpy Generator")
+    problem_seed: int | None = Field(
+        None, ge=0, description="when set, the initial conditions (positions, thrust, goal targets) of every run "
+        "come from this seed alone: one fixed problem, with Monte Carlo over the noise and the controller's "
+        "randomness (paper Fig. 7c-d: 'given the same initial conditions')")
     swarm: SwarmSpec = Field(default_factory=SwarmSpec)
     goal: Goal
     controller: Controller
@@ -391,7 +402,7 @@ class ExperimentSpec(_Model):
     def _sweep_keys(cls, value: dict) -> dict:
         for key in value:
             head = key.split(".")[0]
-            if head in ("sweep", "repetitions", "variants", "seed", "experiment"):
+            if head in ("sweep", "repetitions", "variants", "seed", "problem_seed", "experiment"):
                 raise ValueError(f"expected a key path inside the run config, got {key!r} (use repetitions for "
                                  "Monte Carlo seeds)")
         return value
@@ -489,6 +500,14 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
     kind = goal.get("kind")
     if kind == "points":
         problems += _row_problems(("goal", "targets"), goal.get("targets"), n, dim, thrust=False)
+    if kind == "pair" and isinstance(goal.get("agents"), (list, tuple)):
+        agents = list(goal["agents"])
+        for i, agent in enumerate(agents):
+            if isinstance(agent, int) and not 0 <= agent < n:
+                problems.append((("goal", "agents", i), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), "
+                                 f"got {agent}"))
+        if len(agents) == 2 and agents[0] == agents[1]:
+            problems.append((("goal", "agents"), f"expected two different agents, got {agents}"))
     agent = goal.get("agent")
     if kind == "agent" and isinstance(agent, int) and agent >= n:
         problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))

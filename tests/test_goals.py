@@ -224,3 +224,16 @@ def test_rate_rejects_velocities_of_the_wrong_shape():
         goal.rate(x, np.ones(3))
     with pytest.raises(ValueError, match="velocities"):
         goal.optimal_step(x, np.ones((2, 3)))
+
+
+def test_meet_pair_goal_leaves_the_others_free():
+    from swarmctl.goals import Goal
+
+    x = np.arange(15.0).reshape(5, 3)
+    goal = Goal.meet_pair(5, 1, 3)
+    assert goal.objective(x) == pytest.approx(0.5 * np.sum((x[1] - x[3]) ** 2))
+    r = goal.residual(x)
+    np.testing.assert_allclose(r[[0, 2, 4]], 0.0)
+    np.testing.assert_allclose(r[1], -(x[1] - x[3]))
+    with pytest.raises(ValueError, match="two different agents"):
+        Goal.meet_pair(5, 2, 2)

@@ -49,14 +49,19 @@ def test_optimal_scenario(tmp_path):
 
 def test_lp_against_the_optimum(tmp_path):
     table = runs(tmp_path, "lp_vs_optimal")
-    lp = table.drop(index="optimal")
-    assert list(lp.index) == [f"lp_{N}" for N in (20, 50, 100, 200, 500, 1000, 5000)]
-    assert (lp["solver_status"] == "optimal").all()
-    assert (lp["time_ratio"] >= 1 - 1e-6).all(), lp["time_ratio"].to_dict()
-    assert lp.loc["lp_5000", "time_ratio"] <= 1.01
-    assert lp.loc["lp_20", "time_ratio"] > lp.loc["lp_5000", "time_ratio"]
-    assert (lp["optimal_time"] == table.loc["optimal", "optimal_time"]).all()
-    assert table.loc["optimal", "time_ratio"] == pytest.approx(1.0, abs=1e-9)
+    table = table.reset_index()
+    ratio = table.pivot(index="repetition", columns="variant", values="time_ratio")
+    assert list(ratio.columns) == sorted([f"lp_{N}" for N in (20, 50, 100, 200, 500, 1000, 5000)] + ["optimal"])
+    assert len(ratio) == 5  # five problems, the same for every variant
+    lp = table[table["variant"] != "optimal"]
+    solved = lp[lp["solver_status"] == "optimal"]
+    assert set(lp[lp["solver_status"] != "optimal"]["variant"]) <= {"lp_20", "lp_50"}  # too few candidates
+    assert (solved["status"] != "failed").all() and len(solved) >= 30
+    assert (solved["time_ratio"] >= 1 - 1e-6).all(), solved["time_ratio"].to_dict()
+    assert (ratio["lp_5000"] <= 1.01).all() and (ratio["lp_200"] > ratio["lp_5000"]).all()
+    np.testing.assert_allclose(ratio["optimal"], 1.0, atol=1e-9)
+    T_star = table.pivot(index="repetition", columns="variant", values="optimal_time")
+    np.testing.assert_array_equal(T_star.to_numpy(), np.repeat(T_star[["optimal"]].to_numpy(), 8, axis=1))
 
 
 def test_planner_optimal_in_the_lp_scenario(tmp_path):

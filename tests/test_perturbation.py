@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl.controllers.feedback import Greedy
 from swarmctl.perturb import PositionNoise, ThrustPerturbation
 from swarmctl.runner import build
 from swarmctl.simulate import simulate

@@ -219,3 +219,16 @@ def test_sweep_definitions_in_the_spec(tmp_path):
     assert "noise.thrust_sigma: expected a number >= 0.0, got -1" in result.stderr
     assert "sweep point 1" in result.stderr
     assert not (tmp_path / "never").exists()
+
+
+def test_problem_seed_fixes_the_initial_conditions_across_repetitions():
+    plan = load_plan(SPEC, ["problem_seed=11"], repetitions=3)
+    problems = [build(t.spec, t.spawn_key) for t in plan.tasks]
+    for p in problems[1:]:
+        np.testing.assert_array_equal(p.state.positions, problems[0].state.positions)
+        np.testing.assert_array_equal(p.state.thrust, problems[0].state.thrust)
+    # ... while the noise streams still differ per repetition
+    draws = [p.noise_rng.standard_normal(3) for p in problems]
+    assert not np.allclose(draws[0], draws[1])
+    free = [build(t.spec, t.spawn_key) for t in load_plan(SPEC, repetitions=2).tasks]
+    assert not np.allclose(free[0].state.positions, free[1].state.positions)

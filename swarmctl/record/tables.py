@@ -9,14 +9,11 @@ from __future__ import annotations
 
 import json
 from datetime import datetime
-from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from ..simulate import RunResult
-from .atomic import write_with
 
 
 def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
@@ -185,12 +182,3 @@ def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
         *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
     ]
     return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
-
-
-def empty(schema: pa.Schema) -> pa.Table:
-    return schema.empty_table()
-
-
-def write_table(path: str | Path, table: pa.Table) -> None:
-    """Write a Parquet file atomically (temporary name, then rename)."""
-    write_with(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
