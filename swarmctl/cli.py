@@ -37,6 +37,15 @@ Overrides = Annotated[
 ]
 
 
+SpecArg = Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)]
+OutOption = Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
+                                                   show_default=False)]
+RepetitionsOption = Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
+                                                          "point and variant (overrides the spec's repetitions).",
+                                                          show_default=False)]
+ResultsArg = Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.", show_default=False)]
+
+
 def _bad_input(lines: list[str]) -> None:
     for line in lines:
         err.print(f"error: {line}", markup=False, soft_wrap=True)
@@ -121,13 +130,10 @@ class _SweepProgress:
 
 @app.command()
 def run(
-    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    spec_path: SpecArg,
     overrides: Overrides = None,
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
-                                                    show_default=False)] = None,
-    repetitions: Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid point "
-                                                       "and variant (overrides the spec's repetitions).",
-                                                       show_default=False)] = None,
+    out_dir: OutOption = None,
+    repetitions: RepetitionsOption = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
                                                      "workers; an address (tcp://HOST:8786) uses a running "
@@ -252,12 +258,10 @@ def _print_plan(plan, target: Path) -> None:
 
 @app.command("plan")
 def plan_command(
-    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    spec_path: SpecArg,
     overrides: Overrides = None,
-    out_dir: Annotated[Optional[Path], typer.Option("--out", help="Output directory [default: results/EXPERIMENT].",
-                                                    show_default=False)] = None,
-    repetitions: Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
-                                                       "point and variant.", show_default=False)] = None,
+    out_dir: OutOption = None,
+    repetitions: RepetitionsOption = None,
 ) -> None:
     """Print the runs a spec asks for: the grid, the variants, and how many are already done.
 
@@ -269,8 +273,7 @@ def plan_command(
 
 @app.command()
 def compact(
-    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.",
-                                                show_default=False)],
+    results_dir: ResultsArg,
 ) -> None:
     """Rebuild the datasets of a results directory from its run records (after a crash).
 
@@ -300,7 +303,7 @@ def compact(
 
 @app.command()
 def validate(
-    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    spec_path: SpecArg,
     overrides: Overrides = None,
 ) -> None:
     """Check a spec (and overrides) without running it; exit 2 with one line per problem.
@@ -316,7 +319,7 @@ def validate(
 
 @app.command()
 def analyze(
-    spec_path: Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec (YAML).", show_default=False)],
+    spec_path: SpecArg,
     overrides: Overrides = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
 ) -> None:
@@ -409,8 +412,7 @@ def list_specs(
 
 @app.command()
 def show(
-    results_dir: Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.",
-                                                show_default=False)],
+    results_dir: ResultsArg,
     runs_only: Annotated[bool, typer.Option("--runs", help="List every run instead of aggregating.")] = False,
 ) -> None:
     """Show a results directory: its runs, or per grid point and variant, aggregates over repetitions.

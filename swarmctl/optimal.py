@@ -490,8 +490,9 @@ class OptimalSolution:
     * ``status``: ``optimal`` / ``optimal_inaccurate`` (a usable, verified plan), ``infeasible``
       (unreachable in exact mode), ``solver_error`` (the SDP failed, or the simulator's end
       state missed the goal: the plan was rejected);
-    * ``method``: ``closed_form`` (the goal fixes S), ``two_agent`` (a single vector
-      equation), ``sdp``, or ``none`` (nothing to move, or unreachable);
+    * ``method``: ``closed_form`` (the goal fixes S), ``two_agent`` (one vector equation
+      ``S u = w``: two agents meeting, one agent to a point; ``T* = |w| / |u|``), ``sdp``, or
+      ``none`` (nothing to move, or unreachable);
     * ``optimal_time``: T* of the (projected, in closest mode) goal; ``plan`` sums to it;
     * ``floor``: the least ``|C x - d|`` any plan can reach (0 when reachable);
     * ``residual``: ``|C x - d|`` after the simulator executed the plan (the floor when
@@ -515,13 +516,41 @@ class OptimalSolution:
         return self.plan is not None
 
 
-def _single_vector(goal: Goal, state: SwarmState) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """``(u, x1, x2)`` when the goal is ``S u = x2 - x1`` for one vector u: two agents meeting."""
-    if goal.n_agents == 2 and goal.kind in ("mean", "agent") and not np.any(goal.d):
-        x1, x2 = state.positions
-        v1, v2 = state.thrust
-        return v1 - v2, x1, x2
-    return None
+@dataclass(frozen=True)
+class SingleVector:
+    """A goal that is one vector equation ``S u = w`` (``u = sum_i c_i v_i``): one agent to a
+    point, two agents meeting (``mean``/``agent`` for two, ``pair`` for any number).
+    ``pair`` holds the two agents when ``c`` is ``e_i - e_j`` up to scale (a meeting)."""
+
+    u: np.ndarray
+    w: np.ndarray
+    pair: tuple[int, int] | None
+
+
+def single_vector(goal: Goal, state: SwarmState) -> SingleVector | None:
+    """:class:`SingleVector` when ``C = D kron I_3`` with ``D`` of rank 1 (``D = a c^T``), else None.
+
+    Then ``C x_end = d`` reads ``a (sum_i c_i (x_i + S v_i)) = d``, i.e. ``S u = w`` with
+    ``w = a^T d / |a|^2 - sum_i c_i x_i`` (consistent when the goal is reachable).
+    """
+    C, n = goal.C, goal.n_agents
+    if C.shape[0] % 3:
+        return None
+    D = C[0::3, 0::3]
+    if not np.array_equal(C, np.kron(D, np.eye(3))):
+        return None
+    U, sigma, Wt = np.linalg.svd(D)
+    if sigma.size == 0 or sigma[0] == 0 or (sigma.size > 1 and sigma[1] > RANK_RTOL * sigma[0]):
+        return None
+    a, c = U[:, 0] * sigma[0], Wt[0]
+    u = c @ state.thrust
+    w = a @ goal.d.reshape(-1, 3) / float(a @ a) - c @ state.positions
+    support = np.flatnonzero(np.abs(c) > RANK_RTOL * np.abs(c).max())
+    pair = None
+    if len(support) == 2 and abs(c[support[0]] + c[support[1]]) <= RANK_RTOL * abs(c[support[0]]) \
+            and not np.any(goal.d):
+        pair = (int(support[0]), int(support[1])) if c[support[0]] > 0 else (int(support[1]), int(support[0]))
+    return SingleVector(u, w, pair)
 
 
 def _reason(goal: Goal, state: SwarmState, reach: Reachability, b: np.ndarray) -> str:
@@ -587,7 +616,7 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
     ``mode='exact'`` reaches the goal or reports ``infeasible`` with the least-squares
     residual of the reachable set; ``mode='closest'`` reaches the least residual, in the
     least time. ``method='auto'`` uses the closed form when the goal fixes S (rank G = 9)
-    and for two agents meeting, the SDP otherwise; ``method='sdp'`` always solves the SDP.
+    and when it is one vector equation (:func:`single_vector`), the SDP otherwise; ``method='sdp'`` always solves the SDP.
     ``solver`` is CLARABEL or SCS (the other is the fallback), or a :class:`TimeSDP` to reuse.
     With ``verify`` the simulator executes the plan and it is accepted only when the end
     residual is within ``ACCEPT_RTOL`` (else status ``solver_error``, no plan).
@@ -634,14 +663,23 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
         return done("optimal", "closed_form", plan, T,
                     note + f"closed form: the goal fixes S; T* = s1 + s2 - sign(det S) s3 = {T:.9g}, "
                     f"{plan.segments} segments (tetrahedron face)", S=S)
-    pair = _single_vector(goal, state) if method == "auto" and reach.reachable(b) else None
-    if pair is not None:
-        u, x1, x2 = pair
-        plan, circle = two_agent_meeting(x1, x2, state.thrust[0], state.thrust[1], state.orientation)
+    single = single_vector(goal, state) if method == "auto" and reach.reachable(b) else None
+    if single is not None and single.pair is not None:
+        i, j = single.pair  # S (v_i - v_j) = x_j - x_i
+        plan, circle = two_agent_meeting(state.positions[i], state.positions[j], state.thrust[i], state.thrust[j],
+                                         state.orientation)
         return done("optimal", "two_agent", plan, plan.total_time,
-                    f"two agents meet fastest: T* = |x1 - x2| / |v1 - v2| = {plan.total_time:.9g}, one segment; "
-                    f"meeting circle centre {np.round(circle.centre, 6).tolist()}, radius {circle.radius:.6g} "
-                    f"(point chosen by the least turn)", circle=circle, S=plan.integrated_rotation)
+                    f"agents {i} and {j} meet fastest: T* = |x{i} - x{j}| / |v{i} - v{j}| = {plan.total_time:.9g}, "
+                    f"one segment; meeting circle centre {np.round(circle.centre, 6).tolist()}, radius "
+                    f"{circle.radius:.6g} (point chosen by the least turn)", circle=circle,
+                    S=plan.integrated_rotation)
+    if single is not None:  # S u = w: |S u| <= T |u| on T conv SO(3), attained by one rotation
+        T = float(np.linalg.norm(single.w) / np.linalg.norm(single.u))
+        R = least_turn_rotation(single.u, single.w, state.orientation)
+        plan = Plan(R[None], np.array([T]))
+        return done("optimal", "two_agent", plan, T,
+                    f"one vector equation S u = w: T* = |w| / |u| = {T:.9g}, one segment (least turn)",
+                    S=plan.integrated_rotation)
     solution = sdp.solve_map(G, target, reach.basis)
     if not solution.ok:
         return done("solver_error", "sdp", None, None, f"SDP failed: {solution.message}", solution.solver)

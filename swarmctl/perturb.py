@@ -15,6 +15,11 @@ import numpy as np
 from .model import SwarmState
 
 
+def _check_sigma(name: str, sigma: float) -> None:
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"Expected {name} sigma >= 0, got {sigma}")
+
+
 @dataclass(frozen=True)
 class ThrustPerturbation:
     """Eq. (36): ``v_i <- (v_i + delta_i) / |v_i + delta_i| * |v_i|``, ``delta_i ~ N(0, sigma^2 I)``.
@@ -26,8 +31,7 @@ class ThrustPerturbation:
     sigma: float
 
     def __post_init__(self):
-        if not (np.isfinite(self.sigma) and self.sigma >= 0):
-            raise ValueError(f"Expected thrust sigma >= 0, got {self.sigma}")
+        _check_sigma("thrust", self.sigma)
 
     def __call__(self, state: SwarmState, rng: np.random.Generator) -> SwarmState:
         if self.sigma == 0:
@@ -48,8 +52,7 @@ class PositionNoise:
     sigma: float
 
     def __post_init__(self):
-        if not (np.isfinite(self.sigma) and self.sigma >= 0):
-            raise ValueError(f"Expected position sigma >= 0, got {self.sigma}")
+        _check_sigma("position", self.sigma)
 
     def __call__(self, state: SwarmState, rng: np.random.Generator) -> SwarmState:
         if self.sigma == 0:

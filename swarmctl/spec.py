@@ -328,6 +328,11 @@ class RangeAxis(_Model):
         return [int(v) for v in values] if all(float(x).is_integer() for x in self.range) else values
 
 
+def _check_count(spaced: tuple) -> None:
+    if spaced[2] < 1:
+        raise ValueError(f"expected num >= 1 in [start, stop, num], got {spaced[2]}")
+
+
 class LinspaceAxis(_Model):
     """``linspace: [start, stop, num]``: ``num`` evenly spaced values, both ends included."""
 
@@ -335,8 +340,7 @@ class LinspaceAxis(_Model):
 
     @model_validator(mode="after")
     def _count(self):
-        if self.linspace[2] < 1:
-            raise ValueError(f"expected num >= 1 in [start, stop, num], got {self.linspace[2]}")
+        _check_count(self.linspace)
         return self
 
     def values(self) -> list:
@@ -350,8 +354,7 @@ class LogspaceAxis(_Model):
 
     @model_validator(mode="after")
     def _count(self):
-        if self.logspace[2] < 1:
-            raise ValueError(f"expected num >= 1 in [start, stop, num], got {self.logspace[2]}")
+        _check_count(self.logspace)
         return self
 
     def values(self) -> list:
