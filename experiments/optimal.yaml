@@ -25,6 +25,7 @@ variants:
   two_points: {swarm: {n: 2}}                                     # 6 equations on S: SDP
   two_points_scs: {swarm: {n: 2}, controller: {solver: SCS}}
   two_meet: {swarm: {n: 2}, goal: {kind: mean}}                   # |x1 - x2| / |v1 - v2|, one segment
+  pair_of_five: {swarm: {n: 5}, goal: {kind: pair, agents: [1, 3]}}  # the same for two of five
   three_meet: {goal: {kind: mean}}                                # SDP
   four_meet: {swarm: {n: 4}, goal: {kind: mean}}                  # eq. 26's point, closed form
   four_chase: {swarm: {n: 4}, goal: {kind: agent, agent: 3}}      # the same point, closed form

@@ -52,7 +52,7 @@ from .model import SwarmState
 #: Words used in :attr:`OptimalSolution.status` (the runs table's ``solver_status``).
 STATUSES = ("optimal", "optimal_inaccurate", "infeasible", "solver_error")
 #: How the plan was found (:attr:`OptimalSolution.method`).
-METHODS = ("none", "closed_form", "two_agent", "sdp")
+METHODS = ("none", "closed_form", "two_agent", "single_vector", "sdp")
 MODES = ("exact", "closest")
 SOLVERS = ("CLARABEL", "SCS")
 
@@ -490,9 +490,10 @@ class OptimalSolution:
     * ``status``: ``optimal`` / ``optimal_inaccurate`` (a usable, verified plan), ``infeasible``
       (unreachable in exact mode), ``solver_error`` (the SDP failed, or the simulator's end
       state missed the goal: the plan was rejected);
-    * ``method``: ``closed_form`` (the goal fixes S), ``two_agent`` (one vector equation
-      ``S u = w``: two agents meeting, one agent to a point; ``T* = |w| / |u|``), ``sdp``, or
-      ``none`` (nothing to move, or unreachable);
+    * ``method``: ``closed_form`` (the goal fixes S), ``two_agent`` (two agents meeting,
+      ``T* = |x_i - x_j| / |v_i - v_j|``), ``single_vector`` (another goal that is one vector
+      equation ``S u = w``, e.g. one agent to a point: ``T* = |w| / |u|``), ``sdp``, or ``none``
+      (nothing to move, or unreachable);
     * ``optimal_time``: T* of the (projected, in closest mode) goal; ``plan`` sums to it;
     * ``floor``: the least ``|C x - d|`` any plan can reach (0 when reachable);
     * ``residual``: ``|C x - d|`` after the simulator executed the plan (the floor when
@@ -520,7 +521,8 @@ class OptimalSolution:
 class SingleVector:
     """A goal that is one vector equation ``S u = w`` (``u = sum_i c_i v_i``): one agent to a
     point, two agents meeting (``mean``/``agent`` for two, ``pair`` for any number).
-    ``pair`` holds the two agents when ``c`` is ``e_i - e_j`` up to scale (a meeting)."""
+    ``pair`` holds the two agents ``(i, j)``, ``i < j``, when ``c`` is ``e_i - e_j`` up to scale and
+    ``d = 0`` (a meeting)."""
 
     u: np.ndarray
     w: np.ndarray
@@ -549,7 +551,7 @@ def single_vector(goal: Goal, state: SwarmState) -> SingleVector | None:
     pair = None
     if len(support) == 2 and abs(c[support[0]] + c[support[1]]) <= RANK_RTOL * abs(c[support[0]]) \
             and not np.any(goal.d):
-        pair = (int(support[0]), int(support[1])) if c[support[0]] > 0 else (int(support[1]), int(support[0]))
+        pair = (int(support[0]), int(support[1]))  # S (v_i - v_j) = x_j - x_i is the same equation for (j, i)
     return SingleVector(u, w, pair)
 
 
@@ -677,7 +679,7 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
         T = float(np.linalg.norm(single.w) / np.linalg.norm(single.u))
         R = least_turn_rotation(single.u, single.w, state.orientation)
         plan = Plan(R[None], np.array([T]))
-        return done("optimal", "two_agent", plan, T,
+        return done("optimal", "single_vector", plan, T,
                     f"one vector equation S u = w: T* = |w| / |u| = {T:.9g}, one segment (least turn)",
                     S=plan.integrated_rotation)
     solution = sdp.solve_map(G, target, reach.basis)

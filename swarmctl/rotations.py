@@ -23,6 +23,9 @@ from scipy.spatial.transform import Rotation
 
 Frame = Literal["body", "world"]
 
+_EYE = {2: np.eye(2), 3: np.eye(3)}
+_THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
+
 
 def rx(angle: float) -> np.ndarray:
     """Rotation by ``angle`` about the x axis."""
@@ -70,7 +73,7 @@ def renormalize(R: np.ndarray) -> np.ndarray:
     ``|R^T R - I|`` at round-off level forever, at the cost of two 3x3 products
     (a full SVD per composition would cost ten times more).
     """
-    return R @ (1.5 * np.eye(R.shape[0]) - 0.5 * (R.T @ R))
+    return R @ (_THREE_HALVES[R.shape[0]] - 0.5 * (R.T @ R))
 
 
 def compose(R: np.ndarray, dR: np.ndarray, frame: Frame = "body") -> np.ndarray:
@@ -82,6 +85,18 @@ def compose(R: np.ndarray, dR: np.ndarray, frame: Frame = "body") -> np.ndarray:
     raise ValueError(f"Expected frame 'body' or 'world', got {frame!r}")
 
 
+def det(R: np.ndarray) -> float:
+    """Determinant of one 2x2 or 3x3 matrix by its formula (numpy's LU costs ten times more
+    for so small a matrix, and this is on the path of every control step)."""
+    if R.shape == (3, 3):
+        a, b, c, d, e, f, g, h, i = R.ravel().tolist()
+        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if R.shape == (2, 2):
+        a, b, c, d = R.ravel().tolist()
+        return a * d - b * c
+    return float(np.linalg.det(R))
+
+
 def project_to_rotation(M: np.ndarray) -> np.ndarray:
     """The rotation nearest to ``M`` in Frobenius norm (special SVD).
 
@@ -91,9 +106,15 @@ def project_to_rotation(M: np.ndarray) -> np.ndarray:
     """
     M = np.asarray(M, dtype=float)
     U, _, Wt = np.linalg.svd(M)
-    det = np.linalg.det(U @ Wt)
+    if M.ndim == 2:
+        R = U @ Wt
+        if det(R) < 0:  # a reflection: flip the axis of the smallest singular value
+            U[:, -1] = -U[:, -1]
+            R = U @ Wt
+        return R
+    signs = np.sign(np.linalg.det(U @ Wt))  # U and W are orthogonal, so each det is +-1
     D = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
-    D[..., -1, -1] = np.sign(det)  # U and W are orthogonal, so det is +-1
+    D[..., -1, -1] = signs
     return U @ D @ Wt
 
 
@@ -102,8 +123,8 @@ def is_rotation(R: np.ndarray, atol: float = 1e-9) -> bool:
     R = np.asarray(R, dtype=float)
     if R.ndim != 2 or R.shape[0] != R.shape[1]:
         return False
-    identity = np.eye(R.shape[0])
-    return bool(np.abs(R.T @ R - identity).max() <= atol and abs(np.linalg.det(R) - 1.0) <= atol)
+    identity = _EYE.get(R.shape[0]) if R.shape[0] in _EYE else np.eye(R.shape[0])
+    return bool(np.abs(R.T @ R - identity).max() <= atol and abs(det(R) - 1.0) <= atol)
 
 
 def as_quaternion(R: np.ndarray) -> np.ndarray:

@@ -267,6 +267,22 @@ def test_two_agents_meet_in_the_distance_over_the_thrust_difference(seed):
         assert np.trace(state.orientation.T @ R_phi) <= np.trace(state.orientation.T @ R) + 1e-12
 
 
+def test_a_pair_among_many_meets_in_the_two_agent_time():
+    state, _ = problem(15, 5, "sphere")
+    goal = Goal.meet_pair(5, 3, 1)
+    x, v = state.positions, state.thrust
+    expected = np.linalg.norm(x[3] - x[1]) / np.linalg.norm(v[3] - v[1])
+    controller = OptimalPlan()
+    result = run(state, goal, controller)
+    solution = controller.solution
+    assert solution.method == "two_agent" and solution.plan.segments == 1, solution.message
+    assert solution.optimal_time == pytest.approx(expected, rel=1e-14)
+    assert result.status == "converged" and result.metrics["residual"] <= 1e-9
+    np.testing.assert_allclose(solution.circle.point, result.positions[-1][3], atol=1e-9)
+    sdp = optimal.solve(state, goal, method="sdp")
+    assert sdp.optimal_time == pytest.approx(expected, rel=1e-6)
+
+
 @pytest.mark.parametrize("case", ["two_points", "one_point", "three_meet", "planes", "dependent"])
 def test_sdp_plans_general_linear_goals(case):
     state, goal = problem(7, 3, "sphere")
@@ -288,7 +304,15 @@ def test_sdp_plans_general_linear_goals(case):
     controller = OptimalPlan()
     result = run(state, goal, controller)
     solution = controller.solution
-    assert solution.status == "optimal" and solution.method == "sdp", solution.message
+    assert solution.status == "optimal", solution.message
+    if case == "one_point":  # one vector equation S v = xhat - x: T* = |xhat - x| / |v|, one segment
+        assert solution.method == "single_vector" and solution.plan.segments == 1
+        e = goal.d - state.positions[0]
+        assert solution.optimal_time == pytest.approx(np.linalg.norm(e) / np.linalg.norm(state.thrust[0]))
+        sdp = optimal.solve(state, goal, method="sdp")
+        assert sdp.method == "sdp" and sdp.optimal_time == pytest.approx(solution.optimal_time, rel=1e-6)
+    else:
+        assert solution.method == "sdp", solution.message
     assert_proper(solution.plan, 4)
     assert solution.plan.total_time == pytest.approx(solution.optimal_time, rel=1e-6)
     assert result.status == "converged" and result.metrics["residual"] <= 1e-8

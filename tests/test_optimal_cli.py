@@ -34,7 +34,7 @@ def test_optimal_scenario(tmp_path):
     assert (reached["segments"] <= 4).all()
     np.testing.assert_allclose(reached["plan_time"], reached["optimal_time"], rtol=1e-9)
     np.testing.assert_allclose(reached["total_time"], reached["optimal_time"], rtol=1e-9)
-    assert table.loc["two_meet", "segments"] == 1
+    assert table.loc["two_meet", "segments"] == 1 and table.loc["pair_of_five", "segments"] == 1
     assert (table.loc[["three_points", "four_meet", "four_chase"], "segments"] <= 3).all()
     assert table.loc["four_meet", "optimal_time"] == pytest.approx(table.loc["four_chase", "optimal_time"])
     assert table.loc["two_points", "optimal_time"] == pytest.approx(table.loc["two_points_scs", "optimal_time"],
