@@ -52,7 +52,8 @@ METRICS: dict[str, tuple[pa.DataType, str]] = {
                                    "unbounded or solver_error"),
     "segments": (pa.int64(), "segments of an open-loop plan with non-zero duration (the paper's N_k)"),
     "plan_time": (pa.float64(), "total duration of the planned segments"),
-    "residual": (pa.float64(), "|C x - d| after the plan was executed by the simulator"),
+    "residual": (pa.float64(), "|C x - d| after the plan was executed by the simulator; for a goal no command "
+                               "reaches (infeasible), the least-squares residual of the reachable set"),
     "lp_solves": (pa.int64(), "linear programs solved during the run"),
     "drift_per_cycle": (pa.float64(), "orbit: largest distance of an agent from its start after a cycle, "
                                       "divided by the number of cycles"),
