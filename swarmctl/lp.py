@@ -171,6 +171,26 @@ def _lstsq(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.lstsq(M, b, rcond=None)[0]
 
 
+def _vertex(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Crossover by simplex: re-solve on the interior point's support with HiGHS' dual
+    simplex, which returns a vertex (at most rank(M) durations). Used when the quick
+    purification below cannot finish (thousands of tiny interior-point durations);
+    the clipped interior point when even this fails."""
+    from scipy.optimize import linprog
+
+    clipped = np.where(t > ZERO_FRACTION * t.max(), t, 0.0)
+    support = np.flatnonzero(t > 1e-12 * t.max())
+    result = linprog(np.ones(len(support)), A_eq=M[:, support], b_eq=b, bounds=(0, None), method="highs-ds")
+    if result.status != 0:
+        return clipped
+    vertex = np.zeros_like(t)
+    vertex[support] = np.where(result.x > ZERO_FRACTION * result.x.max(initial=0.0), result.x, 0.0)
+    # The interior point violates the equations a little, so it may be a little shorter
+    # than the exact vertex: compare the equations first, the time only loosely.
+    exact = np.linalg.norm(M @ vertex - b) <= max(np.linalg.norm(M @ clipped - b), 1e-9 * max(1.0, np.linalg.norm(b)))
+    return vertex if exact and vertex.sum() <= clipped.sum() * (1 + 1e-5) else clipped
+
+
 def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     """A basic solution of ``M t = b, t >= 0`` near the interior-point ``t``, no longer in total.
 
@@ -178,13 +198,14 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     squares so the equations hold; then, while the support's columns are dependent,
     move along a null vector that does not increase ``sum t`` until a duration hits
     zero (Carathéodory); finally re-solve on the (independent) support. Falls back to
-    the clipped ``t`` when this does not give a better, non-negative solution.
+    a simplex crossover (:func:`_vertex`) when this does not give a better,
+    non-negative solution.
     """
     t = np.clip(np.asarray(t, dtype=float), 0.0, None)
     top = t.max(initial=0.0)
-    fallback = np.where(t > ZERO_FRACTION * top, t, 0.0)
     if top <= 0.0:
-        return fallback
+        return np.where(t > ZERO_FRACTION * top, t, 0.0)
+    clipped = np.where(t > ZERO_FRACTION * top, t, 0.0)
     S = np.flatnonzero(t > ZERO_FRACTION * top)
     x = t[S]
     for _ in range(4):  # correct, drop what the correction sends to (or below) zero
@@ -194,7 +215,7 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
             break
         S, x = S[keep], x[keep]
     else:
-        return fallback
+        return _vertex(M, b, t)
     rank = matrix_rank(M[:, S]) if len(S) else 0
     while len(S) > rank:  # purify to a vertex, one dependent subset of rank + 1 columns at a time
         order = np.argsort(-x, kind="stable")
@@ -212,13 +233,13 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     if len(S):
         x = x + _lstsq(M[:, S], b - M[:, S] @ x)
     if np.any(x <= 0.0):
-        return fallback
+        return _vertex(M, b, t)
     polished = np.zeros_like(t)
     polished[S] = x
-    before = np.linalg.norm(M @ fallback - b)
+    before = np.linalg.norm(M @ clipped - b)
     after = np.linalg.norm(M @ polished - b)
-    if after > before or polished.sum() > fallback.sum() * (1.0 + 1e-7) + 1e-12:
-        return fallback
+    if after > before or polished.sum() > clipped.sum() * (1.0 + 1e-7) + 1e-12:
+        return _vertex(M, b, t)
     return polished
 
 
