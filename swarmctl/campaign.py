@@ -177,7 +177,7 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
             future.add_done_callback(lambda f, task=task: finished(task, f))
             futures.append(future)
         wait(futures)
-        if todo or not (out_dir / "runs").exists():
+        if todo or store.needs_compaction(keys):
             runs = tables.runs_table([records[k] for k in keys if k in records], plan.axes)
             store.compact([k for k in keys if k in records], runs,
                           trajectories=any(t.spec.record.trajectories for t in plan.tasks))

@@ -457,6 +457,57 @@ def _fmt(value) -> str:
     return "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
 
 
+@app.command()
+def reproduce(
+    figures: Annotated[Optional[list[str]], typer.Argument(metavar="[FIGURE]...", help="Figures to reproduce "
+                                                           "(default: all), e.g. fig3 fig7d.", show_default=False)]
+    = None,
+    quick: Annotated[bool, typer.Option("--quick", help="Fewer Monte Carlo runs and a smaller N grid (CI).")] = False,
+    out_dir: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("results/paper"),
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
+) -> None:
+    """Reproduce the paper's figures: run their specs, draw them from the Parquet results,
+    and check each of the paper's claims against the measured value.
+
+    Writes `OUT/<figure>/` (the same outputs as `swarmctl run`), the figures as PNG and
+    PDF, and `OUT/report.md` with one row per claim. Exit code 1 if a claim fails.
+
+    Example: `swarmctl reproduce --quick`
+    """
+    from .reproduce import reproduce as run_figures
+
+    try:
+        report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs)
+    except ValueError as exc:
+        _bad_input([str(exc)])
+    _claims_summary(report)
+
+
+@app.command()
+def figures(results_dir: ResultsArg) -> None:
+    """Redraw the paper's figures and recheck the claims from existing results (no runs).
+
+    Example: `swarmctl figures results/paper`
+    """
+    from .reproduce import redraw
+
+    if not results_dir.is_dir():
+        _bad_input([f"RESULTS_DIR: expected a directory written by swarmctl reproduce, got {results_dir}"])
+    try:
+        report = redraw(results_dir)
+    except ValueError as exc:
+        _bad_input([str(exc)])
+    _claims_summary(report)
+
+
+def _claims_summary(report) -> None:
+    out.print(f"report: {report.path}", markup=False)
+    for claim in report.failed:
+        err.print(f"error: claim failed: {claim}", markup=False)
+    if report.failed:
+        raise typer.Exit(1)
+
+
 def main() -> None:
     app()
 

@@ -232,3 +232,21 @@ def test_problem_seed_fixes_the_initial_conditions_across_repetitions():
     assert not np.allclose(draws[0], draws[1])
     free = [build(t.spec, t.spawn_key) for t in load_plan(SPEC, repetitions=2).tasks]
     assert not np.allclose(free[0].state.positions, free[1].state.positions)
+
+
+def test_a_sweep_killed_before_compaction_is_compacted_by_the_next_run(tmp_path, monkeypatch):
+    from swarmctl.record import store
+
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "-r", "2", "--out", out).exit_code == 0
+    monkeypatch.setattr(store.ResultsDir, "compact", lambda self, *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
+    with pytest.raises(KeyboardInterrupt):
+        from swarmctl.campaign import run_plan
+        from swarmctl.executors import InlineExecutor
+
+        run_plan(load_plan(SPEC, repetitions=4), out, InlineExecutor(), manifest={})
+    monkeypatch.undo()
+    assert len(pd.read_parquet(out / "runs")) == 2  # the datasets still show the first two
+    resumed = invoke("run", SPEC, "-r", "4", "--out", out)
+    assert "nothing to do" in resumed.stdout
+    assert len(pd.read_parquet(out / "runs")) == 4 and pd.read_parquet(out / "steps")["run_key"].nunique() == 4

@@ -152,14 +152,15 @@ class ResultsDir:
             for name in TABLES:
                 (self.parts / key / f"{name}.parquet").unlink(missing_ok=True)
 
+    def needs_compaction(self, keys: list[str]) -> bool:
+        """True when a run's tables are still in its part files, or there are no datasets yet."""
+        if not (self.path / "runs" / PART).is_file():
+            return True
+        return any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES)
+
     def _dataset(self, name: str, schema: pa.Schema) -> pa.Table | None:
         path = self.path / name / PART
         return pq.read_table(path, schema=schema) if path.is_file() else None
 
     def _write_dataset(self, name: str, table: pa.Table) -> None:
         write_with(self.path / name / PART, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
-
-    def remove_stale_recordings(self, keep: set[str]) -> None:
-        for recording in self.recordings.glob("*.rrd"):
-            if recording.stem not in keep:
-                recording.unlink()
