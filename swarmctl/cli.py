@@ -185,9 +185,9 @@ def run(
     executor_name = scheduler or (f"processes:{jobs}" if jobs > 1 else "inline")
     base = environment(source=str(spec_path), overrides=list(overrides or []), executor=executor_name)
     workers = int(scheduler.partition(":")[2]) if scheduler and scheduler.startswith("local") else jobs
-    sweep_progress = _SweepProgress(plan.spec.experiment, enabled=not quiet, workers=workers)
+    few = len(plan.tasks) <= 12  # a line per run; more runs get a progress bar instead
+    sweep_progress = _SweepProgress(plan.spec.experiment, enabled=not quiet and not few, workers=workers)
     step_progress = _Progress(plan.tasks[0].spec.controller.max_steps, plan.spec.experiment, enabled=not quiet)
-    few = len(plan.tasks) <= 12
 
     def done(record: dict) -> None:
         sweep_progress.finished(record)
