@@ -306,15 +306,14 @@ def validate(
     spec_path: SpecArg,
     overrides: Overrides = None,
 ) -> None:
-    """Check a spec (and overrides) without running it; exit 2 with one line per problem.
+    """Check a spec (and overrides), with every run of its grid, without running it; exit 2
+    with one line per problem.
 
     Example: `swarmctl validate experiments/greedy.yaml swarm.n=4`
     """
-    try:
-        spec = load(spec_path, overrides)
-    except SpecError as exc:
-        _bad_input(exc.lines)
-    out.print(f"{spec_path}: valid (experiment {spec.experiment}, spec hash {spec.spec_hash()})", markup=False)
+    plan = _load_plan(spec_path, overrides)
+    out.print(f"{spec_path}: valid (experiment {plan.spec.experiment}, spec hash {plan.spec.spec_hash()}, "
+              f"{len(plan.tasks)} runs)", markup=False)
 
 
 @app.command()

@@ -535,7 +535,7 @@ def single_vector(goal: Goal, state: SwarmState) -> SingleVector | None:
     Then ``C x_end = d`` reads ``a (sum_i c_i (x_i + S v_i)) = d``, i.e. ``S u = w`` with
     ``w = a^T d / |a|^2 - sum_i c_i x_i`` (consistent when the goal is reachable).
     """
-    C, n = goal.C, goal.n_agents
+    C = goal.C
     if C.shape[0] % 3:
         return None
     D = C[0::3, 0::3]

@@ -143,7 +143,7 @@ def read_yaml(path: str | Path) -> RawSpec:
 # --- overrides --------------------------------------------------------------------
 
 
-def _parse_key(text: str, override: str) -> tuple:
+def parse_key(text: str, override: str) -> tuple:
     parts = text.split(".")
     if not text or any(not p for p in parts):
         raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got an empty key part"])
@@ -211,7 +211,7 @@ def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
         key_text, sep, value_text = override.partition("=")
         if not sep:
             raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got no '='"])
-        key = _parse_key(key_text.strip(), override)
+        key = parse_key(key_text.strip(), override)
         parts = split_top_level(value_text)
         if len(parts) > 1:
             values = [_yaml_value(part, override) for part in parts]

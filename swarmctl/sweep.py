@@ -27,7 +27,7 @@ from .specfile import (
     Experiment,
     RawSpec,
     SpecError,
-    _parse_key,
+    parse_key,
     apply_overrides,
     read_yaml,
     set_path,
@@ -89,7 +89,7 @@ def _point_raw(raw: RawSpec, point: dict[str, Any]) -> RawSpec:
     overridden = dict(raw.overridden)
     lines = dict(raw.lines)
     for path, value in point.items():
-        key = _parse_key(path, f"sweep.{path}")
+        key = parse_key(path, f"sweep.{path}")
         set_path(data, key, copy.deepcopy(value), f"sweep entry '{path}'")
         text = tuple(str(p) for p in key)
         sweep_key = ("sweep", path)
