@@ -177,9 +177,10 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
             future.add_done_callback(lambda f, task=task: finished(task, f))
             futures.append(future)
         wait(futures)
-        if todo or store.needs_compaction(keys):
-            runs = tables.runs_table([records[k] for k in keys if k in records], plan.axes)
-            store.compact([k for k in keys if k in records], runs,
+        done = [k for k in keys if k in records]
+        if todo or store.needs_compaction(done):
+            runs = tables.runs_table([records[k] for k in done], plan.axes)
+            store.compact(done, runs,
                           trajectories=any(t.spec.record.trajectories for t in plan.tasks))
         write_manifest(out_dir / "manifest.json", _manifest(plan, manifest, started_at, datetime.now(timezone.utc)))
     return summary

@@ -250,3 +250,21 @@ def test_a_sweep_killed_before_compaction_is_compacted_by_the_next_run(tmp_path,
     resumed = invoke("run", SPEC, "-r", "4", "--out", out)
     assert "nothing to do" in resumed.stdout
     assert len(pd.read_parquet(out / "runs")) == 4 and pd.read_parquet(out / "steps")["run_key"].nunique() == 4
+
+
+def test_a_smaller_plan_on_the_same_directory_shows_only_its_runs(tmp_path):
+    out = tmp_path / "out"
+    assert invoke("run", SPEC, "-r", "4", "--out", out).exit_code == 0
+    original = {name: (out / name / "part-00000.parquet").read_bytes() for name in ("steps", "trajectories")}
+    fewer = invoke("run", SPEC, "-r", "2", "--out", out)
+    assert "nothing to do" in fewer.stdout
+    runs = pd.read_parquet(out / "runs")
+    assert len(runs) == 2 and sorted(runs["repetition"]) == [0, 1]
+    assert pd.read_parquet(out / "steps")["run_key"].nunique() == 2
+    back = invoke("run", SPEC, "-r", "4", "--out", out)  # the other two are still done, rows and all
+    assert "nothing to do" in back.stdout and len(pd.read_parquet(out / "runs")) == 4
+    steps = pd.read_parquet(out / "steps")
+    assert steps["run_key"].nunique() == 4
+    assert set(steps["run_key"]) == set(pd.read_parquet(out / "runs")["run_key"])
+    for name, data in original.items():
+        assert (out / name / "part-00000.parquet").read_bytes() == data

@@ -6,7 +6,7 @@
 # together, and they meet at their eq. (3) point; the others move along.
 experiment: fig2
 description: Planar pairwise meeting points of five agents; greedy feedback brings agents 1 and 5 together (paper Fig. 2)
-seed: 4
+seed: 46                                 # a draw whose ten meeting points lie near the agents (readable)
 swarm:
   n: 5
   dim: 2

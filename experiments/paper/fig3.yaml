@@ -8,7 +8,7 @@ description: Single-axis revolutions, planar circles and 3D helices of seven age
 seed: 1
 swarm:
   n: 7
-  positions: {sample: normal, scale: 3}
+  positions: {sample: normal, scale: 6}
   thrust: {sample: sphere}
 goal:
   kind: start

@@ -7,7 +7,7 @@ description: Closed orbits of seven agents under eq. (7), at several revolution 
 seed: 1
 swarm:
   n: 7
-  positions: {sample: normal, scale: 3}
+  positions: {sample: normal, scale: 6}
   thrust: {sample: sphere}
 goal:
   kind: start

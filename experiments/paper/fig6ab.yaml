@@ -2,6 +2,9 @@
 # feedback, eq. (33) with eq. (31)'s step; the objective decreases monotonically.
 # Beyond the paper: the exact rotation (Wahba's problem, one SVD) against the reference
 # code's Nelder-Mead search over XYX angles, on the same problems (variants share seeds).
+# The check: from every state on Nelder-Mead's path, the exact rotation's step lowers V at
+# least as much as Nelder-Mead's. Nelder-Mead costs about 10 ms a step (the exact rotation
+# 0.05 ms), so its runs are capped at 50 time units.
 experiment: fig6ab
 description: Greedy feedback, three agents to goals, exact vs Nelder-Mead (paper Fig. 6a-b)
 seed: 3
@@ -24,4 +27,4 @@ record:
   rerun: first
 variants:
   exact: {}
-  nelder_mead: {controller: {solver: nelder-mead, mode: 3}}
+  nelder_mead: {controller: {solver: nelder-mead, mode: 3, max_time: 50}}

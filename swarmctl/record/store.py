@@ -136,6 +136,13 @@ class ResultsDir:
         for name in names:
             schema = STEPS_SCHEMA if name == "steps" else TRAJECTORIES_SCHEMA
             old = self._dataset(name, schema)
+            if old is not None:
+                # Runs of the directory that this plan leaves out (a smaller grid) go back to
+                # their part files first, so that no finished run's rows are ever lost.
+                for key in set(old["run_key"].to_pylist()) - set(keys):
+                    part = self.parts / key / f"{name}.parquet"
+                    if not part.is_file():
+                        self.write_part(key, name, old.filter(pc.equal(old["run_key"], key)))
             pieces = []
             for key in keys:
                 part = self.parts / key / f"{name}.parquet"
@@ -153,10 +160,15 @@ class ResultsDir:
                 (self.parts / key / f"{name}.parquet").unlink(missing_ok=True)
 
     def needs_compaction(self, keys: list[str]) -> bool:
-        """True when a run's tables are still in its part files, or there are no datasets yet."""
-        if not (self.path / "runs" / PART).is_file():
+        """True when the datasets do not hold exactly the runs ``keys``: a run's tables are
+        still in its part files, there are no datasets yet, or they were built for another
+        plan of the same experiment (a larger grid, more repetitions)."""
+        runs = self.path / "runs" / PART
+        if not runs.is_file():
             return True
-        return any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES)
+        if any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES):
+            return True
+        return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)
 
     def _dataset(self, name: str, schema: pa.Schema) -> pa.Table | None:
         path = self.path / name / PART

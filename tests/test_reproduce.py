@@ -1,0 +1,166 @@
+"""`swarmctl reproduce`: every figure of the paper from runs, with its claims checked.
+
+One module-scoped `reproduce(quick=True)` run of every figure (about a minute on two
+cores); then one test per claim, and tests of the outputs, of `redraw` and of bad input.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from swarmctl.reproduce import CLAIMS, FIGURES, Report, figure_names, redraw, reproduce
+
+#: The range a claim's headline value must fall in (on top of the claim passing): the
+#: numbers the paper's statements imply, with round-off room.
+SENSIBLE = {
+    "fig2.pairs": (10, 10),  # five agents: 5 * 4 / 2 meeting points
+    "fig2.eq3": (0, 1e-9),
+    "fig2.meet": (0, 1e-4),
+    "fig3.helix": (0, 1e-9),
+    "fig3.circle": (0, 1e-9),
+    "fig4.closed": (0, 1e-9),
+    "fig4.inverse_w": (-1 - 1e-6, -1 + 1e-6),  # log-log slope of the deviation against w
+    "fig5.same_time": (0, 1e-6),
+    "fig5.same_distance": (0, 1e-9),
+    "fig5.segments": (1, 9),
+    "fig6ab.monotone": (-1, 1e-12),
+    "fig6ab.reach": (0, 1e-6),
+    "fig6ab.exact_vs_nm": (1 - 1e-9, 100),
+    "fig6cd.monotone": (-1, 1e-12),
+    "fig6cd.eq26": (0, 1e-3),
+    "fig7a.decreasing": (-math.inf, 1e-9),
+    "fig7a.flat": (0, 0.05),
+    "fig7a.above_tstar": (1 - 1e-6, 2),
+    "fig7a.lp200": (1, 1.15),  # DESIGN.md section 4: 0.3-15 % above T*
+    "fig7b.competitive": (2 / 3, 1.5),
+    "fig7b.random_twice": (1.5, 2.5),
+    "fig7c.noise": (1, 3),  # slow-down factor of the mean time to converge
+    "fig7d.stall": (0.5, 1e4),  # the objective it stalls at, above tol
+    "fig7d.converge": (1, 1),  # fraction of perturbed runs that converge
+}
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory) -> Report:
+    return reproduce(quick=True, out_dir=tmp_path_factory.mktemp("paper"), jobs=2)
+
+
+def test_every_claim_has_a_sensible_range():
+    assert sorted(SENSIBLE) == sorted(CLAIMS)
+
+
+@pytest.mark.parametrize("claim_id", CLAIMS)
+def test_claim(quick, claim_id):
+    claim = quick.claim(claim_id)
+    assert claim.passed, f"{claim_id}: {claim.statement} -- measured: {claim.measured}"
+    lo, hi = SENSIBLE[claim_id]
+    assert claim.value is not None and lo <= claim.value <= hi, f"{claim_id}: value {claim.value}, {claim.measured}"
+
+
+def test_report_lists_every_claim_once_and_nothing_failed(quick):
+    assert [c.id for c in quick.claims] == CLAIMS
+    assert quick.failed == []
+    assert quick.ok
+    assert quick.quick is True
+    assert quick.errors == {}
+
+
+def test_report_markdown_has_a_row_per_claim_with_working_links(quick):
+    text = quick.path.read_text()
+    assert quick.path == quick.out_dir / "report.md"
+    rows = [line for line in text.splitlines() if line.startswith("| fig")]
+    for claim in quick.claims:
+        row = [r for r in rows if claim.statement.replace("|", "\\|") in r and r.startswith(f"| {claim.figure} |")]
+        assert len(row) == 1, claim.id
+        assert "| pass |" in row[0]
+        assert (quick.out_dir / claim.figure_png).is_file()
+        assert (quick.out_dir / claim.recordings).is_dir()
+    recorded = [c for c in quick.claims if c.recordings.endswith("recordings/")]
+    assert recorded and all(any((quick.out_dir / c.recordings).glob("*.rrd")) for c in recorded)
+    data = json.loads((quick.out_dir / "report.json").read_text())
+    assert data["failed"] == [] and len(data["claims"]) == len(CLAIMS)
+
+
+@pytest.mark.parametrize("name", list(FIGURES))
+def test_figure_files_exist_and_are_not_trivial(quick, name):
+    png, pdf = quick.out_dir / "figures" / f"{name}.png", quick.out_dir / "figures" / f"{name}.pdf"
+    assert sorted(quick.figures[name]) == sorted([png, pdf])
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 40_000
+    assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 10_000
+    from matplotlib.image import imread
+
+    image = imread(png)
+    assert image.shape[0] >= 600 and image.shape[1] >= 1200  # 150 dpi, a two-panel figure or a tall one
+    assert image[..., :3].std() > 0.05  # not blank
+
+
+@pytest.mark.parametrize("name", list(FIGURES))
+def test_results_are_what_swarmctl_run_writes(quick, name):
+    out = quick.out_dir / name
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["experiment"] == name
+    assert manifest["spec_source"].endswith(f"experiments/paper/{name}.yaml")
+    runs = pd.read_parquet(out / "runs")
+    steps = pd.read_parquet(out / "steps")
+    assert list(runs["run_key"]) == manifest["run_keys"]
+    assert set(steps["run_key"]) == set(runs["run_key"])
+    assert (runs["status"] != "failed").all()
+    assert not (out / "parts").exists() or not any((out / "parts").glob("*/steps.parquet"))  # compacted
+
+
+def test_quick_shrinks_the_monte_carlo(quick):
+    runs = {name: pd.read_parquet(quick.out_dir / name / "runs") for name in ("fig7c", "fig7d", "fig7a")}
+    assert runs["fig7c"].groupby("variant").size().to_dict() == {"noiseless": 10, "noisy": 10}
+    assert runs["fig7d"].groupby("variant").size().to_dict() == {"perturbed": 10, "unperturbed": 10}
+    assert "lp_5000" not in set(runs["fig7a"]["variant"])
+
+
+def test_redraw_gives_the_same_claims_without_running(quick):
+    before = {p: p.stat().st_mtime_ns for p in quick.out_dir.glob("*/runs/*.parquet")}
+    again = redraw(quick.out_dir)
+    assert [c.id for c in again.claims] == [c.id for c in quick.claims]
+    for old, new in zip(quick.claims, again.claims):
+        assert new.passed == old.passed
+        assert new.measured == old.measured
+        assert new.value == old.value or (math.isnan(new.value) and math.isnan(old.value))
+    assert again.quick is True  # read back from reproduce.json
+    assert {p: p.stat().st_mtime_ns for p in quick.out_dir.glob("*/runs/*.parquet")} == before
+    assert again.path.is_file()
+
+
+def test_redraw_of_one_figure(quick):
+    report = redraw(quick.out_dir, ["fig3"])
+    assert [c.figure for c in report.claims] == ["fig3", "fig3"]
+    assert report.ok
+
+
+def test_unknown_figure_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError) as info:
+        reproduce(["fig2", "fig99"], quick=True, out_dir=tmp_path)
+    message = str(info.value)
+    assert "'fig99'" in message and "fig2" in message and "fig7d" in message
+    assert not any(tmp_path.iterdir())  # nothing ran, nothing was written
+    with pytest.raises(ValueError, match="fig8"):
+        redraw(tmp_path, ["fig8"])
+
+
+def test_redraw_of_a_directory_without_results(tmp_path):
+    with pytest.raises(ValueError, match="found none"):
+        redraw(tmp_path)
+
+
+def test_figure_names_keep_registry_order():
+    assert figure_names(None) == list(FIGURES)
+    assert figure_names(["fig7d", "fig2"]) == ["fig2", "fig7d"]
+
+
+def test_every_figure_has_a_spec_and_claims():
+    for name, fig in FIGURES.items():
+        assert fig.spec == Path(__file__).resolve().parents[1] / "experiments" / "paper" / f"{name}.yaml"
+        assert fig.spec.is_file() and fig.claims
+        assert all(claim.startswith(f"{name}.") for claim in fig.claims)
