@@ -464,6 +464,8 @@ def reproduce(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer Monte Carlo runs and a smaller N grid (CI).")] = False,
     out_dir: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("results/paper"),
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but the report's path and errors.")]
+    = False,
 ) -> None:
     """Reproduce the paper's figures: run their specs, draw them from the Parquet results,
     and check each of the paper's claims against the measured value.
@@ -476,7 +478,8 @@ def reproduce(
     from .reproduce import reproduce as run_figures
 
     try:
-        report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs)
+        report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs,
+                             progress=None if quiet else (lambda line: out.print(line, markup=False)))
     except ValueError as exc:
         _bad_input([str(exc)])
     _claims_summary(report)
@@ -500,7 +503,8 @@ def figures(results_dir: ResultsArg) -> None:
 
 
 def _claims_summary(report) -> None:
-    out.print(f"report: {report.path}", markup=False)
+    passed = len(report.claims) - len(report.failed)
+    out.print(f"{passed} of {len(report.claims)} claims pass; report: {report.path}", markup=False)
     for claim in report.failed:
         err.print(f"error: claim failed: {claim}", markup=False)
     if report.failed:
