@@ -128,7 +128,7 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
 
     ``manifest`` is the run-independent part of the manifest (versions, host, source);
     ``on_start(todo, skipped)`` and ``on_done(record)`` report progress; ``on_step`` is
-    passed to in-process runs only (a single long run's progress bar).
+    passed to in-process runs only (a long run's progress bar).
     """
     from .record import tables
     from .record.manifest import write_manifest
@@ -169,7 +169,7 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
                 on_done(record)
 
         spec_hash = plan.spec.spec_hash()
-        inline = on_step if len(todo) == 1 and isinstance(executor, InlineExecutor) else None
+        inline = on_step if isinstance(executor, InlineExecutor) else None
         futures = []
         for task in todo:
             job = payload(task, out_dir, spec_hash)

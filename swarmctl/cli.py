@@ -76,8 +76,11 @@ class _Progress:
         self.bar.update(self.task, completed=step, objective=objective)
 
     def close(self) -> None:
+        """End this run's bar; the next run's steps start a new one (after its first second)."""
         if self.bar is not None:
             self.bar.stop()
+        self.bar = None
+        self.start = time.perf_counter()
 
 
 def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None):
@@ -200,7 +203,8 @@ def run(
             if dashboard and not quiet:
                 out.print(f"Dask dashboard: {dashboard}", markup=False)
             summary = run_plan(plan, target, executor, manifest=base, force=force, retry_failed=retry_failed,
-                               on_start=sweep_progress.start, on_done=done, on_step=step_progress)
+                               on_start=sweep_progress.start, on_done=done,
+                               on_step=step_progress if few else None)
     except (OutputConflict, Busy) as exc:
         _bad_input([str(exc)])
     finally:
