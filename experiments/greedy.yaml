@@ -20,7 +20,7 @@ controller:
   stall_steps: 50
 record:
   trajectories: true
-  rerun: true
+  rerun: first
 variants:
   exact: {}
   nelder_mead: {controller: {solver: nelder-mead, mode: 3}}

@@ -21,7 +21,7 @@ controller:
   rotations: 200
   tol: 1e-12
 record:
-  rerun: false                            # plans of <= 9 segments: the tables say it all
+  rerun: none                             # plans of <= 9 segments: the tables say it all
 variants:
   lp_20: {controller: {rotations: 20}}
   lp_50: {controller: {rotations: 50}}
