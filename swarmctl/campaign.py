@@ -49,6 +49,7 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
     if result is not None:
         try:
             store.write_part(key, "steps", tables.steps_table(key, result))
+            store.write_part(key, "goals", tables.goals_table(key, result))
             if spec.record.trajectories:
                 store.write_part(key, "trajectories", tables.trajectories_table(key, result))
             if job["record"]:

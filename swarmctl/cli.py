@@ -216,7 +216,7 @@ def run(
                       f"(--retry-failed reruns failed ones, --force starts over)", markup=False)
         else:
             out.print(f"{len(summary.executed)} runs executed ({len(summary.failed)} failed), {summary.skipped} "
-                      f"already done; wrote {target}/ (runs/, steps/, trajectories/, manifest.json, recordings/)",
+                      f"already done; wrote {target}/ (runs/, steps/, trajectories/, goals/, manifest.json, recordings/)",
                       markup=False)
             recorded = [r for r in summary.executed if r.get("recorded")]
             if len(recorded) == 1:

@@ -164,3 +164,15 @@ def test_variants_run_from_the_same_problem(tmp_path):
     # Nelder-Mead never beats the exact rotation's time by more than its tolerance
     exact, nm = runs.set_index("variant").loc[["exact", "nelder_mead"], "total_time"]
     assert exact <= nm * (1 + 1e-3)
+
+
+def test_goals_dataset_holds_the_fixed_targets(outputs, tmp_path):
+    goals = pd.read_parquet(outputs / "goals")
+    problem = build(load(GREEDY, ["variants={}"]))
+    assert list(goals.columns) == tables.GOALS_SCHEMA.names
+    np.testing.assert_array_equal(goals.sort_values("marker")[["x", "y", "z"]].to_numpy(), problem.goal.markers)
+    meet = tmp_path / "meet"
+    result = CliRunner().invoke(app, ["run", str(ROOT / "experiments" / "meet_mean.yaml"), "record.rerun=none",
+                                      "--out", str(meet), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert len(pd.read_parquet(meet / "goals")) == 0  # a meeting goal has no fixed point

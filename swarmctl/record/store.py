@@ -6,6 +6,7 @@ Layout of ``results/<experiment>/``::
     runs/part-00000.parquet          one row per run of the plan (a Parquet dataset:
     steps/part-00000.parquet           pandas.read_parquet("results/x/runs") reads it whole)
     trajectories/part-00000.parquet
+    goals/part-00000.parquet         the fixed goal points of each run
     recordings/<run_key>.rrd
     parts/<run_key>/record.json      a run's record; written last, so it marks the run done
     parts/<run_key>/steps.parquet    a run's tables until they are compacted into the datasets
@@ -35,10 +36,11 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .atomic import write_bytes, write_with
-from .tables import STEPS_SCHEMA, TRAJECTORIES_SCHEMA
+from .tables import GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA
 
 PART = "part-00000.parquet"
-TABLES = ("steps", "trajectories")
+TABLES = ("steps", "trajectories", "goals")
+SCHEMAS = {"steps": STEPS_SCHEMA, "trajectories": TRAJECTORIES_SCHEMA, "goals": GOALS_SCHEMA}
 
 
 class Busy(Exception):
@@ -108,7 +110,7 @@ class ResultsDir:
 
     def clear(self) -> None:
         """Remove every output of an earlier experiment (``--force``)."""
-        for name in ("parts", "recordings", "runs", "steps", "trajectories"):
+        for name in ("parts", "recordings", "runs", "steps", "trajectories", "goals"):
             shutil.rmtree(self.path / name, ignore_errors=True)
         for name in ("manifest.json", "runs.parquet", "steps.parquet", "trajectories.parquet"):
             (self.path / name).unlink(missing_ok=True)
@@ -132,9 +134,9 @@ class ResultsDir:
         replaced first and the runs table last, so the runs table never lists a run
         whose rows are missing; parts are deleted only once all three are in place.
         """
-        names = TABLES if trajectories else ("steps",)
+        names = TABLES if trajectories else ("steps", "goals")
         for name in names:
-            schema = STEPS_SCHEMA if name == "steps" else TRAJECTORIES_SCHEMA
+            schema = SCHEMAS[name]
             old = self._dataset(name, schema)
             if old is not None:
                 # Runs of the directory that this plan leaves out (a smaller grid) go back to

@@ -45,6 +45,14 @@ RUNS_SCHEMA = _schema(
     ("error", pa.string(), "the exception and traceback of a failed run, else null"),
 )
 
+GOALS_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("marker", pa.int64(), "index of the fixed goal point (for points goals: the agent it belongs to)"),
+    ("x", pa.float64(), "goal point x (world frame)"),
+    ("y", pa.float64(), "goal point y"),
+    ("z", pa.float64(), "goal point z (0 for the planar model)"),
+)
+
 #: Run-level numbers that controllers report (``Report.metrics``). A runs table carries
 #: the metric columns of the controllers it holds, after the fixed columns, in this order.
 METRICS: dict[str, tuple[pa.DataType, str]] = {
@@ -183,3 +191,16 @@ def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
         *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
     ]
     return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
+
+
+def goals_table(run_key: str, result: RunResult) -> pa.Table:
+    """The fixed goal points of a run (targets, the origin); none for meeting goals."""
+    markers = _pad3(np.asarray(result.markers, dtype=float).reshape(-1, result.dim)) if len(result.markers) \
+        else np.zeros((0, 3))
+    k = len(markers)
+    columns = [
+        pa.array([run_key] * k, pa.string()),
+        pa.array(np.arange(k, dtype=np.int64)),
+        *(pa.array(np.ascontiguousarray(markers[:, j])) for j in range(3)),
+    ]
+    return pa.Table.from_arrays(columns, schema=GOALS_SCHEMA)
