@@ -746,31 +746,36 @@ def _time_hist(ax, results: Results, variants: list[str]) -> None:
     ax.legend(fontsize=9)
 
 
-def draw_fig7c(results: Results, stem: Path) -> list[Path]:
-    """Greedy with and without position noise: objective mean +- std; times to converge."""
+def _monte_carlo_figure(results: Results, stem: Path, variants: list[str], histogram: list[str],
+                        left_title: str, right_title: str, title: str) -> list[Path]:
+    """Objective mean +- std of the variants (left) beside a histogram of times to converge."""
     fig = Figure(figsize=(12, 5), layout="constrained")
     left, right = fig.subplots(1, 2, width_ratios=[1.5, 1])
-    sigma = results.task(results.run("noisy").run_key).spec.noise.position_sigma
-    _mc_panel(left, results, ["noiseless", "noisy"], "runs")
-    left.set_title(f"(a) objective, position noise $\\sigma$ = {sigma:g} per coordinate and step", fontsize=10)
-    _time_hist(right, results, ["noiseless", "noisy"])
-    right.set_title("(b) time to converge", fontsize=10)
-    fig.suptitle("Fig. 7c: greedy feedback for three agents with and without position noise "
-                 "(same initial conditions)")
+    _mc_panel(left, results, variants, "runs")
+    left.set_title(left_title, fontsize=10)
+    _time_hist(right, results, histogram)
+    right.set_title(right_title, fontsize=10)
+    fig.suptitle(title)
     return _save(fig, stem)
+
+
+def draw_fig7c(results: Results, stem: Path) -> list[Path]:
+    """Greedy with and without position noise: objective mean +- std; times to converge."""
+    sigma = results.task(results.run("noisy").run_key).spec.noise.position_sigma
+    return _monte_carlo_figure(
+        results, stem, ["noiseless", "noisy"], ["noiseless", "noisy"],
+        f"(a) objective, position noise $\\sigma$ = {sigma:g} per coordinate and step", "(b) time to converge",
+        "Fig. 7c: greedy feedback for three agents with and without position noise (same initial conditions)")
 
 
 def draw_fig7d(results: Results, stem: Path) -> list[Path]:
     """Ten agents to the origin with and without thrust perturbations."""
-    fig = Figure(figsize=(12, 5), layout="constrained")
-    left, right = fig.subplots(1, 2, width_ratios=[1.5, 1])
     sigma = results.task(results.run("perturbed").run_key).spec.noise.thrust_sigma
-    _mc_panel(left, results, ["unperturbed", "perturbed"], "runs")
-    left.set_title(f"(a) objective; thrust perturbations (eq. 36) $\\sigma$ = {sigma:g}", fontsize=10)
-    _time_hist(right, results, ["perturbed"])
-    right.set_title("(b) time to converge with perturbations", fontsize=10)
-    fig.suptitle("Fig. 7d: ten agents to the origin by greedy feedback (same initial conditions)")
-    return _save(fig, stem)
+    return _monte_carlo_figure(
+        results, stem, ["unperturbed", "perturbed"], ["perturbed"],
+        f"(a) objective; thrust perturbations (eq. 36) $\\sigma$ = {sigma:g}",
+        "(b) time to converge with perturbations",
+        "Fig. 7d: ten agents to the origin by greedy feedback (same initial conditions)")
 
 
 DRAW: dict[str, Any] = {

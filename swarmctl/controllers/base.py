@@ -17,7 +17,7 @@ no I/O.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Mapping, Protocol, Sequence, Union, runtime_checkable
+from typing import Callable, Mapping, Protocol, Sequence, Union, runtime_checkable
 
 import numpy as np
 
@@ -80,6 +80,18 @@ class Report:
     status: str | None = None
     message: str | None = None
     metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)
+
+
+def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_time: float | None,
+                optimal_time: float | None, describe: Callable[[], str]) -> Report:
+    """The report of an open-loop planner: its failure (``infeasible`` ...) becomes the run's
+    status and message; a plan adds ``time_ratio`` when the minimum time T* is known and
+    ``describe()`` to the message."""
+    if ok and optimal_time:
+        metrics = {**metrics, "time_ratio": plan_time / optimal_time}
+    if not ok:
+        return Report(status=status, message=failure, metrics=metrics)
+    return Report(status=None, message=describe(), metrics=metrics)
 
 
 @runtime_checkable

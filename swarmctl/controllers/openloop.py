@@ -15,7 +15,7 @@ from ..goals import Goal
 from ..lp import LPSolution, TimeLP, rank_of_rv
 from ..model import SwarmState
 from ..rotation_sets import check_kind, sample_rotations
-from .base import Command, Report, Rotate, Translate
+from .base import Command, Report, Rotate, Translate, plan_report
 
 ORDERS = ("solved", "sorted")
 
@@ -87,12 +87,9 @@ class LPPlan:
             "controllable_dof": self.controllable_dof,
             "optimal_time": self.optimal_time,
         }
-        if solution.ok and self.optimal_time:
-            metrics["time_ratio"] = solution.total_time / self.optimal_time
-        if not solution.ok:
-            return Report(status=solution.status, message=f"LP {solution.status}: {solution.message}",
-                          metrics=metrics)
-        message = (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
-                   f"from {self.rotations} {self.sampler} candidates, plan time {solution.total_time:.6g}, "
-                   f"residual |C x - d| = {residual:.3g}")
-        return Report(status=None, message=message, metrics=metrics)
+        return plan_report(
+            ok=solution.ok, status=solution.status, failure=f"LP {solution.status}: {solution.message}",
+            metrics=metrics, plan_time=solution.total_time, optimal_time=self.optimal_time,
+            describe=lambda: (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
+                              f"from {self.rotations} {self.sampler} candidates, plan time "
+                              f"{solution.total_time:.6g}, residual |C x - d| = {residual:.3g}"))

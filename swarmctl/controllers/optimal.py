@@ -13,7 +13,7 @@ import numpy as np
 from .. import optimal
 from ..goals import Goal
 from ..model import SwarmState
-from .base import Command, Report
+from .base import Command, Report, plan_report
 
 
 class OptimalPlan:
@@ -58,12 +58,10 @@ class OptimalPlan:
             # The least reachable |C x - d| when there is no plan (infeasible), else the end state's.
             "residual": executed if solution.ok else solution.floor,
         }
-        if solution.ok and solution.optimal_time:
-            metrics["time_ratio"] = self.plan.total_time / solution.optimal_time
-        if not solution.ok:
-            return Report(status=solution.status, message=f"optimal {solution.status}: {solution.message}",
-                          metrics=metrics)
-        message = (f"{result.message}; optimal plan ({solution.method}, {solution.status}) of "
-                   f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan time "
-                   f"{self.plan.total_time:.9g}, residual |C x - d| = {executed:.3g}: {solution.message}")
-        return Report(status=None, message=message, metrics=metrics)
+        return plan_report(
+            ok=solution.ok, status=solution.status, failure=f"optimal {solution.status}: {solution.message}",
+            metrics=metrics, plan_time=self.plan.total_time, optimal_time=solution.optimal_time,
+            describe=lambda: (f"{result.message}; optimal plan ({solution.method}, {solution.status}) of "
+                              f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan time "
+                              f"{self.plan.total_time:.9g}, residual |C x - d| = {executed:.3g}: "
+                              f"{solution.message}"))
