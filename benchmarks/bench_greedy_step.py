@@ -18,8 +18,8 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from swarmctl.controllers.feedback import best_rotation
-from swarmctl.rotations import rx, ry
+from swarmctl.control.feedback import best_rotation
+from swarmctl.core.rotations import rx, ry
 
 
 def _problems(count: int, n: int, rng: np.random.Generator):

@@ -1,7 +1,7 @@
 """Minimum-time planning three ways, measured side by side in one process.
 
 * closed form: ``T* = s1 + s2 - sign(det S) s3`` and the tetrahedron plan, through
-  ``swarmctl.optimal.solve`` (goal map, rank check, one 3x3 SVD); "formula" is the 3x3
+  ``swarmctl.theory.planner.solve`` (goal map, rank check, one 3x3 SVD); "formula" is the 3x3
   algebra alone;
 * SDP: the same problem as ``minimize tr Y`` over PSD 4x4 Y (cvxpy + Clarabel, the
   problem built once and reused, as the planner does);
@@ -24,11 +24,13 @@ import time
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from swarmctl import optimal, sampling
-from swarmctl.goals import Goal
-from swarmctl.lp import TimeLP
-from swarmctl.model import SwarmState
-from swarmctl.rotation_sets import sample_rotations
+from swarmctl import theory
+
+from swarmctl.core import sampling
+from swarmctl.core.goals import Goal
+from swarmctl.theory.lp import TimeLP
+from swarmctl.core.swarm import SwarmState
+from swarmctl.core.rotation_sampling import sample_rotations
 
 NS = (20, 50, 100, 200, 500, 1000, 5000)
 
@@ -38,7 +40,7 @@ def problem(seed: int, n: int = 3):
     positive octant (odd seeds) and sphere (even seeds)."""
     thrust = "positive-octant" if seed % 2 else "sphere"
     rng = np.random.default_rng(1000 + seed)
-    V = sampling.SAMPLERS[thrust](rng, n, 3)
+    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
     x0 = 5.0 * rng.standard_normal((n, 3))
     goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
     return SwarmState.create(x0, V, Rotation.random(rng=rng).as_matrix()), goal
@@ -46,18 +48,18 @@ def problem(seed: int, n: int = 3):
 
 def main(count: int = 20, rounds: int = 5, sweep: bool = False) -> None:
     problems = [problem(seed) for seed in range(count)]
-    sdp = optimal.TimeSDP("CLARABEL")
+    sdp = theory.TimeSDP("CLARABEL")
     lp = TimeLP(9, 200)
 
     def closed_form(state, goal, seed):
-        return optimal.solve(state, goal, verify=False)
+        return theory.solve(state, goal, verify=False)
 
     def formula(state, goal, seed):  # the 3x3 algebra alone: S = (Xhat - X) V^-1, special SVD, tetrahedron
         S = (goal.d.reshape(-1, 3) - state.positions).T @ np.linalg.inv(state.thrust.T)
-        return optimal.tetrahedron_plan(S)
+        return theory.tetrahedron_plan(S)
 
     def semidefinite(state, goal, seed):
-        return optimal.solve(state, goal, solver=sdp, method="sdp", verify=False)
+        return theory.solve(state, goal, solver=sdp, method="sdp", verify=False)
 
     def lp200(state, goal, seed):
         R = sample_rotations("euler-xyx", 200, np.random.default_rng(seed))

@@ -14,11 +14,11 @@ import time
 
 import numpy as np
 
-from swarmctl.controllers.feedback import Greedy, RandomRotation
-from swarmctl.controllers.lp_select import LPSelect
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.control.feedback import Greedy, RandomRotation
+from swarmctl.control.lp_select import LPSelect
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import StopRule, simulate
 
 
 def problem(seed: int):

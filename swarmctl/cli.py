@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .specfile import SpecError, load
+from swarmctl.experiment.loader import SpecError, load
 
 app = typer.Typer(
     name="swarmctl",
@@ -84,7 +84,7 @@ class _Progress:
 
 
 def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None):
-    from .sweep import load_plan
+    from swarmctl.experiment.sweep import load_plan
 
     if repetitions is not None and repetitions < 1:
         _bad_input([f"--repetitions: expected an integer >= 1, got {repetitions}"])
@@ -167,10 +167,10 @@ def run(
     `pandas.read_parquet(DIR)`), `manifest.json` and `recordings/RUN_KEY.rrd` (open with
     `rerun FILE.rrd`).
     """
-    from .campaign import OutputConflict, run_plan
-    from .executors import make_executor, parse_scheduler
-    from .record.manifest import environment
-    from .record.store import Busy
+    from swarmctl.experiment.campaign import OutputConflict, run_plan
+    from swarmctl.experiment.executors import make_executor, parse_scheduler
+    from swarmctl.io.manifest import environment
+    from swarmctl.io.store import Busy
 
     plan = _load_plan(spec_path, overrides, repetitions)
     try:
@@ -246,7 +246,7 @@ def _summarize(record: dict) -> None:
 
 
 def _print_plan(plan, target: Path) -> None:
-    from .campaign import status_of
+    from swarmctl.experiment.campaign import status_of
 
     states = status_of(plan, target)
     counts = {state: sum(1 for s in states.values() if s == state) for state in ("done", "failed", "todo")}
@@ -285,8 +285,8 @@ def compact(
 
     Example: `swarmctl compact results/perturbation`
     """
-    from .record import tables
-    from .record.store import Busy, ResultsDir
+    from swarmctl.io import tables
+    from swarmctl.io.store import Busy, ResultsDir
 
     store = ResultsDir(results_dir)
     manifest = store.manifest()
@@ -336,9 +336,9 @@ def analyze(
 
     Example: `swarmctl analyze experiments/meet_mean.yaml`
     """
-    from .controllability import analyze as analyze_swarm
-    from .runner import build
-    from .specfile import load_experiment
+    from swarmctl.theory.assessment import analyze as analyze_swarm
+    from swarmctl.experiment.build import build
+    from swarmctl.experiment.loader import load_experiment
 
     try:
         experiment = load_experiment(spec_path, overrides)
@@ -379,13 +379,13 @@ def schema(
 
     Example: `swarmctl schema --out swarmctl.schema.json`
     """
-    from .spec import ExperimentSpec
+    from swarmctl.experiment.spec import ExperimentSpec
 
     text = json.dumps(ExperimentSpec.model_json_schema(), indent=2) + "\n"
     if output is None:
         sys.stdout.write(text)
     else:
-        from .record.atomic import write_bytes
+        from swarmctl.io.atomic import write_bytes
 
         write_bytes(output, text.encode())
 
@@ -428,7 +428,7 @@ def show(
     """
     import pandas as pd
 
-    from .aggregate import aggregate, group_columns
+    from swarmctl.experiment.aggregate import aggregate, group_columns
 
     path = results_dir / "runs"
     if not path.is_dir():
@@ -479,7 +479,7 @@ def reproduce(
 
     Example: `swarmctl reproduce --quick`
     """
-    from .reproduce import reproduce as run_figures
+    from swarmctl.paper.reproduce import reproduce as run_figures
 
     try:
         report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs,
@@ -495,7 +495,7 @@ def figures(results_dir: ResultsArg) -> None:
 
     Example: `swarmctl figures results/paper`
     """
-    from .reproduce import redraw
+    from swarmctl.paper.reproduce import redraw
 
     if not results_dir.is_dir():
         _bad_input([f"RESULTS_DIR: expected a directory written by swarmctl reproduce, got {results_dir}"])

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl import analysis, rotations, sampling
-from swarmctl.analysis import SingularMeetingError
-from swarmctl.controllers import Greedy
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.simulate import StopRule, simulate
+from swarmctl import theory
+
+from swarmctl.core import rotations, sampling
+from swarmctl.theory.meeting import SingularMeetingError
+from swarmctl.control import Greedy
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import StopRule, simulate
 
 # --- rank of R_v ------------------------------------------------------------------
 
@@ -21,12 +23,12 @@ def test_controllable_dof_equals_rank_of_rv(n, seed):
     rng = np.random.default_rng(seed)
     thrust = sampling.sphere(rng, n, 3)
     expected = min(3 * n, 9)
-    assert analysis.controllable_dof(thrust) == expected
-    assert analysis.rv_rank(thrust, rng=rng) == expected
+    assert theory.controllable_dof(thrust) == expected
+    assert theory.rv_rank(thrust, rng=rng) == expected
     # Explicit rotations (the paper's XYX chain) give the same rank once there are >= 9.
     chain = np.stack([rotations.rx(a) @ rotations.ry(b) @ rotations.rx(c)
                       for a, b, c in rng.uniform(0, 2 * np.pi, (20, 3))])
-    assert analysis.rv_rank(thrust, chain) == expected
+    assert theory.rv_rank(thrust, chain) == expected
 
 
 @pytest.mark.parametrize("n", [3, 5])
@@ -34,28 +36,28 @@ def test_dependent_thrusts_give_six_dof(n):
     rng = np.random.default_rng(4)
     basis = sampling.sphere(rng, 2, 3)
     thrust = rng.normal(size=(n, 2)) @ basis  # all in one plane: rank 2
-    assert analysis.controllable_dof(thrust) == 6
-    assert analysis.rv_rank(thrust, rng=rng) == 6
+    assert theory.controllable_dof(thrust) == 6
+    assert theory.rv_rank(thrust, rng=rng) == 6
     identical = np.repeat(basis[:1], n, axis=0)  # rank 1
-    assert analysis.controllable_dof(identical) == analysis.rv_rank(identical) == 3
+    assert theory.controllable_dof(identical) == theory.rv_rank(identical) == 3
 
 
 def test_few_rotations_limit_the_rank():
     thrust = sampling.sphere(np.random.default_rng(5), 4, 3)
     some = rotations.haar(np.random.default_rng(6), 4)
-    assert analysis.rv_rank(thrust, some) == 4
+    assert theory.rv_rank(thrust, some) == 4
 
 
 def test_planar_rank_is_two():
     thrust = sampling.sphere(np.random.default_rng(7), 5, 2)
-    assert analysis.controllable_dof(thrust) == analysis.rv_rank(thrust) == 2
+    assert theory.controllable_dof(thrust) == theory.rv_rank(thrust) == 2
 
 
 def test_rank_shape_errors():
     with pytest.raises(ValueError, match="thrust"):
-        analysis.rv_rank(np.ones((3, 4)))
+        theory.rv_rank(np.ones((3, 4)))
     with pytest.raises(ValueError, match="rotations"):
-        analysis.rv_rank(np.ones((3, 3)), np.eye(3))
+        theory.rv_rank(np.ones((3, 3)), np.eye(3))
 
 
 # --- four agents in space ------------------------------------------------------------
@@ -65,8 +67,8 @@ def test_rank_shape_errors():
 def test_four_agent_meeting_point_is_where_greedy_meets(seed):
     rng = np.random.default_rng(seed)
     x, v = sampling.normal(rng, 4, 3, 5.0), sampling.sphere(rng, 4, 3)
-    assert np.linalg.cond(analysis.meeting_matrix(v)) < 15  # well-conditioned seed
-    point = analysis.four_agent_meeting_point(x, v)
+    assert np.linalg.cond(theory.meeting_matrix(v)) < 15  # well-conditioned seed
+    point = theory.four_agent_meeting_point(x, v)
     result = simulate(SwarmState.create(x, v), Goal.meet_mean(4), Greedy(solver="exact"),
                       StopRule(tol=1e-12, max_steps=50_000), np.random.default_rng(0))
     assert result.status == "converged"
@@ -78,19 +80,19 @@ def test_four_agent_meeting_point_is_where_greedy_meets(seed):
 def test_meeting_point_solves_eq23_in_any_orientation(seed):
     rng = np.random.default_rng(50 + seed)
     x, v = sampling.normal(rng, 4, 3, 5.0), sampling.sphere(rng, 4, 3) * rng.uniform(0.5, 2, (4, 1))
-    S = analysis.four_agent_integrated_rotation(x, v)
+    S = theory.four_agent_integrated_rotation(x, v)
     for i in range(3):  # eq. (23): x_i - x_{i+1} = S (v_{i+1} - v_i)
         np.testing.assert_allclose(x[i] - x[i + 1], S @ (v[i + 1] - v[i]), atol=1e-10)
-    point = analysis.four_agent_meeting_point(x, v)
+    point = theory.four_agent_meeting_point(x, v)
     np.testing.assert_allclose(x + v @ S.T, np.broadcast_to(point, (4, 3)), atol=1e-10)
     # The point does not depend on the current orientation (S ranges over all 3x3).
     R = rotations.haar(rng)
-    np.testing.assert_allclose(analysis.four_agent_meeting_point(x, v @ R.T), point, atol=1e-9)
+    np.testing.assert_allclose(theory.four_agent_meeting_point(x, v @ R.T), point, atol=1e-9)
 
 
 def test_meeting_matrix_matches_eq25_row_major():
     v = sampling.sphere(np.random.default_rng(8), 4, 3)
-    A = analysis.meeting_matrix(v)
+    A = theory.meeting_matrix(v)
     R_t = np.random.default_rng(9).normal(size=(3, 3))
     expected = np.concatenate([R_t @ (v[k + 1] - v[k]) for k in range(3)])
     np.testing.assert_allclose(A @ R_t.reshape(-1), expected, atol=1e-14)
@@ -107,15 +109,15 @@ def test_meeting_matrix_matches_eq25_row_major():
 def test_singular_meeting_matrix_raises(thrust, rank):
     x = sampling.normal(np.random.default_rng(10), 4, 3)
     with pytest.raises(SingularMeetingError, match=rf"singular \(rank {rank}\)"):
-        analysis.four_agent_meeting_point(x, thrust)
+        theory.four_agent_meeting_point(x, thrust)
     assert issubclass(SingularMeetingError, ValueError)
 
 
 def test_four_agent_shape_errors():
     with pytest.raises(ValueError, match=r"4 agents"):
-        analysis.four_agent_meeting_point(np.zeros((3, 3)), np.eye(3))
+        theory.four_agent_meeting_point(np.zeros((3, 3)), np.eye(3))
     with pytest.raises(ValueError, match=r"\(n_agents, 3\)"):
-        analysis.four_agent_meeting_point(np.zeros((4, 2)), np.ones((4, 2)))
+        theory.four_agent_meeting_point(np.zeros((4, 2)), np.ones((4, 2)))
 
 
 # --- two agents in the plane ----------------------------------------------------------
@@ -133,44 +135,44 @@ def test_corrected_eq3_equals_direct_solve(seed):
     speed = rng.uniform(0.3, 3.0)
     x1, x2, v1, v2 = random_pair(rng, (speed, speed))
     phi1, phi2 = np.arctan2(v1[1], v1[0]), np.arctan2(v2[1], v2[0])
-    point = analysis.planar_meeting_point(x1, x2, phi1, phi2)
-    direct, theta, t = analysis.planar_fastest_meeting(x1, x2, v1, v2)
+    point = theory.planar_meeting_point(x1, x2, phi1, phi2)
+    direct, theta, t = theory.planar_fastest_meeting(x1, x2, v1, v2)
     R = rotations.rot2(theta)
     np.testing.assert_allclose(x1 + t * R @ v1, x2 + t * R @ v2, atol=1e-10)  # the direct solve meets
     np.testing.assert_allclose(point, direct, atol=1e-9)
-    np.testing.assert_allclose(analysis.planar_meeting_point_from_thrust(x1, x2, v1, v2), direct, atol=1e-9)
+    np.testing.assert_allclose(theory.planar_meeting_point_from_thrust(x1, x2, v1, v2), direct, atol=1e-9)
     # Heading offsets by 2 pi do not matter.
-    np.testing.assert_allclose(analysis.planar_meeting_point(x1, x2, phi1 + 2 * np.pi, phi2), direct, atol=1e-9)
+    np.testing.assert_allclose(theory.planar_meeting_point(x1, x2, phi1 + 2 * np.pi, phi2), direct, atol=1e-9)
 
 
 def test_eq3_assumes_equal_speeds():
     rng = np.random.default_rng(400)
     x1, x2, v1, v2 = random_pair(rng, (1.0, 2.0))
-    direct, _, _ = analysis.planar_fastest_meeting(x1, x2, v1, v2)
-    eq3 = analysis.planar_meeting_point(x1, x2, np.arctan2(v1[1], v1[0]), np.arctan2(v2[1], v2[0]))
+    direct, _, _ = theory.planar_fastest_meeting(x1, x2, v1, v2)
+    eq3 = theory.planar_meeting_point(x1, x2, np.arctan2(v1[1], v1[0]), np.arctan2(v2[1], v2[0]))
     assert np.linalg.norm(eq3 - direct) > 0.1
-    np.testing.assert_allclose(analysis.planar_meeting_point_from_thrust(x1, x2, v1, v2), direct, atol=1e-9)
+    np.testing.assert_allclose(theory.planar_meeting_point_from_thrust(x1, x2, v1, v2), direct, atol=1e-9)
     # Same heading, different speeds: still a unique meeting point.
-    point = analysis.planar_meeting_point_from_thrust(x1, x2, v1, 2 * v1)
-    np.testing.assert_allclose(point, analysis.planar_fastest_meeting(x1, x2, v1, 2 * v1)[0], atol=1e-9)
+    point = theory.planar_meeting_point_from_thrust(x1, x2, v1, 2 * v1)
+    np.testing.assert_allclose(point, theory.planar_fastest_meeting(x1, x2, v1, 2 * v1)[0], atol=1e-9)
 
 
 def test_antiparallel_equal_speeds_meet_at_the_midpoint():
     x1, x2 = np.array([0.0, 0.0]), np.array([3.0, 4.0])
-    point = analysis.planar_meeting_point_from_thrust(x1, x2, np.array([0.0, 1.0]), np.array([0.0, -1.0]))
+    point = theory.planar_meeting_point_from_thrust(x1, x2, np.array([0.0, 1.0]), np.array([0.0, -1.0]))
     np.testing.assert_allclose(point, [1.5, 2.0], atol=1e-15)
 
 
 def test_parallel_headings_raise():
     x1, x2 = np.array([0.0, 0.0]), np.array([1.0, 2.0])
     with pytest.raises(ValueError, match="parallel"):
-        analysis.planar_meeting_point(x1, x2, 0.3, 0.3)
+        theory.planar_meeting_point(x1, x2, 0.3, 0.3)
     with pytest.raises(ValueError, match="parallel"):
-        analysis.planar_meeting_point(x1, x2, 0.3, 0.3 + 2 * np.pi)
+        theory.planar_meeting_point(x1, x2, 0.3, 0.3 + 2 * np.pi)
     with pytest.raises(ValueError, match="parallel"):
-        analysis.planar_meeting_point_from_thrust(x1, x2, [0.6, 0.8], [0.6, 0.8])
+        theory.planar_meeting_point_from_thrust(x1, x2, [0.6, 0.8], [0.6, 0.8])
     with pytest.raises(ValueError, match="never meet"):
-        analysis.fastest_meeting_time(x1, x2, [0.6, 0.8], [0.6, 0.8])
+        theory.fastest_meeting_time(x1, x2, [0.6, 0.8], [0.6, 0.8])
 
 
 def test_pairwise_meeting_points_are_reached_by_one_rotation():
@@ -180,7 +182,7 @@ def test_pairwise_meeting_points_are_reached_by_one_rotation():
     v = sampling.sphere(rng, n, 2)
     R0 = rotations.rot2(0.7)
     state = SwarmState.create(x, v, R0)
-    pairs = analysis.pairwise_meeting_points(x, state.world_thrust())
+    pairs = theory.pairwise_meeting_points(x, state.world_thrust())
     assert len(pairs) == n * (n - 1) // 2
     assert [(i, j) for i, j, _, _ in pairs] == [(i, j) for i in range(n) for j in range(i + 1, n)]
     w = state.world_thrust()
@@ -199,7 +201,7 @@ def test_pairwise_meeting_points_are_reached_by_one_rotation():
 def test_pairwise_skips_identical_thrusts():
     x = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
     v = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
-    pairs = analysis.pairwise_meeting_points(x, v)
+    pairs = theory.pairwise_meeting_points(x, v)
     assert [(i, j) for i, j, _, _ in pairs] == [(0, 2), (1, 2)]
 
 
@@ -207,18 +209,18 @@ def test_fastest_meeting_time_in_3d_is_achieved():
     rng = np.random.default_rng(600)
     x1, x2 = rng.normal(size=(2, 3)) * 5
     v1, v2 = sampling.sphere(rng, 2, 3)
-    t = analysis.fastest_meeting_time(x1, x2, v1, v2)
+    t = theory.fastest_meeting_time(x1, x2, v1, v2)
     # One rotation aligning R (v1 - v2) with x2 - x1 (eq. 5-6 style), then translate for t.
-    from swarmctl.controllers.steer import aligning_rotation
+    from swarmctl.core.rotations import aligning_rotation
     R = aligning_rotation(v1 - v2, x2 - x1)
     np.testing.assert_allclose(x1 + t * R @ v1, x2 + t * R @ v2, atol=1e-10)
-    assert analysis.fastest_meeting_time(x1, x1, v1, v2) == 0.0
+    assert theory.fastest_meeting_time(x1, x1, v1, v2) == 0.0
 
 
 def test_planar_shape_errors():
     with pytest.raises(ValueError, match="x1"):
-        analysis.planar_meeting_point(np.zeros(3), np.zeros(2), 0.0, 1.0)
+        theory.planar_meeting_point(np.zeros(3), np.zeros(2), 0.0, 1.0)
     with pytest.raises(ValueError, match="one shape"):
-        analysis.fastest_meeting_time(np.zeros(2), np.zeros(3), np.ones(2), np.ones(3))
+        theory.fastest_meeting_time(np.zeros(2), np.zeros(3), np.ones(2), np.ones(3))
     with pytest.raises(ValueError, match=r"\(n_agents, 2\)"):
-        analysis.pairwise_meeting_points(np.zeros((3, 3)), np.ones((3, 3)))
+        theory.pairwise_meeting_points(np.zeros((3, 3)), np.ones((3, 3)))

@@ -10,11 +10,12 @@ import pytest
 from typer.testing import CliRunner
 
 from swarmctl.cli import app
-from swarmctl.controllability import analyze, objective_floor
-from swarmctl.controllers.feedback import Greedy
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.theory.assessment import analyze
+from swarmctl.theory.reachability import objective_floor
+from swarmctl.control.feedback import Greedy
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import StopRule, simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl.controllers.feedback import Greedy, RandomRotation, best_rotation
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.rotations import is_rotation
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.control.feedback import Greedy, RandomRotation, best_rotation
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.core.rotations import is_rotation
+from swarmctl.sim.loop import StopRule, simulate
 
 
 def problem(seed: int, n: int = 3):

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import minimize_scalar
 
-from swarmctl.goals import Goal
+from swarmctl.core.goals import Goal
 
 SETTINGS = settings(max_examples=25, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
@@ -188,7 +188,7 @@ def test_rate_depends_on_rotation(dim):
 
 def test_rate_dependence_agrees_with_rotating_the_velocities():
     # Check the claim itself: |C vec(R V)|^2 changes with R exactly for the masks.
-    from swarmctl.rotations import haar
+    from swarmctl.core.rotations import haar
 
     rng = np.random.default_rng(4)
     n, dim = 4, 3
@@ -227,7 +227,7 @@ def test_rate_rejects_velocities_of_the_wrong_shape():
 
 
 def test_meet_pair_goal_leaves_the_others_free():
-    from swarmctl.goals import Goal
+    from swarmctl.core.goals import Goal
 
     x = np.arange(15.0).reshape(5, 3)
     goal = Goal.meet_pair(5, 1, 3)

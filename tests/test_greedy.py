@@ -8,11 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from swarmctl import rotations
-from swarmctl.controllers import Greedy, best_rotation
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.core import rotations
+from swarmctl.control import Greedy, best_rotation
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import StopRule, simulate
 
 SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
@@ -208,7 +208,7 @@ def test_greedy_step_uses_the_best_rotation_and_eq31():
     controller = Greedy()
     controller.reset(state, goal, rng)
     commands = controller(state, goal)
-    from swarmctl.controllers import apply
+    from swarmctl.core.commands import apply
 
     after = apply(state, commands)
     target = best_rotation(goal.residual(x), v)

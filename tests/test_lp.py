@@ -6,14 +6,17 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from swarmctl import lp, rotations, sampling
-from swarmctl.controllers.openloop import LPPlan
-from swarmctl.goals import Goal
-from swarmctl.lp import TimeLP, displacement_matrix, rank_of_rv
-from swarmctl.model import SwarmState
-from swarmctl.record.tables import METRICS
-from swarmctl.rotation_sets import SAMPLERS, sample_rotations
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.theory.linalg import SOLVER_STATUSES
+
+from swarmctl.core import rotations, sampling
+from swarmctl.control.lp_plan import LPPlan
+from swarmctl.core.goals import Goal
+from swarmctl.theory.lp import TimeLP
+from swarmctl.theory.reachability import rv_matrix, rv_rank
+from swarmctl.core.swarm import SwarmState
+from swarmctl.io.tables import METRICS
+from swarmctl.core.rotation_sampling import ROTATION_SAMPLERS, sample_rotations
+from swarmctl.sim.loop import StopRule, simulate
 
 THRUSTS = ("positive-octant", "sphere")  # the reference's normalized rand, and uniform on the sphere
 
@@ -21,7 +24,7 @@ THRUSTS = ("positive-octant", "sphere")  # the reference's normalized rand, and 
 def problem(seed: int, n: int, thrust: str = "sphere"):
     """Reference initial conditions: starts randn * 5, goals randn * 2."""
     rng = np.random.default_rng(seed)
-    V = sampling.SAMPLERS[thrust](rng, n, 3)
+    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
     x0 = 5.0 * rng.standard_normal((n, 3))
     goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
     return SwarmState.create(x0, V), goal
@@ -34,7 +37,7 @@ def run(state, goal, controller, seed=0):
 # --- rotation sets ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("kind", SAMPLERS)
+@pytest.mark.parametrize("kind", ROTATION_SAMPLERS)
 @pytest.mark.parametrize("count", [1, 2, 57])
 def test_samplers_give_proper_rotations_deterministically(kind, count):
     R = sample_rotations(kind, count, np.random.default_rng(3))
@@ -87,13 +90,13 @@ def test_displacement_matrix_columns_and_rank():
     R = sample_rotations("haar", 40, rng)
     for n, expected in [(1, 3), (2, 6), (3, 9), (4, 9), (6, 9)]:
         V = sampling.sphere(rng, n, 3)
-        A = displacement_matrix(V, R)
+        A = rv_matrix(V, R)
         assert A.shape == (3 * n, 40)
         for j in (0, 17, 39):
             np.testing.assert_allclose(A[:, j], (V @ R[j].T).reshape(-1), atol=1e-15)
-        assert rank_of_rv(V, R) == expected  # at most 9 controllable DOF (eq. 14)
+        assert rv_rank(V, R) == expected  # at most 9 controllable DOF (eq. 14)
     parallel = np.array([[1.0, 0, 0], [2.0, 0, 0], [0, 1.0, 0]])
-    assert rank_of_rv(parallel, R) == 6  # dependent thrusts lose DOF
+    assert rv_rank(parallel, R) == 6  # dependent thrusts lose DOF
 
 
 @pytest.mark.parametrize("thrust", THRUSTS)
@@ -105,7 +108,7 @@ def test_lp_plan_reaches_the_goals(seed, n, thrust):
     result = run(state, goal, controller, seed)
     solution = controller.solution
     assert solution.status == "optimal", solution.message
-    M = goal.C @ displacement_matrix(state.thrust, controller.candidates)
+    M = goal.C @ rv_matrix(state.thrust, controller.candidates)
     b = goal.error(state.positions)
     t = solution.durations
     assert np.abs(M @ t - b).max() <= 1e-9 * max(1.0, np.abs(b).max())
@@ -198,7 +201,7 @@ def test_already_at_the_goal_is_an_empty_plan():
 def test_consistent_goal_outside_the_cone_is_infeasible_with_reason():
     R = np.eye(3)[None]
     v = np.array([[1.0, 0.0, 0.0]])
-    solution = TimeLP(3, 1).solve(displacement_matrix(v, R), -v[0])  # only forward, asked to go back
+    solution = TimeLP(3, 1).solve(rv_matrix(v, R), -v[0])  # only forward, asked to go back
     assert solution.status == "infeasible"
     assert solution.durations is None
     assert "do not positively span" in solution.message
@@ -207,7 +210,7 @@ def test_consistent_goal_outside_the_cone_is_infeasible_with_reason():
 def test_out_of_span_goal_is_infeasible_with_reason():
     R = np.eye(3)[None]
     v = np.array([[1.0, 0.0, 0.0]])
-    solution = TimeLP(3, 1).solve(displacement_matrix(v, R), np.array([0.0, 1.0, 0.0]))
+    solution = TimeLP(3, 1).solve(rv_matrix(v, R), np.array([0.0, 1.0, 0.0]))
     assert solution.status == "infeasible"
     assert "rank(C R_v) = 1 < rank([C R_v | d - C x0]) = 2" in solution.message
 
@@ -253,7 +256,7 @@ def test_solver_statuses_are_mapped(monkeypatch, raw, expected):
     solution = TimeLP(9, 50).solve_goal(goal, state.positions, state.thrust,
                                         sample_rotations("haar", 50, np.random.default_rng(0)))
     assert solution.status == expected
-    assert solution.status in lp.LP_STATUSES
+    assert solution.status in SOLVER_STATUSES
     assert solution.durations is None and solution.message
 
 

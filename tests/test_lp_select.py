@@ -6,12 +6,12 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from swarmctl import sampling
-from swarmctl.controllers.lp_select import LPSelect
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.record.tables import METRICS
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.core import sampling
+from swarmctl.control.lp_select import LPSelect
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.io.tables import METRICS
+from swarmctl.sim.loop import StopRule, simulate
 
 
 def problem(seed: int, n: int = 3):

@@ -11,8 +11,8 @@ from hypothesis import strategies as st
 from scipy.integrate import quad_vec
 from scipy.spatial.transform import Rotation
 
-from swarmctl import rotations
-from swarmctl.model import SwarmState
+from swarmctl.core import rotations
+from swarmctl.core.swarm import SwarmState
 
 PI = np.pi
 SETTINGS = settings(max_examples=30, deadline=None, derandomize=True, database=None)

@@ -8,28 +8,38 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from swarmctl import optimal, sampling
-from swarmctl.analysis import fastest_meeting_time, four_agent_meeting_point
-from swarmctl.controllability import objective_floor
-from swarmctl.controllers.openloop import LPPlan
-from swarmctl.controllers.optimal import OptimalPlan
-from swarmctl.goals import Goal
-from swarmctl.lp import TimeLP
-from swarmctl.model import SwarmState
-from swarmctl.record.tables import METRICS
-from swarmctl.rotation_sets import sample_rotations
-from swarmctl.simulate import StopRule, simulate
+from swarmctl import theory
+from swarmctl.control.playback import PlanPlayback
+from swarmctl.theory import planner
+
+from swarmctl.core import sampling
+from swarmctl.theory.meeting import fastest_meeting_time, four_agent_meeting_point
+from swarmctl.theory.reachability import objective_floor
+from swarmctl.control.lp_plan import LPPlan
+from swarmctl.control.time_optimal import OptimalPlan
+from swarmctl.core.goals import Goal
+from swarmctl.theory.lp import TimeLP
+from swarmctl.core.swarm import SwarmState
+from swarmctl.io.tables import METRICS
+from swarmctl.core.rotation_sampling import sample_rotations
+from swarmctl.sim.loop import StopRule, simulate
 
 NS = (20, 50, 100, 200, 500, 1000, 5000)
 SEEDS = range(20)
 
+
+
+def executed(state, goal, plan):
+    """Positions after the simulator played ``plan`` back from ``state``."""
+    stop = StopRule(tol=0.0, max_steps=plan.segments + 1)
+    return simulate(state, goal, PlanPlayback(plan), stop, np.random.default_rng(0)).positions[-1]
 
 def problem(seed: int, n: int = 3, thrust: str | None = None):
     """Reference initial conditions (starts randn * 5, goals randn * 2); thrusts alternate
     between the reference's positive octant (ill-conditioned) and uniform on the sphere."""
     thrust = thrust or ("positive-octant" if seed % 2 else "sphere")
     rng = np.random.default_rng(1000 + seed)
-    V = sampling.SAMPLERS[thrust](rng, n, 3)
+    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
     x0 = 5.0 * rng.standard_normal((n, 3))
     goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
     return SwarmState.create(x0, V, Rotation.random(rng=rng).as_matrix()), goal
@@ -57,33 +67,33 @@ def assert_proper(plan, max_segments):
 
 
 def test_quaternion_map_is_scipys_rotation_scalar_last():
-    A = optimal.quaternion_map()
+    A = theory.quaternion_map()
     rng = np.random.default_rng(0)
     for q in rng.standard_normal((50, 4)):
         q /= np.linalg.norm(q)
-        R = optimal.rotation_from_gram(np.outer(q, q))
+        R = theory.rotation_from_gram(np.outer(q, q))
         np.testing.assert_allclose(R, Rotation.from_quat(q).as_matrix(), atol=1e-15)  # scalar-last (x, y, z, w)
-    np.testing.assert_array_equal(optimal.rotation_from_gram(np.eye(4)), 0.0)  # A(I) = 0: tr Y is free
+    np.testing.assert_array_equal(theory.rotation_from_gram(np.eye(4)), 0.0)  # A(I) = 0: tr Y is free
     assert np.array_equal(A, np.swapaxes(A, 2, 3))
-    np.testing.assert_allclose(optimal.rotation_from_gram(np.diag([0, 0, 0, 1.0])), np.eye(3))  # w = 1
+    np.testing.assert_allclose(theory.rotation_from_gram(np.diag([0, 0, 0, 1.0])), np.eye(3))  # w = 1
 
 
 def test_minimum_time_on_known_matrices():
     R = Rotation.random(rng=np.random.default_rng(1)).as_matrix()
-    assert optimal.minimum_time(2.5 * R) == pytest.approx(2.5, rel=1e-14)  # one rotation held 2.5
-    assert optimal.minimum_time(np.zeros((3, 3))) == 0.0
-    assert optimal.minimum_time(-np.eye(3)) == pytest.approx(3.0)  # -I = (sum of the three pi turns) / 3 * 3
-    assert optimal.minimum_time(np.diag([1.0, 0.0, 0.0])) == pytest.approx(1.0)  # (I + Rx(pi)) / 2, det 0
-    assert optimal.minimum_time(R @ np.diag([3.0, 2.0, -1.0])) == pytest.approx(6.0)  # det < 0: s1 + s2 + s3
+    assert theory.minimum_time(2.5 * R) == pytest.approx(2.5, rel=1e-14)  # one rotation held 2.5
+    assert theory.minimum_time(np.zeros((3, 3))) == 0.0
+    assert theory.minimum_time(-np.eye(3)) == pytest.approx(3.0)  # -I = (sum of the three pi turns) / 3 * 3
+    assert theory.minimum_time(np.diag([1.0, 0.0, 0.0])) == pytest.approx(1.0)  # (I + Rx(pi)) / 2, det 0
+    assert theory.minimum_time(R @ np.diag([3.0, 2.0, -1.0])) == pytest.approx(6.0)  # det < 0: s1 + s2 + s3
     with pytest.raises(ValueError, match=r"S to have shape \(3, 3\)"):
-        optimal.minimum_time(np.eye(2))
+        theory.minimum_time(np.eye(2))
 
 
 def test_special_svd_gives_proper_factors():
     rng = np.random.default_rng(2)
     for _ in range(20):
         S = rng.standard_normal((3, 3))
-        U, s, W = optimal.special_svd(S)
+        U, s, W = theory.special_svd(S)
         for Q in (U, W):
             assert abs(np.linalg.det(Q) - 1.0) <= 1e-12
         np.testing.assert_allclose(U @ np.diag(s) @ W.T, S, atol=1e-13)
@@ -97,7 +107,7 @@ def test_random_rotation_sequences_never_beat_t_star():
         R = Rotation.random(834 * k, rng=rng).as_matrix().reshape(834, k, 3, 3)
         t = rng.exponential(size=(834, k)) * (rng.random((834, k)) < 0.8)
         S = np.einsum("pk,pkab->pab", t, R)
-        T_star = np.array([optimal.minimum_time(s) for s in S])
+        T_star = np.array([theory.minimum_time(s) for s in S])
         assert np.all(T_star <= t.sum(axis=1) * (1 + 1e-12) + 1e-15)
 
 
@@ -105,7 +115,7 @@ def test_random_candidate_sets_in_the_lp_never_beat_t_star():
     # 1000 random candidate sets of N = 40 into the LP (fewer, larger sets than 10^4 of a few,
     # to keep the test fast), for one problem: no LP optimum is below T*.
     state, goal = problem(0)
-    T_star = optimal.minimum_time(square_S(state, goal))
+    T_star = theory.minimum_time(square_S(state, goal))
     lp = TimeLP(9, 40)
     rng = np.random.default_rng(4)
     feasible = 0
@@ -124,7 +134,7 @@ def test_random_candidate_sets_in_the_lp_never_beat_t_star():
 def test_closed_form_plan_reaches_the_goal_in_t_star(seed):
     state, goal = problem(seed)
     S = square_S(state, goal)
-    T = optimal.minimum_time(S)
+    T = theory.minimum_time(S)
     s = np.linalg.svd(S, compute_uv=False)
     assert T == pytest.approx(s[0] + s[1] - np.sign(np.linalg.det(S)) * s[2], rel=1e-14)
     controller = OptimalPlan()
@@ -152,10 +162,10 @@ def test_closed_form_plan_reaches_the_goal_in_t_star(seed):
 
 def test_tetrahedron_plan_drops_empty_segments():
     R = Rotation.random(rng=np.random.default_rng(5)).as_matrix()
-    plan = optimal.tetrahedron_plan(4.0 * R)
+    plan = theory.tetrahedron_plan(4.0 * R)
     assert plan.segments == 1 and plan.total_time == pytest.approx(4.0)
     np.testing.assert_allclose(plan.rotations[0], R, atol=1e-14)
-    assert optimal.tetrahedron_plan(np.zeros((3, 3))).segments == 0
+    assert theory.tetrahedron_plan(np.zeros((3, 3))).segments == 0
 
 
 # --- T* against the paper's LP -----------------------------------------------------------
@@ -169,7 +179,7 @@ def lps():
 @pytest.mark.parametrize("seed", SEEDS)
 def test_t_star_bounds_the_lp_for_every_n(seed, lps):
     state, goal = problem(seed)
-    T_star = optimal.minimum_time(square_S(state, goal))
+    T_star = theory.minimum_time(square_S(state, goal))
     rng = np.random.default_rng(seed)
     totals = {}
     for N in NS:
@@ -182,14 +192,14 @@ def test_t_star_bounds_the_lp_for_every_n(seed, lps):
         assert solution.total_time >= T_star * (1 - 1e-7), (N, solution.total_time, T_star)
         # and exactly: whatever the LP realized, it took at least T* of that
         realized = np.einsum("j,jab->ab", solution.durations, R)
-        assert optimal.minimum_time(realized) <= solution.total_time * (1 + 1e-12)
+        assert theory.minimum_time(realized) <= solution.total_time * (1 + 1e-12)
     assert totals[5000] <= 1.01 * T_star, (totals[5000], T_star)
 
 
 def test_lp_reports_optimal_time_and_ratio():
     state, goal = problem(6)
     result = run(state, goal, LPPlan(rotations=200))
-    T_star = optimal.minimum_time(square_S(state, goal))
+    T_star = theory.minimum_time(square_S(state, goal))
     assert result.metrics["optimal_time"] == pytest.approx(T_star, rel=1e-12)
     assert result.metrics["time_ratio"] == pytest.approx(result.metrics["plan_time"] / T_star, rel=1e-12)
     assert result.metrics["time_ratio"] >= 1.0 - 1e-9
@@ -205,14 +215,14 @@ def test_lp_reports_optimal_time_and_ratio():
 @pytest.mark.parametrize("seed", range(8))
 def test_sdp_equals_the_closed_form_in_the_square_case(seed):
     state, goal = problem(seed)
-    closed = optimal.solve(state, goal)
-    sdp = optimal.solve(state, goal, method="sdp")
+    closed = theory.solve(state, goal)
+    sdp = theory.solve(state, goal, method="sdp")
     assert sdp.status == "optimal" and sdp.method == "sdp", sdp.message
     assert sdp.optimal_time == pytest.approx(closed.optimal_time, rel=1e-6)
     assert_proper(sdp.plan, 4)
     assert sdp.plan.total_time == pytest.approx(sdp.optimal_time, rel=1e-6)
-    assert sdp.residual <= optimal.ACCEPT_RTOL * np.linalg.norm(goal.error(state.positions))
-    end = optimal.execute(state, goal, sdp.plan)
+    assert sdp.residual <= theory.ACCEPT_RTOL * np.linalg.norm(goal.error(state.positions))
+    end = executed(state, goal, sdp.plan)
     assert np.abs(end - goal.d.reshape(3, 3)).max() <= 1e-8
 
 
@@ -222,13 +232,13 @@ def test_four_agents_meet_at_the_eq_26_point_in_least_time(seed, kind):
     state, _ = problem(seed, 4, "sphere")
     goal = Goal.meet_mean(4) if kind == "mean" else Goal.meet_agent(4, 3)
     point = four_agent_meeting_point(state.positions, state.thrust)
-    closed = optimal.solve(state, goal)
-    sdp = optimal.solve(state, goal, method="sdp")
+    closed = theory.solve(state, goal)
+    sdp = theory.solve(state, goal, method="sdp")
     assert closed.method == "closed_form" and sdp.method == "sdp", sdp.message
     assert sdp.optimal_time == pytest.approx(closed.optimal_time, rel=1e-6)
     for solution in (closed, sdp):
         assert_proper(solution.plan, 4 if solution is sdp else 3)
-        end = optimal.execute(state, goal, solution.plan)
+        end = executed(state, goal, solution.plan)
         np.testing.assert_allclose(end, np.broadcast_to(point, (4, 3)), atol=1e-8 * max(1, np.abs(point).max()))
 
 
@@ -240,7 +250,7 @@ def test_two_agents_meet_in_the_distance_over_the_thrust_difference(seed):
     expected = np.linalg.norm(x1 - x2) / np.linalg.norm(v1 - v2)
     assert expected == pytest.approx(fastest_meeting_time(x1, x2, v1, v2))
     goal = Goal.meet_mean(2)
-    sdp = optimal.solve(state, goal, method="sdp")
+    sdp = theory.solve(state, goal, method="sdp")
     assert sdp.status == "optimal" and sdp.optimal_time == pytest.approx(expected, rel=1e-6), sdp.message
     assert_proper(sdp.plan, 4)
     controller = OptimalPlan()
@@ -279,7 +289,7 @@ def test_a_pair_among_many_meets_in_the_two_agent_time():
     assert solution.optimal_time == pytest.approx(expected, rel=1e-14)
     assert result.status == "converged" and result.metrics["residual"] <= 1e-9
     np.testing.assert_allclose(solution.circle.point, result.positions[-1][3], atol=1e-9)
-    sdp = optimal.solve(state, goal, method="sdp")
+    sdp = theory.solve(state, goal, method="sdp")
     assert sdp.optimal_time == pytest.approx(expected, rel=1e-6)
 
 
@@ -309,7 +319,7 @@ def test_sdp_plans_general_linear_goals(case):
         assert solution.method == "single_vector" and solution.plan.segments == 1
         e = goal.d - state.positions[0]
         assert solution.optimal_time == pytest.approx(np.linalg.norm(e) / np.linalg.norm(state.thrust[0]))
-        sdp = optimal.solve(state, goal, method="sdp")
+        sdp = theory.solve(state, goal, method="sdp")
         assert sdp.method == "sdp" and sdp.optimal_time == pytest.approx(solution.optimal_time, rel=1e-6)
     else:
         assert solution.method == "sdp", solution.message
@@ -350,7 +360,7 @@ def test_closest_mode_reaches_the_least_residual_in_least_time(n):
     assert result.metrics["residual"] == pytest.approx(floor, rel=1e-9)
     assert_proper(solution.plan, 3)
     # least time among the least-residual plans: S is unique here, and SDP on the projected goal agrees
-    sdp = optimal.solve(state, goal, mode="closest", method="sdp")
+    sdp = theory.solve(state, goal, mode="closest", method="sdp")
     assert sdp.optimal_time == pytest.approx(solution.optimal_time, rel=1e-6)
     assert sdp.residual == pytest.approx(floor, rel=1e-9)
 
@@ -378,7 +388,7 @@ def test_identical_thrusts_never_meet():
     closest = run(state, Goal.meet_mean(2), OptimalPlan(mode="closest"))
     assert closest.steps == 0 and closest.metrics["optimal_time"] == 0.0
     with pytest.raises(ValueError, match="never meet"):
-        optimal.two_agent_meeting(*state.positions, *V)
+        theory.two_agent_meeting(*state.positions, *V)
 
 
 def test_goals_equal_to_starts_are_an_empty_plan():
@@ -399,7 +409,7 @@ def test_bad_arguments_are_clear_errors():
         OptimalPlan().reset(planar, Goal.origin(2, dim=2), np.random.default_rng(0))
     state, goal = problem(0)
     with pytest.raises(ValueError, match="goal for 3 agents"):
-        optimal.solve(state, Goal.origin(4))
+        theory.solve(state, Goal.origin(4))
 
 
 # --- solver trouble is data ----------------------------------------------------------------
@@ -415,7 +425,7 @@ def test_solver_failure_is_data_and_scs_is_the_fallback(monkeypatch):
         return real(self, *args, solver=solver, **kwargs)
 
     monkeypatch.setattr(cp.Problem, "solve", clarabel_fails)
-    solution = optimal.solve(state, goal)
+    solution = theory.solve(state, goal)
     assert solution.status == "optimal" and solution.solver == "SCS"
     assert "simulated Clarabel failure" in solution.message and "fell back to SCS" in solution.message
 
@@ -430,7 +440,7 @@ def test_solver_failure_is_data_and_scs_is_the_fallback(monkeypatch):
 
 def test_a_plan_that_misses_the_goal_is_rejected(monkeypatch):
     state, goal = problem(14, 2)
-    monkeypatch.setattr(optimal, "refine", lambda plan, G, target: optimal.Plan(plan.rotations,
+    monkeypatch.setattr(planner, "refine", lambda plan, G, target: theory.SegmentPlan(plan.rotations,
                                                                                plan.durations * 1.001))
     result = run(state, goal, OptimalPlan())
     assert result.status == "solver_error" and result.steps == 0

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl import rotations, sampling
-from swarmctl.controllers.orbit import Orbit
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.record.tables import METRICS
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.core import rotations, sampling
+from swarmctl.control.orbit import Orbit
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.io.tables import METRICS
+from swarmctl.sim.loop import StopRule, simulate
 
 PI = np.pi
 X, Y = np.eye(3)[0], np.eye(3)[1]

@@ -14,10 +14,10 @@ from rerun.chunk import RrdReader
 from typer.testing import CliRunner
 
 from swarmctl.cli import app
-from swarmctl.record import tables
-from swarmctl.runner import build, execute
-from swarmctl.sweep import load_plan
-from swarmctl.specfile import load
+from swarmctl.io import tables
+from swarmctl.experiment.build import build, execute
+from swarmctl.experiment.sweep import load_plan
+from swarmctl.experiment.loader import load
 
 ROOT = Path(__file__).resolve().parents[1]
 GREEDY = ROOT / "experiments" / "greedy.yaml"

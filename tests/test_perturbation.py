@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl.perturb import PositionNoise, ThrustPerturbation
-from swarmctl.runner import build
-from swarmctl.simulate import simulate
-from swarmctl.specfile import load, load_experiment
+from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
+from swarmctl.experiment.build import build
+from swarmctl.sim.loop import simulate
+from swarmctl.experiment.loader import load, load_experiment
 
 from pathlib import Path
 
@@ -46,7 +46,7 @@ def test_perturbed_runs_are_reproducible_and_seed_dependent():
 
 def test_thrust_perturbation_keeps_speeds_and_changes_directions():
     rng = np.random.default_rng(0)
-    from swarmctl.model import SwarmState
+    from swarmctl.core.swarm import SwarmState
 
     state = SwarmState.create(rng.normal(size=(5, 3)), rng.normal(size=(5, 3)) * 3)
     moved = ThrustPerturbation(0.2)(state, np.random.default_rng(1))
@@ -62,7 +62,7 @@ def test_thrust_perturbation_keeps_speeds_and_changes_directions():
 
 
 def test_position_noise_moves_positions_only():
-    from swarmctl.model import SwarmState
+    from swarmctl.core.swarm import SwarmState
 
     state = SwarmState.create(np.zeros((2000, 3)), np.ones((2000, 3)))
     moved = PositionNoise(0.3)(state, np.random.default_rng(0))
@@ -101,7 +101,7 @@ def ten_agents_like(overrides):
 def test_negative_sigma_is_rejected():
     with pytest.raises(ValueError, match="sigma"):
         ThrustPerturbation(-0.1)
-    from swarmctl.specfile import SpecError
+    from swarmctl.experiment.loader import SpecError
 
     with pytest.raises(SpecError) as info:
         load_experiment(SPEC, ["noise.thrust_sigma=-1"])

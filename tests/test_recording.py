@@ -14,11 +14,11 @@ pytest.importorskip("rerun")
 
 from rerun.chunk import RrdReader  # noqa: E402
 
-from swarmctl.controllers import Greedy  # noqa: E402
-from swarmctl.goals import Goal  # noqa: E402
-from swarmctl.model import SwarmState  # noqa: E402
-from swarmctl.record.rerun import write_recording  # noqa: E402
-from swarmctl.simulate import RunResult, StopRule, simulate  # noqa: E402
+from swarmctl.control import Greedy  # noqa: E402
+from swarmctl.core.goals import Goal  # noqa: E402
+from swarmctl.core.swarm import SwarmState  # noqa: E402
+from swarmctl.io.recording import write_recording  # noqa: E402
+from swarmctl.sim.loop import RunResult, StopRule, simulate  # noqa: E402
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -128,7 +128,7 @@ def test_no_temp_file_and_replaces(tmp_path, spatial, planar):
 
 
 def test_failed_write_leaves_nothing(tmp_path, spatial, monkeypatch):
-    import swarmctl.record.rerun as module
+    import swarmctl.io.recording as module
 
     def boom(*args, **kwargs):
         raise RuntimeError("boom")

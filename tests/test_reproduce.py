@@ -13,7 +13,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from swarmctl.reproduce import CLAIMS, FIGURES, Report, figure_names, redraw, reproduce
+from swarmctl.paper.reproduce import CLAIMS, FIGURES, Report, figure_names, redraw, reproduce
 
 #: The range a claim's headline value must fall in (on top of the claim passing): the
 #: numbers the paper's statements imply, with round-off room.

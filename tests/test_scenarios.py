@@ -10,8 +10,8 @@ import pytest
 from typer.testing import CliRunner
 
 from swarmctl.cli import app
-from swarmctl.runner import build
-from swarmctl.specfile import load_experiment
+from swarmctl.experiment.build import build
+from swarmctl.experiment.loader import load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "experiments"

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarmctl import rotations, sampling
-from swarmctl.controllers.base import Rotate, Translate
-from swarmctl.controllers.steer import SteerOne
-from swarmctl.goals import Goal
-from swarmctl.model import SwarmState
-from swarmctl.simulate import StopRule, simulate
+from swarmctl.core import rotations, sampling
+from swarmctl.core.commands import Rotate, Translate
+from swarmctl.control.steer import SteerOne
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import StopRule, simulate
 
 
 def steer(state, target):

@@ -16,10 +16,10 @@ import pytest
 from typer.testing import CliRunner
 
 from swarmctl.cli import app
-from swarmctl.record.store import ResultsDir
-from swarmctl.record.tables import WALL_CLOCK_COLUMNS
-from swarmctl.runner import build
-from swarmctl.sweep import load_plan
+from swarmctl.io.store import ResultsDir
+from swarmctl.io.tables import WALL_CLOCK_COLUMNS
+from swarmctl.experiment.build import build
+from swarmctl.experiment.sweep import load_plan
 
 SPEC = Path(__file__).parent / "data" / "sweep.yaml"
 SWARMCTL = str(Path(sys.executable).with_name("swarmctl"))
@@ -97,7 +97,7 @@ def test_a_changed_spec_is_refused(tmp_path):
 
 
 def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
-    import swarmctl.runner as runner
+    import swarmctl.experiment.build as runner
 
     real = runner.simulate
 
@@ -182,7 +182,7 @@ def test_every_executor_gives_the_same_bytes(tmp_path, how):
 def test_show_aggregates_over_repetitions(tmp_path):
     out = tmp_path / "out"
     assert invoke("run", SPEC, "noise.thrust_sigma=0,0.1", "-r", "3", "--out", out).exit_code == 0
-    from swarmctl.aggregate import aggregate
+    from swarmctl.experiment.aggregate import aggregate
 
     summary = aggregate(pd.read_parquet(out / "runs"))
     assert summary["runs"].tolist() == [3, 3]
@@ -235,14 +235,14 @@ def test_problem_seed_fixes_the_initial_conditions_across_repetitions():
 
 
 def test_a_sweep_killed_before_compaction_is_compacted_by_the_next_run(tmp_path, monkeypatch):
-    from swarmctl.record import store
+    from swarmctl.io import store
 
     out = tmp_path / "out"
     assert invoke("run", SPEC, "-r", "2", "--out", out).exit_code == 0
     monkeypatch.setattr(store.ResultsDir, "compact", lambda self, *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
     with pytest.raises(KeyboardInterrupt):
-        from swarmctl.campaign import run_plan
-        from swarmctl.executors import InlineExecutor
+        from swarmctl.experiment.campaign import run_plan
+        from swarmctl.experiment.executors import InlineExecutor
 
         run_plan(load_plan(SPEC, repetitions=4), out, InlineExecutor(), manifest={})
     monkeypatch.undo()

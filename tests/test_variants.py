@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmctl.runner import build
-from swarmctl.sweep import run_key
-from swarmctl.specfile import SpecError, load_experiment
+from swarmctl.experiment.build import build
+from swarmctl.experiment.sweep import run_key
+from swarmctl.experiment.loader import SpecError, load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()

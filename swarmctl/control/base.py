@@ -1,0 +1,116 @@
+"""The one controller signature shared by every controller family.
+
+A controller is told the current state and the goal and answers with the commands
+of one control step; the simulator applies them exactly and records one row. This
+is the whole protocol (compare Gymnasium's ``reset``/``step``)::
+
+    controller.reset(state, goal, rng)        # once per run, with the run's generator
+    commands = controller(state, goal)        # once per step; [] means "nothing left to do"
+    report = controller.report(result)        # once at the end: a ControllerReport or None
+
+Open-loop planners (``open_loop = True``) return their segments one step at a time
+and are not stopped early by the convergence or stall rules; feedback controllers
+recompute from the state they are given. Controllers never mutate the state and do
+no I/O. Where a controller cannot work (a planar swarm for a planner that samples 3D
+rotations, say) it says so in :meth:`Controller.problems`, which the spec loader and
+:meth:`Controller.check` both use, so the rule is written once.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Callable, ClassVar, Mapping
+
+import numpy as np
+
+from swarmctl.core.commands import Command
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+
+#: A problem with a controller's use: the spec key it belongs to and what is wrong.
+Problem = tuple[tuple[str, ...], str]
+
+
+@dataclass(frozen=True)
+class ControllerReport:
+    """What a controller adds to a finished run.
+
+    ``status``/``message`` replace the stop rule's when set (an LP that is
+    ``infeasible`` says so and why); ``metrics`` become typed columns of the runs
+    table (each controller declares its columns in its registration,
+    :mod:`swarmctl.control.registry`).
+    """
+
+    status: str | None = None
+    message: str | None = None
+    metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)
+
+
+def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_time: float | None,
+                optimal_time: float | None, describe: Callable[[], str]) -> ControllerReport:
+    """The report of an open-loop planner: its failure (``infeasible`` ...) becomes the run's
+    status and message; a plan adds ``time_ratio`` when the minimum time T* is known and
+    ``describe()`` to the message."""
+    if ok and optimal_time:
+        metrics = {**metrics, "time_ratio": plan_time / optimal_time}
+    if not ok:
+        return ControllerReport(status=status, message=failure, metrics=metrics)
+    return ControllerReport(status=None, message=describe(), metrics=metrics)
+
+
+class Controller(ABC):
+    """What every controller implements: ``name``, :meth:`reset` and :meth:`__call__`.
+
+    Declared here with their defaults, so nothing is looked up by ``getattr``:
+
+    * ``open_loop`` (False): a plan that runs to its end, never stopped early;
+    * ``dims`` ((2, 3)): the swarm dimensions it works in;
+    * :meth:`problems`: further rules between its settings and the swarm or goal;
+    * :meth:`report` (None): metrics and a status of its own for the finished run.
+    """
+
+    name: ClassVar[str]
+    open_loop: ClassVar[bool] = False
+    dims: ClassVar[tuple[int, ...]] = (2, 3)
+    #: What it is called in messages, e.g. "the LP planner".
+    title: ClassVar[str] = "this controller"
+    #: Why it needs the dimensions it needs, for messages, e.g. "it samples 3D rotations".
+    dims_reason: ClassVar[str] = ""
+
+    @classmethod
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+        """Why this controller cannot run on ``n_agents`` agents in ``dim`` D towards a goal of
+        ``goal_kind`` with these settings (the spec's ``controller`` section as plain data);
+        keys are relative to the spec's root. Empty when it can."""
+        if dim not in cls.dims:
+            from .registry import kinds  # the registry imports this module
+
+            fits = ", ".join(name for name, entry in kinds().items() if dim in entry.controller.dims)
+            swarms = "planar swarms" if dim == 2 else "3D swarms"
+            why = f" ({cls.dims_reason})" if cls.dims_reason else ""
+            return [(("controller", "kind"), f"expected a controller for {swarms} ({fits}) with swarm.dim = {dim}, "
+                     f"got {cls.name!r}{why}")]
+        return []
+
+    def settings(self) -> dict[str, Any]:
+        """This controller's settings as plain data, for :meth:`problems`."""
+        return {}
+
+    def check(self, state: SwarmState, goal: Goal) -> None:
+        """Raise ValueError with the first of :meth:`problems` for this state and goal."""
+        found = self.problems(state.n_agents, state.dim, goal.kind, self.settings())
+        if found:
+            raise ValueError(found[0][1][0].upper() + found[0][1][1:])
+
+    @abstractmethod
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        """Prepare a run from ``state`` towards ``goal``; ``rng`` is the run's controller stream."""
+
+    @abstractmethod
+    def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        """The commands of the next control step; ``[]`` when there is nothing left to do."""
+
+    def report(self, result) -> ControllerReport | None:
+        """What this controller adds to the finished ``result`` (a ``RunResult``)."""
+        return None

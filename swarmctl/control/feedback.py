@@ -1,0 +1,160 @@
+"""Feedback controllers: pick a rotation from the current state, hold it for eq. (31)'s step.
+
+All of them choose a rotation R and hold it for the step that minimizes V along
+``R V`` (eq. 31 generalised, ``Goal.optimal_step``); they differ in how R is chosen
+(the paper's Fig. 7b compares them):
+
+* ``RandomRotation``: a random increment (Haar, or XYX angles uniform on [0, 2 pi]);
+* ``Greedy(solver="exact")``: eq. (33) solved globally. Maximizing the rate of
+  decrease ``sum_i r_i . R v_i`` over R in SO(d) is Wahba's problem: with
+  ``M = sum_i r_i v_i^T = U S W^T`` the optimum is ``U diag(1, .., det(U W^T)) W^T``
+  (``docs/greedy.md``), one 3x3 SVD per step. Every rotation is reachable through XYX
+  angles, so this is the exact minimizer that the paper's search approximates. For
+  goals where ``|C R V|`` depends on R (coordinate masks) it is the steepest rate,
+  and eq. (31) then gives the exact step along it;
+* ``Greedy(solver="nelder-mead", mode=1|2|3)``: the faithful reproduction of the
+  reference code: ``fminsearch`` (scipy's Nelder–Mead, same default tolerances) over
+  the angles of ``Rx`` or ``Ry`` alternating (mode 1), ``Rx Ry`` (2) or
+  ``Rx Ry Rx`` (3), from a random start in [-pi, pi]^k. The step follows the
+  paper's eq. (31), not the reference code's slips (``docs/errata.md``).
+
+``LPSelect`` (the LP-selected rotations) lives in ``lp_select.py``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Mapping
+
+import numpy as np
+from pydantic import Field
+from scipy.optimize import minimize
+
+from swarmctl.core.commands import Command, Rotate, Translate
+from swarmctl.core.goals import Goal
+from swarmctl.core.rotation_sampling import sample_rotations
+from swarmctl.core.rotations import project_to_rotation, rx, ry
+from swarmctl.core.swarm import SwarmState
+
+from .base import Controller, Problem
+from .registry import ControllerKind, register
+from .settings import ControllerSettings
+
+GreedySolver = Literal["exact", "nelder-mead"]
+RandomSampler = Literal["haar", "euler-xyx"]
+
+
+class GreedySettings(ControllerSettings):
+    """Closed-loop greedy control (paper section III-F) with eq. (31)'s step."""
+
+    kind: Literal["greedy"]
+    solver: GreedySolver = Field(
+        "exact", description="exact: Wahba's problem, one 3x3 SVD per step; nelder-mead: the reference code's "
+        "fminsearch over XYX angles")
+    mode: Literal[1, 2, 3] = Field(3, description="nelder-mead only: 1 = Rx or Ry alternating, 2 = Rx Ry, "
+                                   "3 = Rx Ry Rx")
+
+
+class RandomSettings(ControllerSettings):
+    """Feedback with random rotations held for eq. (31)'s step (paper Fig. 7b, method i)."""
+
+    kind: Literal["random"]
+    sampler: RandomSampler = Field("haar", description="haar: uniform rotations; euler-xyx: "
+                                   "Rx Ry Rx with angles uniform on [0, 2 pi]")
+
+
+def best_rotation(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
+    """``argmax_R sum_i r_i . R v_i`` over SO(d) for residuals and body thrusts ``(n, d)``."""
+    return project_to_rotation(residual.T @ thrust)
+
+
+def _hold(state: SwarmState, goal: Goal, target: np.ndarray) -> list[Command]:
+    """Turn to the absolute orientation ``target`` and hold it for eq. (31)'s step."""
+    tau = goal.optimal_step(state.positions, state.world_thrust(target))
+    return [Rotate(state.orientation.T @ target), Translate(tau)]
+
+
+def _increment(mode: int, step: int, angles: np.ndarray) -> np.ndarray:
+    """The Nelder–Mead mode's increment; mode k has k angles."""
+    if mode == 1:  # one angle, about x on even steps and y on odd ones
+        return rx(angles[0]) if step % 2 == 0 else ry(angles[0])
+    if mode == 2:
+        return rx(angles[0]) @ ry(angles[1])
+    return rx(angles[0]) @ ry(angles[1]) @ rx(angles[2])
+
+
+class Greedy(Controller):
+    """Closed-loop greedy control (paper §III-F)."""
+
+    name = "greedy"
+    title = "greedy feedback"
+
+    def __init__(self, solver: str = "exact", mode: int = 3):
+        if solver not in GreedySolver.__args__:
+            raise ValueError(f"Expected solver 'exact' or 'nelder-mead', got {solver!r}")
+        if mode not in (1, 2, 3):
+            raise ValueError(f"Expected mode 1, 2 or 3, got {mode!r}")
+        self.solver, self.mode = solver, mode
+
+    @classmethod
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+        if dim == 2 and settings.get("solver") == "nelder-mead":
+            return [(("controller", "solver"), "expected solver 'exact' for a planar swarm (swarm.dim = 2), "
+                     "got 'nelder-mead' (it searches XYX angles)")]
+        return super().problems(n_agents, dim, goal_kind, settings)
+
+    def settings(self) -> dict[str, Any]:
+        return {"solver": self.solver, "mode": self.mode}
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        self.check(state, goal)
+        self.rng = rng
+        self.step = 0
+
+    def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        residual = goal.residual(state.positions)
+        if self.solver == "exact":
+            target = best_rotation(residual, state.thrust)
+        else:
+            target = state.orientation @ self._search(residual, state)
+        self.step += 1
+        return _hold(state, goal, target)
+
+    def _search(self, residual: np.ndarray, state: SwarmState) -> np.ndarray:
+        """Nelder–Mead on the angles of this step's increment (minimizes V-dot, eq. 33)."""
+        # sum_i r_i . R0 dR v_i = tr(dR^T (R0^T M)) with M = sum_i r_i v_i^T
+        P = state.orientation.T @ (residual.T @ state.thrust)
+        step = self.step
+
+        def vdot(angles: np.ndarray) -> float:
+            return -float(np.sum(_increment(self.mode, step, angles) * P))
+
+        start = self.rng.uniform(-np.pi, np.pi, size=self.mode)
+        best = minimize(vdot, start, method="Nelder-Mead")
+        return _increment(self.mode, step, best.x)
+
+
+class RandomRotation(Controller):
+    """Feedback with random rotations (paper §IV, method (i)): each step turns by a random
+    increment and holds it for eq. (31)'s step (zero when the new heading does not help)."""
+
+    name = "random"
+    title = "random-rotation feedback"
+    dims = (3,)
+    dims_reason = "it samples 3D rotations"
+
+    def __init__(self, sampler: str = "haar"):
+        if sampler not in RandomSampler.__args__:
+            raise ValueError(f"Expected sampler 'haar' or 'euler-xyx', got {sampler!r}")
+        self.sampler = sampler
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        self.check(state, goal)
+        self.rng = rng
+
+    def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        increment = sample_rotations(self.sampler, 1, self.rng)[0]
+        return _hold(state, goal, state.orientation @ increment)
+
+
+register(ControllerKind("greedy", Greedy, GreedySettings, lambda s: Greedy(solver=s.solver, mode=s.mode)))
+register(ControllerKind("random", RandomRotation, RandomSettings, lambda s: RandomRotation(sampler=s.sampler)))

@@ -1,0 +1,108 @@
+"""The paper's open-loop LP planner: solve once at reset, then play the plan back.
+
+``LPPlan`` is the minimum-time LP (eq. 27, §IV) over a random candidate set,
+generalised to any goal ``C x = d`` (:mod:`swarmctl.theory.lp`). Final positions depend
+on the plan only through ``S = sum_j t_j R_j`` (``docs/reachability.md``), so the
+segment order changes the path but not where the agents end up.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from swarmctl.core.goals import Goal
+from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
+from swarmctl.core.swarm import SwarmState
+from swarmctl.theory.lp import TimeLP
+from swarmctl.theory.planner import optimal_time
+from swarmctl.theory.reachability import rv_rank
+from swarmctl.theory.sdp import TimeSDP
+
+from . import metrics as m
+from .base import ControllerReport, plan_report
+from .playback import PlanPlayback
+from .registry import ControllerKind, register
+from .settings import ControllerSettings
+
+ORDERS = ("solved", "sorted")
+
+
+class LPSettings(ControllerSettings):
+    """Open-loop minimum-time LP (eq. 27) over N candidate rotations, solved with cvxpy."""
+
+    kind: Literal["lp"]
+    sampler: RotationSampler = Field("euler-xyx", description="euler-xyx: paper section IV; chain: the reference "
+                                     "code's alternating Rx/Ry chain from I; haar: uniform rotations")
+    rotations: int = Field(200, ge=1, description="number N of candidate rotations")
+    order: Literal["solved", "sorted"] = Field("solved", description="segment order: as solved, or sorted by "
+                                               "decreasing duration (final positions do not depend on it)")
+
+
+class LPPlan(PlanPlayback):
+    """Minimum-time open-loop plan over ``rotations`` candidates drawn by ``sampler``.
+
+    ``order="solved"`` plays the selected segments in the candidates' index order,
+    ``order="sorted"`` by decreasing duration. A plan that the LP could not produce
+    (infeasible, unbounded, solver error) is empty, and :meth:`report` gives the LP's
+    status and its reason in words. The report also carries ``optimal_time``, T* of the same
+    problem over all rotations (:func:`swarmctl.theory.planner.optimal_time`; null when the goal is
+    unreachable), and ``time_ratio`` = plan time / T* (>= 1: Fig. 7a with its limit).
+    """
+
+    name = "lp"
+    title = "the LP planner"
+    dims_reason = "it samples 3D rotations"
+
+    def __init__(self, sampler: str = "euler-xyx", rotations: int = 200, order: str = "solved"):
+        super().__init__()
+        check_kind(sampler)
+        if isinstance(rotations, bool) or not isinstance(rotations, (int, np.integer)) or rotations < 1:
+            raise ValueError(f"Expected rotations to be an integer >= 1, got {rotations!r}")
+        if order not in ORDERS:
+            raise ValueError(f"Expected order to be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
+        self.sampler, self.rotations, self.order = sampler, int(rotations), order
+        self._lps: dict[tuple[int, int], TimeLP] = {}  # one cvxpy problem per shape, reused across runs
+        self._sdp: TimeSDP | None = None  # for T*, where the closed form does not apply
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        self.check(state, goal)
+        self.goal = goal
+        self.candidates = sample_rotations(self.sampler, self.rotations, rng)
+        shape = (goal.C.shape[0], self.rotations)
+        if shape not in self._lps:
+            self._lps[shape] = TimeLP(*shape)
+        self.solution = self._lps[shape].solve_goal(goal, state.positions, state.thrust, self.candidates)
+        self.controllable_dof = rv_rank(state.thrust, self.candidates)
+        if self._sdp is None:
+            self._sdp = TimeSDP()
+        self.optimal_time = optimal_time(state, goal, self._sdp)
+        plan = self.solution.plan(self.candidates)
+        self.start(plan.longest_first() if self.order == "sorted" else plan)
+
+    def report(self, result) -> ControllerReport:
+        solution = self.solution
+        residual = float(np.linalg.norm(self.goal.error(result.positions[-1])))
+        metrics = {
+            "solver_status": solution.status,
+            "segments": solution.segments,
+            "plan_time": solution.total_time if solution.ok else None,
+            "residual": residual,
+            "lp_solves": 1,
+            "controllable_dof": self.controllable_dof,
+            "optimal_time": self.optimal_time,
+        }
+        return plan_report(
+            ok=solution.ok, status=solution.status, failure=f"LP {solution.status}: {solution.message}",
+            metrics=metrics, plan_time=solution.total_time, optimal_time=self.optimal_time,
+            describe=lambda: (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
+                              f"from {self.rotations} {self.sampler} candidates, plan time "
+                              f"{solution.total_time:.6g}, residual |C x - d| = {residual:.3g}"))
+
+
+register(ControllerKind(
+    "lp", LPPlan, LPSettings, lambda s: LPPlan(sampler=s.sampler, rotations=s.rotations, order=s.order),
+    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.PLAN_TIME, m.RESIDUAL, m.LP_SOLVES, m.CONTROLLABLE_DOF, m.OPTIMAL_TIME,
+             m.TIME_RATIO)))

@@ -1,0 +1,44 @@
+"""Run-level numbers that controllers report, declared once with their type and meaning.
+
+A controller lists the metrics it reports in its registration; the runs table carries
+the columns of the controllers it holds (:mod:`swarmctl.io.tables`). The metrics below
+are shared by several controllers; a new controller may declare new ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+
+@dataclass(frozen=True)
+class Metric:
+    """A runs-table column: ``name``, its type (``string``, ``int64`` or ``float64``) and what it means."""
+
+    name: str
+    dtype: Literal["string", "int64", "float64"]
+    description: str
+
+
+SOLVER_STATUS = Metric("solver_status", "string", "planner's solver status: optimal, optimal_inaccurate, "
+                       "infeasible, unbounded or solver_error")
+SEGMENTS = Metric("segments", "int64", "segments of an open-loop plan with non-zero duration (the paper's N_k)")
+PLAN_TIME = Metric("plan_time", "float64", "total duration of the planned segments")
+RESIDUAL = Metric("residual", "float64", "|C x - d| after the plan was executed by the simulator; for a goal no "
+                  "command reaches (infeasible), the least-squares residual of the reachable set")
+LP_SOLVES = Metric("lp_solves", "int64", "linear programs solved during the run")
+DRIFT_PER_CYCLE = Metric("drift_per_cycle", "float64", "orbit: largest distance of an agent from its start after a "
+                         "cycle, divided by the number of cycles")
+MAX_DEVIATION = Metric("max_deviation", "float64", "orbit: largest distance of any agent from its start along "
+                       "the path")
+MAX_DEVIATION_X_RATE = Metric("max_deviation_x_rate", "float64", "orbit: max_deviation times the revolution rate w "
+                              "(constant across w when the deviation scales as 1/w)")
+OPTIMAL_TIME = Metric("optimal_time", "float64", "T*: the least total actuation time that realizes the goal "
+                      "(docs/minimum-time.md)")
+TIME_RATIO = Metric("time_ratio", "float64", "plan_time / optimal_time: how far a plan is from the minimum time")
+CONTROLLABLE_DOF = Metric("controllable_dof", "int64", "position degrees of freedom the shared rotation can "
+                          "control, rank of R_v in eq. (14)")
+
+#: The shared metrics, in the order of the runs table's columns.
+SHARED = (SOLVER_STATUS, SEGMENTS, PLAN_TIME, RESIDUAL, LP_SOLVES, DRIFT_PER_CYCLE, MAX_DEVIATION,
+          MAX_DEVIATION_X_RATE, OPTIMAL_TIME, TIME_RATIO, CONTROLLABLE_DOF)

@@ -1,0 +1,165 @@
+"""Station keeping by revolutions at a constant rate (paper §III-B, Fig. 3 and 4).
+
+Two sequences, one *cycle* each:
+
+* ``single-axis``: one full revolution (2 pi) about the body (or world) ``axis``.
+  In the plane this is the paper's orbit: circles of radius ``|v| / w``. In space it
+  is a helix: after a revolution about local x every agent has moved by
+  ``R0 [2 pi v_x / w, 0, 0]`` (Fig. 3), so it does *not* keep station.
+* ``eq7``: the eight half-revolutions of eq. (7),
+  ``Rx(pi) Ry(-pi) Rx(-pi) Ry(pi) Rx(-pi) Ry(pi) Rx(pi) Ry(-pi) = I``, applied left
+  to right. Every agent returns to its start and R returns to R0, about the body
+  axes and about the world axes alike (DESIGN.md §4, §6); the largest excursion
+  scales as ``1 / w``.
+
+Every revolution is split into ``substeps`` equal sub-revolutions, one control step
+each, so the recorded trajectory shows the path; each sub-revolution is still the
+model's exact closed form (``SwarmState.revolve``), never an Euler step.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Mapping
+
+import numpy as np
+from pydantic import Field
+
+from swarmctl.core.commands import Command, Revolve
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+
+from . import metrics as m
+from .base import Controller, ControllerReport, Problem
+from .registry import ControllerKind, register
+from .settings import ControllerSettings
+
+SEQUENCES = ("single-axis", "eq7")
+AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+FRAMES = ("body", "world")
+
+#: Eq. (7) as successive revolutions, left to right: (axis name, signed angle).
+EQ7 = (("x", np.pi), ("y", -np.pi), ("x", -np.pi), ("y", np.pi),
+       ("x", -np.pi), ("y", np.pi), ("x", np.pi), ("y", -np.pi))
+
+
+class OrbitSettings(ControllerSettings):
+    """Station keeping by revolutions at a constant rate (paper section III-B, Fig. 3 and 4)."""
+
+    kind: Literal["orbit"]
+    sequence: Literal["single-axis", "eq7"] = Field("eq7", description="single-axis: one revolution about `axis` "
+                                                    "per cycle (Fig. 3); eq7: the eight half-revolutions of eq. (7)")
+    axis: Literal["x", "y", "z"] = "x"
+    rate: float = Field(1.0, gt=0, description="revolution rate w (rad per time unit)")
+    cycles: int = Field(1, ge=1)
+    frame: Literal["body", "world"] = Field("body", description="revolve about the current body axes or the "
+                                            "fixed world axes")
+    substeps: int = Field(16, ge=1, description="recorded steps per revolution (each integrated exactly)")
+
+
+class Orbit(Controller):
+    """Open-loop station keeping: ``cycles`` repetitions of a revolution sequence at ``rate``.
+
+    ``axis`` is used by ``single-axis`` only. A planar swarm (dim 2) supports only
+    ``single-axis`` about ``z``, the revolution in the plane; anything else raises a
+    ValueError at :meth:`reset`.
+    """
+
+    name = "orbit"
+    title = "the orbit"
+    open_loop = True
+
+    def __init__(self, sequence: str = "eq7", axis: str = "x", rate: float = 1.0, cycles: int = 1,
+                 frame: str = "body", substeps: int = 16):
+        if sequence not in SEQUENCES:
+            raise ValueError(f"Expected sequence to be one of {list(SEQUENCES)}, got {sequence!r}")
+        if axis not in AXES:
+            raise ValueError(f"Expected axis to be one of {list(AXES)}, got {axis!r}")
+        if frame not in FRAMES:
+            raise ValueError(f"Expected frame to be one of {list(FRAMES)}, got {frame!r}")
+        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(rate) or not rate > 0:
+            raise ValueError(f"Expected rate > 0 and finite, got {rate!r}")
+        for label, value in (("cycles", cycles), ("substeps", substeps)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"Expected {label} to be an integer >= 1, got {value!r}")
+        self.sequence = sequence
+        self.axis = axis
+        self.rate = float(rate)
+        self.cycles = int(cycles)
+        self.frame = frame
+        self.substeps = int(substeps)
+        self._plan: list[tuple[np.ndarray, float]] = []
+        self._next = 0
+
+    # --- the plan ---------------------------------------------------------------
+
+    def revolutions(self) -> list[tuple[str, float]]:
+        """One cycle as ``(axis name, signed angle)`` revolutions."""
+        if self.sequence == "single-axis":
+            return [(self.axis, 2.0 * np.pi)]
+        return list(EQ7)
+
+    @property
+    def steps_per_cycle(self) -> int:
+        return len(self.revolutions()) * self.substeps
+
+    @classmethod
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+        sequence, axis = settings.get("sequence", "eq7"), settings.get("axis", "x")
+        if dim == 2 and (sequence != "single-axis" or axis != "z"):
+            return [(("controller", "sequence"), "expected sequence single-axis about axis z for a planar swarm "
+                     f"(swarm.dim = 2), got {sequence} about {axis}")]
+        return super().problems(n_agents, dim, goal_kind, settings)
+
+    def settings(self) -> dict[str, Any]:
+        return {"sequence": self.sequence, "axis": self.axis}
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        self.check(state, goal)
+        cycle = [(AXES[name], angle / self.substeps)
+                 for name, angle in self.revolutions() for _ in range(self.substeps)]
+        self._plan = cycle * self.cycles
+        self._next = 0
+
+    def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        if self._next >= len(self._plan):
+            return []
+        axis, angle = self._plan[self._next]
+        self._next += 1
+        return [Revolve(axis.copy(), self.rate, angle, self.frame)]
+
+    # --- what the run showed ----------------------------------------------------
+
+    def report(self, result) -> ControllerReport:
+        """Drift and excursion from the recorded states (``result.positions``).
+
+        ``drift_per_cycle`` uses the state after the last *completed* cycle (a run cut
+        short by max_steps / max_time counts only the cycles it finished; None if none);
+        ``max_deviation`` is over the recorded states (every sub-revolution), so it is
+        the sampled maximum of the continuous path.
+        """
+        positions = np.asarray(result.positions)
+        start = positions[0]
+        distance = np.linalg.norm(positions - start, axis=-1)  # (steps + 1, n)
+        completed = min(result.steps // self.steps_per_cycle, self.cycles)
+        drift = float(distance[completed * self.steps_per_cycle].max() / completed) if completed else None
+        max_deviation = float(distance.max())
+        metrics = {
+            "drift_per_cycle": drift,
+            "max_deviation": max_deviation,
+            "max_deviation_x_rate": max_deviation * self.rate,
+        }
+        what = f"{self.sequence} orbit" if self.sequence == "eq7" else f"single-axis orbit about {self.axis}"
+        cycles = f"{completed} cycle{'s' if completed != 1 else ''}"
+        if completed != self.cycles:
+            cycles += f" of {self.cycles} planned"
+        drift_words = f"drift per cycle {drift:.2g}" if drift is not None else "no complete cycle"
+        message = (f"{what}, {cycles} at rate {self.rate:g} ({self.frame} axes): {drift_words}, "
+                   f"max deviation {max_deviation:.3g} (x rate = {max_deviation * self.rate:.3g})")
+        return ControllerReport(status=None, message=message, metrics=metrics)
+
+
+register(ControllerKind(
+    "orbit", Orbit, OrbitSettings,
+    lambda s: Orbit(sequence=s.sequence, axis=s.axis, rate=s.rate, cycles=s.cycles, frame=s.frame, substeps=s.substeps),
+    metrics=(m.DRIFT_PER_CYCLE, m.MAX_DEVIATION, m.MAX_DEVIATION_X_RATE)))

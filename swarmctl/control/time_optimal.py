@@ -1,0 +1,87 @@
+"""The time-optimal open-loop planner, beyond the paper (``docs/minimum-time.md``).
+
+``OptimalPlan`` solves once at reset with :func:`swarmctl.theory.planner.solve` (closed
+form ``T* = s1 + s2 - sign(det S) s3`` where the goal fixes S, the two-agent meeting, the
+SDP otherwise), which executes the plan before accepting it, then plays it back one
+segment per step like :class:`swarmctl.control.lp_plan.LPPlan`.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.theory.plan import EMPTY_PLAN
+from swarmctl.theory.planner import MODES, solve
+from swarmctl.theory.sdp import TimeSDP
+
+from . import metrics as m
+from .base import ControllerReport, plan_report
+from .playback import PlanPlayback
+from .registry import ControllerKind, register
+from .settings import ControllerSettings
+
+
+class OptimalSettings(ControllerSettings):
+    """Time-optimal open loop (beyond the paper, docs/minimum-time.md): the least total time
+    T* = s1 + s2 - sign(det S) s3 in closed form for three agents, an SDP for any linear
+    goal, plans of at most 4 segments."""
+
+    kind: Literal["optimal"]
+    mode: Literal["exact", "closest"] = Field("exact", description="exact: reach the goal or report infeasible; "
+                                              "closest: least residual first, then least time")
+    solver: Literal["CLARABEL", "SCS"] = Field("CLARABEL", description="SDP solver (SCS is the fallback)")
+
+
+class OptimalPlan(PlanPlayback):
+    """Least-total-time open-loop plan of at most 4 segments (3 in the closed form).
+
+    ``mode='exact'`` reaches the goal or reports ``infeasible`` with the least-squares
+    residual of the reachable set; ``mode='closest'`` goes to the least residual in the
+    least time. ``solver`` is the SDP solver (CLARABEL or SCS; the other is the fallback).
+    """
+
+    name = "optimal"
+    title = "the optimal planner"
+    dims_reason = "it plans 3D rotations"
+
+    def __init__(self, mode: str = "exact", solver: str = "CLARABEL"):
+        super().__init__()
+        if mode not in MODES:
+            raise ValueError(f"Expected mode to be one of {', '.join(map(repr, MODES))}, got {mode!r}")
+        self.mode = mode
+        self.sdp = TimeSDP(solver)  # checks the solver; one cvxpy problem per shape, reused
+
+    def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
+        self.check(state, goal)
+        self.goal = goal
+        self.solution = solve(state, goal, self.mode, self.sdp)
+        self.start(self.solution.plan if self.solution.ok else EMPTY_PLAN)
+
+    def report(self, result) -> ControllerReport:
+        solution = self.solution
+        executed = float(np.linalg.norm(self.goal.error(result.positions[-1])))
+        metrics = {
+            "solver_status": solution.status,
+            "segments": self.plan.segments,
+            "optimal_time": solution.optimal_time,
+            "plan_time": self.plan.total_time if solution.ok else None,
+            # The least reachable |C x - d| when there is no plan (infeasible), else the end state's.
+            "residual": executed if solution.ok else solution.floor,
+        }
+        return plan_report(
+            ok=solution.ok, status=solution.status, failure=f"optimal {solution.status}: {solution.message}",
+            metrics=metrics, plan_time=self.plan.total_time, optimal_time=solution.optimal_time,
+            describe=lambda: (f"{result.message}; optimal plan ({solution.method}, {solution.status}) of "
+                              f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan time "
+                              f"{self.plan.total_time:.9g}, residual |C x - d| = {executed:.3g}: "
+                              f"{solution.message}"))
+
+
+register(ControllerKind(
+    "optimal", OptimalPlan, OptimalSettings, lambda s: OptimalPlan(mode=s.mode, solver=s.solver),
+    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.OPTIMAL_TIME, m.PLAN_TIME, m.RESIDUAL, m.TIME_RATIO)))

@@ -1,0 +1,58 @@
+"""The commands every controller answers with, and how they change the swarm.
+
+A command is an instantaneous rotation, a translation with the orientation held, or a
+revolution at a constant rate; :func:`apply` integrates each exactly with
+:class:`swarmctl.core.swarm.SwarmState` (see ``docs/model.md``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence, Union
+
+import numpy as np
+
+from swarmctl.core.rotations import Frame
+from swarmctl.core.swarm import SwarmState
+
+
+@dataclass(frozen=True)
+class Rotate:
+    """Instantaneous rotation by ``matrix`` about the body (default) or world axes."""
+
+    matrix: np.ndarray
+    frame: Frame = "body"
+
+
+@dataclass(frozen=True)
+class Translate:
+    """Hold the orientation for ``duration`` time units."""
+
+    duration: float
+
+
+@dataclass(frozen=True)
+class Revolve:
+    """Revolve through ``angle`` about ``axis`` at ``rate`` rad per unit time, translating."""
+
+    axis: np.ndarray
+    rate: float
+    angle: float
+    frame: Frame = "body"
+
+
+Command = Union[Rotate, Translate, Revolve]
+
+
+def apply(state: SwarmState, commands: Sequence[Command]) -> SwarmState:
+    """Apply commands in order; each is integrated exactly by the model."""
+    for command in commands:
+        if isinstance(command, Rotate):
+            state = state.rotate(command.matrix, command.frame)
+        elif isinstance(command, Translate):
+            state = state.translate(command.duration)
+        elif isinstance(command, Revolve):
+            state = state.revolve(command.axis, command.rate, command.angle, command.frame)
+        else:
+            raise TypeError(f"Expected a Rotate, Translate or Revolve command, got {type(command).__name__}")
+    return state

@@ -1,0 +1,181 @@
+"""Rotation primitives for SO(3) and SO(2).
+
+Conventions used everywhere in swarmctl:
+
+* Matrices are the standard right-handed ones (DESIGN.md §2), e.g.
+  ``rx(a) = [[1, 0, 0], [0, cos a, -sin a], [0, sin a, cos a]]``.
+  The paper's eq. (10) and (12) print the transposes; these are the matrices that
+  reproduce its helix formula and that the reference code uses.
+* An orientation ``R`` maps body coordinates to world coordinates.
+* Composition about the current **body** axes is ``R @ dR`` (the paper's "current
+  local axis"); about the fixed **world** axes it is ``dR @ R``.
+* Quaternions are scalar-last ``(x, y, z, w)``, as in ``scipy.spatial.transform``.
+
+Everything works for ``d = 3`` and, where it makes sense, ``d = 2`` (planar model).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+Frame = Literal["body", "world"]
+
+_EYE = {2: np.eye(2), 3: np.eye(3)}
+_THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
+
+
+def rx(angle: float) -> np.ndarray:
+    """Rotation by ``angle`` about the x axis."""
+    return Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
+
+
+def ry(angle: float) -> np.ndarray:
+    """Rotation by ``angle`` about the y axis."""
+    return Rotation.from_rotvec([0.0, angle, 0.0]).as_matrix()
+
+
+def rz(angle: float) -> np.ndarray:
+    """Rotation by ``angle`` about the z axis."""
+    return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
+
+
+def rot2(angle: float) -> np.ndarray:
+    """Planar rotation ``R_theta`` of the paper's eq. (2)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` about the unit vector along ``axis``."""
+    axis = np.asarray(axis, dtype=float)
+    if axis.shape != (3,):
+        raise ValueError(f"Expected axis to have shape (3,), got {axis.shape}")
+    norm = np.linalg.norm(axis)
+    if not np.isfinite(norm) or norm == 0.0:
+        raise ValueError(f"Expected a non-zero finite axis, got {axis.tolist()}")
+    return Rotation.from_rotvec(axis / norm * angle).as_matrix()
+
+
+def skew(a: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``[a]x`` so that ``skew(a) @ b == cross(a, b)``."""
+    x, y, z = np.asarray(a, dtype=float)
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def renormalize(R: np.ndarray) -> np.ndarray:
+    """Pull an almost-orthogonal matrix back onto SO(d).
+
+    One Newton step of the polar iteration, ``R (3 I - R^T R) / 2``: it is
+    quadratically convergent, so applied after every composition it keeps
+    ``|R^T R - I|`` at round-off level forever, at the cost of two 3x3 products
+    (a full SVD per composition would cost ten times more).
+    """
+    return R @ (_THREE_HALVES[R.shape[-1]] - 0.5 * (np.swapaxes(R, -1, -2) @ R))
+
+
+def compose(R: np.ndarray, dR: np.ndarray, frame: Frame = "body") -> np.ndarray:
+    """Apply the increment ``dR`` to ``R`` about the body or the world axes."""
+    if frame == "body":
+        return renormalize(R @ dR)
+    if frame == "world":
+        return renormalize(dR @ R)
+    raise ValueError(f"Expected frame 'body' or 'world', got {frame!r}")
+
+
+def det(R: np.ndarray) -> float:
+    """Determinant of one 2x2 or 3x3 matrix by its formula (numpy's LU costs ten times more
+    for so small a matrix, and this is on the path of every control step)."""
+    if R.shape == (3, 3):
+        a, b, c, d, e, f, g, h, i = R.ravel().tolist()
+        return a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if R.shape == (2, 2):
+        a, b, c, d = R.ravel().tolist()
+        return a * d - b * c
+    return float(np.linalg.det(R))
+
+
+def project_to_rotation(M: np.ndarray) -> np.ndarray:
+    """The rotation nearest to ``M`` in Frobenius norm (special SVD).
+
+    This is also the solution of Wahba's problem ``argmax_R tr(R^T M)``: with
+    ``M = sum_i r_i v_i^T`` it maximizes ``sum_i r_i . R v_i`` over SO(d)
+    (DESIGN.md §5). Works for any ``d`` and for batches ``(..., d, d)``.
+    """
+    M = np.asarray(M, dtype=float)
+    U, _, Wt = np.linalg.svd(M)
+    if M.ndim == 2:
+        R = U @ Wt
+        if det(R) < 0:  # a reflection: flip the axis of the smallest singular value
+            U[:, -1] = -U[:, -1]
+            R = U @ Wt
+        return R
+    signs = np.sign(np.linalg.det(U @ Wt))  # U and W are orthogonal, so each det is +-1
+    D = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
+    D[..., -1, -1] = signs
+    return U @ D @ Wt
+
+
+def is_rotation(R: np.ndarray, atol: float = 1e-9) -> bool:
+    """True when ``R`` is orthogonal with determinant +1 to within ``atol``."""
+    R = np.asarray(R, dtype=float)
+    if R.ndim != 2 or R.shape[0] != R.shape[1]:
+        return False
+    identity = _EYE.get(R.shape[0]) if R.shape[0] in _EYE else np.eye(R.shape[0])
+    return bool(np.abs(R.T @ R - identity).max() <= atol and abs(det(R) - 1.0) <= atol)
+
+
+def as_quaternion(R: np.ndarray) -> np.ndarray:
+    """Scalar-last quaternion(s) ``(x, y, z, w)`` of 3x3 or planar 2x2 rotation(s).
+
+    Accepts ``(d, d)`` or a stack ``(k, d, d)``; a planar rotation is the rotation
+    about world z. The sign is fixed so that ``w >= 0`` (scipy's canonical form),
+    so the same orientation always gives the same numbers.
+    """
+    R = np.asarray(R, dtype=float)
+    single = R.ndim == 2
+    stack = R[None] if single else R
+    if stack.shape[-2:] == (2, 2):
+        lifted = np.zeros((len(stack), 3, 3))
+        lifted[:, :2, :2] = stack
+        lifted[:, 2, 2] = 1.0
+        stack = lifted
+    elif stack.shape[-2:] != (3, 3):
+        raise ValueError(f"Expected rotation matrices of shape (..., 3, 3) or (..., 2, 2), got {R.shape}")
+    quat = Rotation.from_matrix(stack).as_quat(canonical=True)
+    return quat[0] if single else quat
+
+
+def haar(rng: np.random.Generator, size: int | None = None) -> np.ndarray:
+    """Uniformly distributed (Haar) random rotation matrices."""
+    return Rotation.random(size, rng=rng).as_matrix()
+
+
+#: Below this ``|w x vhat| / |w|`` the axis of eq. (5) is undefined; the direction error
+#: of treating the vectors as (anti)parallel is then at most this many radians.
+_PARALLEL = 1e-15
+
+
+def aligning_rotation(w: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The world-frame rotation of eq. (5)-(6) that turns ``w`` towards ``target`` (3D),
+    or the planar ``rot2`` (2D). Neither vector needs unit length."""
+    w = np.asarray(w, dtype=float)
+    target = np.asarray(target, dtype=float)
+    wn = w / np.linalg.norm(w)
+    tn = target / np.linalg.norm(target)
+    if w.shape == (2,):
+        return rot2(np.arctan2(wn[0] * tn[1] - wn[1] * tn[0], wn @ tn))
+    k = np.cross(wn, tn)
+    sine, cosine = np.linalg.norm(k), float(wn @ tn)
+    if sine > _PARALLEL:
+        # Near antiparallel the rounding of k along w (~eps / sine relative) would tilt the
+        # half-turn off target; k is perpendicular to w in exact arithmetic, so project.
+        axis = k - (k @ wn) * wn
+        return axis_angle(axis, np.arctan2(sine, cosine))
+    if cosine > 0:
+        return np.eye(3)  # parallel: already pointing at the target
+    # Antiparallel: any axis perpendicular to w; use the world axis least aligned with it.
+    perpendicular = np.cross(wn, np.eye(3)[np.argmin(np.abs(wn))])
+    return axis_angle(perpendicular, np.pi)

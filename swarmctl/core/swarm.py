@@ -1,0 +1,132 @@
+"""The swarm: positions, body-frame thrust vectors and one shared orientation.
+
+Array shapes (one convention for the whole package):
+
+* positions, thrust: ``(n_agents, d)`` — one row per agent, ``d = 3`` in space and
+  ``d = 2`` for the planar model of the paper's §II;
+* orientation: ``(d, d)``, a rotation mapping body to world coordinates;
+* batches of swarms: ``(runs, n_agents, d)``; time series: ``(steps, n_agents, d)``.
+
+Kinematics (eq. 28): ``dx_i/dt = R(t) v_i``. Every command is integrated exactly:
+a held orientation gives a straight line, a revolution at a constant rate gives the
+closed form of DESIGN.md §2. There is no time stepping and no I/O here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from swarmctl.core import rotations
+from swarmctl.core.rotations import Frame
+
+
+def check_agents(name: str, array: np.ndarray, dim: int | None = None) -> np.ndarray:
+    """Return ``array`` as a float ``(n_agents, d)`` array or raise a ValueError saying why."""
+    array = np.asarray(array, dtype=float)
+    if array.ndim != 2 or array.shape[1] not in (2, 3) or (dim is not None and array.shape[1] != dim):
+        wanted = f"(n_agents, {dim})" if dim is not None else "(n_agents, 3) or (n_agents, 2)"
+        raise ValueError(f"Expected {name} to have shape {wanted}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"Expected {name} to be finite, got NaN or inf")
+    return array
+
+
+@dataclass(frozen=True)
+class SwarmState:
+    """An immutable snapshot of the swarm.
+
+    Build one with :meth:`SwarmState.create`; every command returns a new state.
+    """
+
+    positions: np.ndarray  # (n, d), world frame
+    thrust: np.ndarray  # (n, d), body frame; |v_i| is agent i's speed
+    orientation: np.ndarray  # (d, d), body -> world
+    time: float = 0.0  # actuation time spent so far
+
+    @classmethod
+    def create(cls, positions, thrust, orientation=None, time: float = 0.0) -> SwarmState:
+        """Validate shapes and build a state; the orientation defaults to the identity."""
+        positions = check_agents("positions", positions)
+        thrust = check_agents("thrust", thrust, dim=positions.shape[1])
+        if thrust.shape != positions.shape:
+            raise ValueError(
+                f"Expected thrust to have the shape of positions {positions.shape}, got {thrust.shape}"
+            )
+        speeds = np.linalg.norm(thrust, axis=1)
+        if np.any(speeds == 0.0):
+            raise ValueError(f"Expected non-zero thrust vectors, got zero for agents {np.flatnonzero(speeds == 0).tolist()}")
+        d = positions.shape[1]
+        R = np.eye(d) if orientation is None else np.asarray(orientation, dtype=float)
+        if R.shape != (d, d) or not rotations.is_rotation(R, atol=1e-8):
+            raise ValueError(f"Expected orientation to be a rotation of shape ({d}, {d}), got {R.shape} {R.tolist()}")
+        return cls(positions, thrust, R, float(time))
+
+    @property
+    def n_agents(self) -> int:
+        return self.positions.shape[0]
+
+    @property
+    def dim(self) -> int:
+        return self.positions.shape[1]
+
+    def world_thrust(self, orientation: np.ndarray | None = None) -> np.ndarray:
+        """Velocities ``R v_i`` in the world frame, ``(n, d)``."""
+        R = self.orientation if orientation is None else orientation
+        return self.thrust @ R.T
+
+    # --- commands -------------------------------------------------------------
+
+    def rotate(self, dR: np.ndarray, frame: Frame = "body") -> SwarmState:
+        """Instantaneous rotation: ``R <- R dR`` (body axes) or ``R <- dR R`` (world axes)."""
+        dR = np.asarray(dR, dtype=float)
+        if dR.shape != (self.dim, self.dim) or not rotations.is_rotation(dR, atol=1e-8):
+            raise ValueError(f"Expected dR to be a rotation of shape ({self.dim}, {self.dim}), got {dR.tolist()}")
+        return replace(self, orientation=rotations.compose(self.orientation, dR, frame))
+
+    def translate(self, duration: float) -> SwarmState:
+        """Hold the orientation for ``duration >= 0``: ``x_i <- x_i + duration R v_i`` (eq. 32)."""
+        if not duration >= 0.0:
+            raise ValueError(f"Expected a translation duration >= 0, got {duration}")
+        return replace(
+            self,
+            positions=self.positions + duration * self.world_thrust(),
+            time=self.time + duration,
+        )
+
+    def revolve(self, axis: np.ndarray, rate: float, angle: float, frame: Frame = "body") -> SwarmState:
+        """Revolve through ``angle`` (signed) about ``axis`` at ``rate > 0`` rad per unit time,
+        translating all the while. Exact closed form, no sub-steps (DESIGN.md §2).
+
+        With ``K = [a]x``, ``A = |angle|``, ``s = sign(angle)`` the body-axis displacement is
+        ``R0 (A I + s (1 - cos A) K + (A - sin A) K^2) v / rate``; about a world axis the
+        same matrix acts on ``R0 v``. The revolution takes ``A / rate`` time units.
+        """
+        if not rate > 0.0 or not np.isfinite(rate):
+            raise ValueError(f"Expected a revolution rate > 0, got {rate}")
+        if not np.isfinite(angle):
+            raise ValueError(f"Expected a finite revolution angle, got {angle}")
+        R0 = self.orientation
+        if self.dim == 2:
+            # Planar: revolution about the out-of-plane axis; K is the 2x2 generator.
+            K = np.array([[0.0, -1.0], [1.0, 0.0]])
+            dR = rotations.rot2(angle)
+        else:
+            dR = rotations.axis_angle(axis, angle)  # checks the axis
+            a = np.asarray(axis, dtype=float)
+            K = rotations.skew(a / np.linalg.norm(a))
+        A, s = abs(angle), np.sign(angle)
+        integral = (A * np.eye(self.dim) + s * (1.0 - np.cos(A)) * K + (A - np.sin(A)) * (K @ K)) / rate
+        if frame == "body":
+            displacement = self.thrust @ (R0 @ integral).T
+        elif frame == "world":
+            displacement = self.thrust @ (integral @ R0).T
+        else:
+            raise ValueError(f"Expected frame 'body' or 'world', got {frame!r}")
+        return replace(
+            self,
+            positions=self.positions + displacement,
+            orientation=rotations.compose(R0, dR, frame),
+            time=self.time + A / rate,
+        )

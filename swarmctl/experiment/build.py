@@ -1,0 +1,126 @@
+"""From a resolved run spec to the simulation's inputs, and one run.
+
+``build`` turns a run's spec and seed material into the simulation's inputs (initial
+state, goal, controller, stop rule, generators); ``execute`` runs it and never raises
+(a failure is a ``failed`` outcome with its traceback). Plans of many runs, their
+files and executors are in :mod:`swarmctl.experiment.campaign`.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from typing import Callable
+
+import numpy as np
+
+from swarmctl.control import registry
+from swarmctl.control.base import Controller
+from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
+from swarmctl.core.goals import Goal
+from swarmctl.core.sampling import VECTOR_SAMPLERS
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import Disturbance, RunResult, StopRule, simulate
+
+from .spec import AXES, ExperimentSpec
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Everything ``simulate`` needs for one run."""
+
+    state: SwarmState
+    goal: Goal
+    controller: Controller
+    stop: StopRule
+    rng: np.random.Generator
+    disturbances: tuple[Disturbance, ...] = ()
+    noise_rng: np.random.Generator | None = None
+
+
+def _vectors(value, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+    if isinstance(value, list):
+        return np.array(value, dtype=float)
+    params = value.model_dump(exclude={"sample"})
+    return VECTOR_SAMPLERS[value.sample](rng, n, dim, **params)
+
+
+def _goal(spec: ExperimentSpec, rng: np.random.Generator, positions: np.ndarray) -> Goal:
+    n, dim, goal = spec.swarm.n, spec.swarm.dim, spec.goal
+    if goal.kind == "points":
+        return Goal.points(_vectors(goal.targets, rng, n, dim))
+    if goal.kind == "start":
+        return Goal.points(positions)
+    if goal.kind == "origin":
+        return Goal.origin(n, dim)
+    if goal.kind == "mean":
+        return Goal.meet_mean(n, dim)
+    if goal.kind == "agent":
+        return Goal.meet_agent(n, goal.agent, dim)
+    if goal.kind == "pair":
+        return Goal.meet_pair(n, goal.agents[0], goal.agents[1], dim)
+    if goal.kind == "coordinates":
+        targets = [(t.agent, AXES[t.axis], t.value) for t in goal.targets]
+        return Goal.coordinates(n, targets, dim)
+    raise ValueError(f"Expected a known goal kind, got {goal.kind!r}")  # unreachable after validation
+
+
+def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> Problem:
+    """The simulation inputs of a run: its spec and its seed material.
+
+    The run's ``SeedSequence(spec.seed, spawn_key=(grid_index, repetition))`` is split
+    into three independent streams: the initial conditions (positions, then thrust,
+    then goal targets), the controller, and the noise. Changing the controller or the
+    noise therefore never changes the initial conditions, so controllers are compared
+    on the same problems. With ``problem_seed`` set, the initial conditions come from
+    ``SeedSequence(problem_seed)`` instead, the same for every run.
+    """
+    root = np.random.SeedSequence(spec.seed, spawn_key=tuple(spawn_key))
+    initial, control, noise = (np.random.default_rng(s) for s in root.spawn(3))
+    if spec.problem_seed is not None:
+        initial = np.random.default_rng(np.random.SeedSequence(spec.problem_seed).spawn(3)[0])
+    n, dim = spec.swarm.n, spec.swarm.dim
+    positions = _vectors(spec.swarm.positions, initial, n, dim)
+    thrust = _vectors(spec.swarm.thrust, initial, n, dim)
+    if not isinstance(spec.swarm.thrust, list):
+        thrust = spec.swarm.speed * thrust / np.linalg.norm(thrust, axis=1, keepdims=True)
+    goal = _goal(spec, initial, positions)
+    c = spec.controller
+    stop = StopRule(tol=c.tol, max_steps=c.max_steps, max_time=c.max_time,
+                    stall_steps=c.stall_steps, stall_rtol=c.stall_rtol)
+    disturbances: list[Disturbance] = []
+    if spec.noise.thrust_sigma > 0:
+        disturbances.append(ThrustPerturbation(spec.noise.thrust_sigma))
+    if spec.noise.position_sigma > 0:
+        disturbances.append(PositionNoise(spec.noise.position_sigma))
+    return Problem(SwarmState.create(positions, thrust), goal, registry.kind(c.kind).build(c), stop, control,
+                   tuple(disturbances), noise)
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """One run: its result (None if it failed), why it stopped, and what went wrong."""
+
+    result: RunResult | None
+    status: str
+    message: str
+    wall_seconds: float
+    started_at: datetime
+    error: str | None = None
+
+
+def execute(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0),
+            on_step: Callable[[int, float], None] | None = None) -> RunOutcome:
+    """Run one resolved spec. An exception inside the run is caught and reported as ``failed``."""
+    started_at = datetime.now(timezone.utc)
+    start = time.perf_counter()
+    try:
+        problem = build(spec, spawn_key)
+        result = simulate(problem.state, problem.goal, problem.controller, problem.stop, problem.rng, on_step,
+                          problem.disturbances, problem.noise_rng)
+    except Exception as exc:  # a failed run is data; the others go on
+        return RunOutcome(None, "failed", f"{type(exc).__name__}: {exc}", time.perf_counter() - start, started_at,
+                          traceback.format_exc())
+    return RunOutcome(result, result.status, result.message, time.perf_counter() - start, started_at)

@@ -1,0 +1,202 @@
+"""Running a plan: every run of a spec's grid, resumable, on any executor.
+
+:func:`run_plan` takes the directory's lock, refuses a directory that holds another
+experiment, skips the runs that are done, submits the others to an executor
+(:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. :func:`run_task`
+is what a worker executes: one run, its files, and its record (written last), and it
+returns the record, a small dict. A run that raises is recorded as ``failed`` and
+the others go on. See :mod:`swarmctl.io.store` for the layout.
+"""
+
+from __future__ import annotations
+
+import traceback
+from concurrent.futures import Executor, Future, wait
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+from swarmctl.experiment.executors import InlineExecutor
+from swarmctl.experiment.build import execute
+from swarmctl.experiment.spec import ExperimentSpec
+from swarmctl.experiment.sweep import Plan, RunTask
+
+
+class OutputConflict(Exception):
+    """The output directory holds results of a different experiment."""
+
+
+def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
+    """A task as plain data, to send to a worker process or a Dask worker."""
+    return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant, "grid_index": task.grid_index,
+            "repetition": task.repetition, "params": task.params, "record": task.record,
+            "spec": task.spec.model_dump(mode="json")}
+
+
+def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> dict:
+    """Run one task and write its outputs; return its record. Runs in any process."""
+    from swarmctl.io import tables
+    from swarmctl.io.store import ResultsDir
+
+    store = ResultsDir(job["out"])
+    spec = ExperimentSpec.model_validate(job["spec"])
+    key = job["key"]
+    outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step)
+    result = outcome.result
+    error = outcome.error
+    status, message = outcome.status, outcome.message
+    if result is not None:
+        try:
+            store.write_part(key, "steps", tables.steps_table(key, result))
+            store.write_part(key, "goals", tables.goals_table(key, result))
+            if spec.record.trajectories:
+                store.write_part(key, "trajectories", tables.trajectories_table(key, result))
+            if job["record"]:
+                from swarmctl.io.recording import write_recording
+
+                title = spec.experiment if job["variant"] is None else f"{spec.experiment} [{job['variant']}]"
+                write_recording(store.recordings / f"{key}.rrd", result, run_key=key, experiment=title,
+                                description=spec.description)
+        except Exception as exc:  # the run is fine, its files are not: record why
+            status, message, error = "failed", f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
+    record = {
+        "run_key": key, "experiment": spec.experiment, "variant": job["variant"], "spec_hash": job["spec_hash"],
+        "seed": spec.seed,
+        "grid_index": job["grid_index"], "repetition": job["repetition"], "params": job["params"],
+        "controller": spec.controller.kind, "goal": spec.goal.kind, "n_agents": spec.swarm.n, "dim": spec.swarm.dim,
+        "status": status, "message": message,
+        "steps": result.steps if result is not None else 0,
+        "total_time": result.total_time if result is not None else None,
+        "initial_objective": result.initial_objective if result is not None else None,
+        "final_objective": result.final_objective if result is not None else None,
+        "wall_seconds": outcome.wall_seconds, "started_at": outcome.started_at.isoformat(),
+        "error": error, "metrics": dict(result.metrics) if result is not None else {},
+        "recorded": bool(job["record"] and result is not None and status != "failed"),
+    }
+    store.write_record(key, record)
+    return record
+
+
+def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:
+    """The record of a task whose worker died or raised outside the run itself."""
+    return {
+        "run_key": task.key, "experiment": task.spec.experiment, "variant": task.variant, "spec_hash": spec_hash,
+        "seed": task.spec.seed,
+        "grid_index": task.grid_index, "repetition": task.repetition, "params": task.params,
+        "controller": task.spec.controller.kind, "goal": task.spec.goal.kind, "n_agents": task.spec.swarm.n,
+        "dim": task.spec.swarm.dim, "status": "failed", "message": f"worker: {type(exc).__name__}: {exc}",
+        "steps": 0, "total_time": None, "initial_objective": None, "final_objective": None,
+        "wall_seconds": 0.0, "started_at": datetime.now(timezone.utc).isoformat(),
+        "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False,
+    }
+
+
+@dataclass
+class Summary:
+    """What one ``swarmctl run`` did."""
+
+    planned: int
+    executed: list[dict] = field(default_factory=list)
+    skipped: int = 0
+
+    @property
+    def failed(self) -> list[dict]:
+        return [r for r in self.executed if r["status"] == "failed"]
+
+
+def status_of(plan: Plan, out_dir: Path) -> dict[str, str]:
+    """For ``swarmctl plan``: each run key -> 'done', 'failed' or 'todo'."""
+    from swarmctl.io.store import ResultsDir
+
+    store = ResultsDir(out_dir)
+    manifest = store.manifest()
+    if manifest is not None and manifest.get("spec_hash") != plan.spec.spec_hash():
+        return {task.key: "todo" for task in plan.tasks}
+    records = store.records([t.key for t in plan.tasks])
+    states = {}
+    for task in plan.tasks:
+        record = records.get(task.key)
+        states[task.key] = "todo" if record is None else "failed" if record["status"] == "failed" else "done"
+    return states
+
+
+def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, force: bool = False,
+             retry_failed: bool = False, on_start: Callable[[int, int], None] | None = None,
+             on_done: Callable[[dict], None] | None = None,
+             on_step: Callable[[int, float], None] | None = None) -> Summary:
+    """Execute the runs of ``plan`` that are not done yet, then compact the datasets.
+
+    ``manifest`` is the run-independent part of the manifest (versions, host, source);
+    ``on_start(todo, skipped)`` and ``on_done(record)`` report progress; ``on_step`` is
+    passed to in-process runs only (a long run's progress bar).
+    """
+    from swarmctl.io import tables
+    from swarmctl.io.manifest import write_manifest
+    from swarmctl.io.store import ResultsDir
+
+    store = ResultsDir(out_dir)
+    with store.lock():
+        existing = store.manifest()
+        legacy = (out_dir / "runs.parquet").exists()
+        if (existing is not None and existing.get("spec_hash") != plan.spec.spec_hash()) or legacy:
+            if not force:
+                found = existing.get("spec_hash") if existing else "an older layout"
+                raise OutputConflict(
+                    f"--out: {out_dir} holds results of another spec (spec hash {found}, this one "
+                    f"{plan.spec.spec_hash()}); expected an empty directory or one of the same spec, pass --force "
+                    "to replace them or choose another --out")
+            store.clear()
+        keys = [t.key for t in plan.tasks]
+        records = store.records(keys)
+        todo = [t for t in plan.tasks
+                if t.key not in records or (retry_failed and records[t.key]["status"] == "failed")]
+        summary = Summary(planned=len(plan.tasks), skipped=len(plan.tasks) - len(todo))
+        started_at = datetime.now(timezone.utc)
+        document = _manifest(plan, manifest, started_at, None)
+        write_manifest(out_dir / "manifest.json", document)
+        if on_start is not None:
+            on_start(len(todo), summary.skipped)
+
+        def finished(task: RunTask, future: Future) -> None:
+            try:
+                record = future.result()
+            except BaseException as exc:  # noqa: BLE001 - a dead worker is a failed run, not a dead sweep
+                record = _failure_record(task, spec_hash, exc)
+                store.write_record(task.key, record)
+            records[task.key] = record
+            summary.executed.append(record)
+            if on_done is not None:
+                on_done(record)
+
+        spec_hash = plan.spec.spec_hash()
+        inline = on_step if isinstance(executor, InlineExecutor) else None
+        futures = []
+        for task in todo:
+            job = payload(task, out_dir, spec_hash)
+            future = executor.submit(run_task, job, inline) if inline else executor.submit(run_task, job)
+            future.add_done_callback(lambda f, task=task: finished(task, f))
+            futures.append(future)
+        wait(futures)
+        done = [k for k in keys if k in records]
+        if todo or store.needs_compaction(done):
+            runs = tables.runs_table([records[k] for k in done], plan.axes)
+            store.compact(done, runs,
+                          trajectories=any(t.spec.record.trajectories for t in plan.tasks))
+        write_manifest(out_dir / "manifest.json", _manifest(plan, manifest, started_at, datetime.now(timezone.utc)))
+    return summary
+
+
+def _manifest(plan: Plan, base: dict, started_at: datetime, finished_at: datetime | None) -> dict[str, Any]:
+    document = dict(base)
+    document.update({
+        "experiment": plan.spec.experiment,
+        "spec_hash": plan.spec.spec_hash(),
+        "spec": plan.spec.model_dump(mode="json"),
+        "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
+                 "variants": list(plan.spec.variants) or None},
+        "run_keys": [t.key for t in plan.tasks],
+        "started_at": started_at.isoformat(),
+        "finished_at": finished_at.isoformat() if finished_at else None,
+    })
+    return document

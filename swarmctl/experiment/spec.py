@@ -1,0 +1,442 @@
+"""The experiment spec: pydantic models of the YAML file.
+
+A run is fully described by its spec and its seed. Vectors (initial positions,
+thrust, goal targets) are either explicit lists of ``n`` rows of ``d`` numbers or a
+sampler ``{sample: normal, scale: 5}``. Loading, line numbers, overrides and the
+wording of errors live in :mod:`swarmctl.experiment.loader`; this module only says what
+a valid spec is.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+from typing import Annotated, Any, Literal, Union
+
+import numpy as np
+
+from pydantic import (
+    BaseModel,
+    Discriminator,
+    Field,
+    Tag,
+    field_validator,
+    model_validator,
+)
+
+from swarmctl.control import registry
+from swarmctl.core.strict import StrictModel
+
+
+
+
+# --- vectors: explicit or sampled -------------------------------------------------
+
+
+class NormalSampler(StrictModel):
+    """Independent normal coordinates, ``mean + scale * N(0, 1)``."""
+
+    sample: Literal["normal"]
+    scale: float = Field(1.0, gt=0)
+    mean: float = 0.0
+
+
+class UniformSampler(StrictModel):
+    """Independent uniform coordinates on ``[low, high)``."""
+
+    sample: Literal["uniform"]
+    low: float = -1.0
+    high: float = 1.0
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if not self.high > self.low:
+            raise ValueError(f"expected high > low, got low = {self.low}, high = {self.high}")
+        return self
+
+
+class PositiveOctantSampler(StrictModel):
+    """Unit vectors in the positive octant, ``rand(3, n)`` normalized (reference code)."""
+
+    sample: Literal["positive-octant"]
+
+
+class SphereSampler(StrictModel):
+    """Points uniform on the sphere of the given radius (unit: directions)."""
+
+    sample: Literal["sphere"]
+    radius: float = Field(1.0, gt=0)
+
+
+Sampler = Annotated[
+    Union[NormalSampler, UniformSampler, PositiveOctantSampler, SphereSampler],
+    Field(discriminator="sample"),
+]
+
+ExplicitVectors = list[list[float]]
+
+
+def _vector_kind(value: Any) -> str | None:
+    if isinstance(value, list):
+        return "explicit"
+    if isinstance(value, (dict, BaseModel)):  # a mapping when validating, a model when serializing
+        return "sampler"
+    return None
+
+
+Vectors = Annotated[
+    Union[Annotated[ExplicitVectors, Tag("explicit")], Annotated[Sampler, Tag("sampler")]],
+    Discriminator(
+        _vector_kind,
+        custom_error_type="vectors_type",
+        custom_error_message="expected a list of rows or a sampler mapping such as {sample: normal, scale: 1}",
+    ),
+]
+
+
+# --- the swarm --------------------------------------------------------------------
+
+
+class SwarmSpec(StrictModel):
+    """The agents: how many, in which dimension, where they start and how they thrust."""
+
+    n: int = Field(3, ge=1, description="number of agents")
+    dim: Literal[2, 3] = Field(3, description="3 for space, 2 for the planar model of the paper's section II")
+    positions: Vectors = Field(
+        default_factory=lambda: NormalSampler(sample="normal", scale=5.0),
+        description="initial positions: n rows of dim numbers, or a sampler",
+    )
+    thrust: Vectors = Field(
+        default_factory=lambda: PositiveOctantSampler(sample="positive-octant"),
+        description="body-frame thrust vectors: n rows (any non-zero length = speed), or a sampler "
+        "(sampled vectors are scaled to `speed`)",
+    )
+    speed: float = Field(1.0, gt=0, description="speed |v_i| of sampled thrust vectors")
+
+
+# --- goals ------------------------------------------------------------------------
+
+
+class PointsGoal(StrictModel):
+    """Every agent to its own fixed target."""
+
+    kind: Literal["points"]
+    targets: Vectors = Field(
+        default_factory=lambda: NormalSampler(sample="normal", scale=2.0),
+        description="goal positions: n rows of dim numbers, or a sampler",
+    )
+
+
+class OriginGoal(StrictModel):
+    """All agents to the origin."""
+
+    kind: Literal["origin"]
+
+
+class MeanGoal(StrictModel):
+    """All agents meet at their running mean (reduce the spread)."""
+
+    kind: Literal["mean"]
+
+
+class AgentGoal(StrictModel):
+    """All agents meet agent ``agent`` (0-based), which moves too."""
+
+    kind: Literal["agent"]
+    agent: int = Field(ge=0)
+
+
+class PairGoal(StrictModel):
+    """Two agents meet; the others move freely (paper Fig. 2, right)."""
+
+    kind: Literal["pair"]
+    agents: tuple[int, int] = Field(description="the two agents, 0-based")
+
+
+AXES = {"x": 0, "y": 1, "z": 2}
+
+
+class CoordinateTarget(StrictModel):
+    """One coordinate of one agent to a value."""
+
+    agent: int = Field(ge=0)
+    axis: Literal["x", "y", "z"]
+    value: float = 0.0
+
+
+class StartGoal(StrictModel):
+    """Station keeping: every agent back to where it started (orbits)."""
+
+    kind: Literal["start"]
+
+
+class CoordinatesGoal(StrictModel):
+    """Per-coordinate targets, e.g. agents 0-2 to x = 0 (reference NineDoF.m)."""
+
+    kind: Literal["coordinates"]
+    targets: list[CoordinateTarget] = Field(min_length=1)
+
+
+GoalSection = Annotated[
+    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal, StartGoal, PairGoal],
+    Field(discriminator="kind"),
+]
+
+
+# --- controllers ------------------------------------------------------------------
+
+# One settings model per registered controller kind (swarmctl.control.registry), told
+# apart by ``kind``.
+ControllerSection = Annotated[
+    Union[tuple(entry.settings for entry in registry.kinds().values())],
+    Field(discriminator="kind"),
+]
+
+
+class NoiseSpec(StrictModel):
+    """Disturbances after every control step (paper section III-G)."""
+
+    thrust_sigma: float = Field(0.0, ge=0, description="eq. (36): std of the thrust-vector perturbation per agent "
+                                "and step")
+    position_sigma: float = Field(0.0, ge=0, description="std of the position process noise per agent and step")
+
+
+# --- records ----------------------------------------------------------------------
+
+
+class RecordSpec(StrictModel):
+    """What is written besides the runs and steps tables."""
+
+    trajectories: bool = Field(True, description="write the per-agent trajectories table")
+    rerun: Literal["first", "all", "none"] = Field(
+        "first", description="Rerun .rrd recordings: of the first repetition of each grid point and variant, "
+        "of every run, or none (true means first, false none)")
+
+    @field_validator("rerun", mode="before")
+    @classmethod
+    def _boolean(cls, value: Any) -> Any:
+        if value is True:
+            return "first"
+        if value is False:
+            return "none"
+        return value
+
+
+class RangeAxis(StrictModel):
+    """``range: [start, stop, step]``: like Python's range, stop excluded (numbers may be floats)."""
+
+    range: list[float] = Field(min_length=2, max_length=3)
+
+    @model_validator(mode="after")
+    def _values(self):
+        step = self.range[2] if len(self.range) == 3 else 1.0
+        if step == 0 or (self.range[1] - self.range[0]) / step <= 0:
+            raise ValueError(f"expected [start, stop, step] with at least one value, got {self.range}")
+        return self
+
+    def values(self) -> list:
+        start, stop = self.range[0], self.range[1]
+        step = self.range[2] if len(self.range) == 3 else 1
+        count = int(np.ceil((stop - start) / step - 1e-12))
+        values = [start + k * step for k in range(count)]
+        return [int(v) for v in values] if all(float(x).is_integer() for x in self.range) else values
+
+
+def _check_count(spaced: tuple) -> None:
+    if spaced[2] < 1:
+        raise ValueError(f"expected num >= 1 in [start, stop, num], got {spaced[2]}")
+
+
+class LinspaceAxis(StrictModel):
+    """``linspace: [start, stop, num]``: ``num`` evenly spaced values, both ends included."""
+
+    linspace: tuple[float, float, int]
+
+    @model_validator(mode="after")
+    def _count(self):
+        _check_count(self.linspace)
+        return self
+
+    def values(self) -> list:
+        return [float(v) for v in np.linspace(*self.linspace)]
+
+
+class LogspaceAxis(StrictModel):
+    """``logspace: [start, stop, num]``: ``num`` values from 10^start to 10^stop, evenly spaced in log."""
+
+    logspace: tuple[float, float, int]
+
+    @model_validator(mode="after")
+    def _count(self):
+        _check_count(self.logspace)
+        return self
+
+    def values(self) -> list:
+        return [float(v) for v in np.logspace(*self.logspace)]
+
+
+SweepAxis = Union[Annotated[list[Any], Field(min_length=1)], RangeAxis, LinspaceAxis, LogspaceAxis]
+
+
+def axis_values(axis: Any) -> list:
+    """The values of one sweep axis."""
+    return list(axis) if isinstance(axis, list) else axis.values()
+
+
+# --- the whole spec ---------------------------------------------------------------
+
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+
+
+class ExperimentSpec(StrictModel):
+    """One experiment: a swarm, a goal and a controller; ``seed`` fixes every random draw."""
+
+    experiment: str = Field(description="name; outputs go to results/<experiment>/")
+    description: str = ""
+    seed: int = Field(0, ge=0, description="root seed of the run's numpy Generator")
+    problem_seed: int | None = Field(
+        None, ge=0, description="when set, the initial conditions (positions, thrust, goal targets) of every run "
+        "come from this seed alone: one fixed problem, with Monte Carlo over the noise and the controller's "
+        "randomness (paper Fig. 7c-d: 'given the same initial conditions')")
+    swarm: SwarmSpec = Field(default_factory=SwarmSpec)
+    goal: GoalSection
+    controller: ControllerSection
+    noise: NoiseSpec = Field(default_factory=NoiseSpec)
+    record: RecordSpec = Field(default_factory=RecordSpec)
+    variants: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="named partial specs; each is merged over the rest of the spec and run with the same seed "
+        "(same initial conditions), e.g. {random: {controller: {kind: random}}, greedy: {}}")
+    sweep: dict[str, SweepAxis] = Field(
+        default_factory=dict,
+        description="a grid: key path -> values (a list, {range: [start, stop, step]}, {linspace: [a, b, num]} "
+        "or {logspace: [a, b, num]}); every combination is run, e.g. {noise.thrust_sigma: [0, 0.05, 0.1]}")
+    repetitions: int = Field(1, ge=1, description="Monte Carlo runs per grid point and variant, each with its "
+                             "own independent seed stream")
+
+    @field_validator("sweep")
+    @classmethod
+    def _sweep_keys(cls, value: dict) -> dict:
+        for key in value:
+            head = key.split(".")[0]
+            if head in ("sweep", "repetitions", "variants", "seed", "problem_seed", "experiment"):
+                raise ValueError(f"expected a key path inside the run config, got {key!r} (use repetitions for "
+                                 "Monte Carlo seeds)")
+        return value
+
+    @field_validator("experiment")
+    @classmethod
+    def _safe_name(cls, value: str) -> str:
+        if not _NAME.match(value):
+            raise ValueError(
+                f"expected a name of letters, digits, '_', '-' or '.' that starts with a letter or digit, got {value!r}"
+            )
+        return value
+
+    @field_validator("variants")
+    @classmethod
+    def _variant_names(cls, value: dict) -> dict:
+        for name in value:
+            if not _NAME.match(name):
+                raise ValueError(f"expected variant names of letters, digits, '_', '-' or '.', got {name!r}")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        goal = self.goal.model_dump(mode="json")
+        problems = consistency_problems(self.swarm.n, self.swarm.dim, self.swarm.model_dump(mode="json"), goal,
+                                        self.controller.model_dump(mode="json"))
+        if problems:
+            raise SpecConsistencyError(problems)
+        return self
+
+    def canonical_json(self) -> str:
+        """The resolved spec as canonical JSON (sorted keys, no whitespace): what is hashed."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def spec_hash(self) -> str:
+        """SHA-256 (first 16 hex digits) of the canonical resolved spec *without* its grid
+        (``sweep``, ``repetitions``): a results directory belongs to one base experiment, and
+        growing its grid or its repetitions reuses every run already done (runs are
+        identified by their run keys)."""
+        data = self.model_dump(mode="json", exclude={"sweep", "repetitions"})
+        return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+
+
+def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list[tuple[tuple, str]]:
+    if not isinstance(rows, list):
+        return []  # a sampler, or a type error reported elsewhere
+    if len(rows) != n:
+        return [(loc, f"expected {n} rows (swarm.n = {n}), got {len(rows)}")]
+    problems = []
+    for i, row in enumerate(rows):
+        if not isinstance(row, list):
+            continue
+        if len(row) != dim:
+            problems.append((loc + (i,), f"expected {dim} numbers (swarm.dim = {dim}), got {len(row)}"))
+        elif thrust and all(isinstance(c, (int, float)) and c == 0 for c in row):
+            problems.append((loc + (i,), f"expected a non-zero thrust vector, got {[float(c) for c in row]}"))
+    return problems
+
+
+def _controller_problems(n: int, dim: int, goal: Any, controller: dict) -> list[tuple[tuple, str]]:
+    """The registered controller's own rules (:meth:`swarmctl.control.base.Controller.problems`)."""
+    entry = registry.kinds().get(controller.get("kind"))
+    if entry is None:
+        return []  # an unknown kind is reported by the discriminated union
+    goal_kind = goal.get("kind") if isinstance(goal, dict) else None
+    return entry.controller.problems(n, dim, goal_kind, controller)
+
+
+def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: dict | None = None
+                         ) -> list[tuple[tuple, str]]:
+    """Problems between fields: row counts and lengths against ``swarm.n`` and ``swarm.dim``,
+    zero thrust, agent indices, controllers that do not fit the swarm. Works on plain
+    data, so the spec loader can also run it on a spec whose other fields are invalid
+    and report everything at once."""
+    problems = _row_problems(("swarm", "positions"), swarm.get("positions"), n, dim, thrust=False)
+    problems += _row_problems(("swarm", "thrust"), swarm.get("thrust"), n, dim, thrust=True)
+    if isinstance(controller, dict):
+        problems += _controller_problems(n, dim, goal, controller)
+    if not isinstance(goal, dict):
+        return problems
+    kind = goal.get("kind")
+    if kind == "points":
+        problems += _row_problems(("goal", "targets"), goal.get("targets"), n, dim, thrust=False)
+    if kind == "pair" and isinstance(goal.get("agents"), (list, tuple)):
+        agents = list(goal["agents"])
+        for i, agent in enumerate(agents):
+            if isinstance(agent, int) and not 0 <= agent < n:
+                problems.append((("goal", "agents", i), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), "
+                                 f"got {agent}"))
+        if len(agents) == 2 and agents[0] == agents[1]:
+            problems.append((("goal", "agents"), f"expected two different agents, got {agents}"))
+    agent = goal.get("agent")
+    if kind == "agent" and isinstance(agent, int) and agent >= n:
+        problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+    if kind == "coordinates" and isinstance(goal.get("targets"), list):
+        seen = set()
+        for i, target in enumerate(goal["targets"]):
+            if not isinstance(target, dict):
+                continue
+            agent, axis = target.get("agent"), target.get("axis")
+            if isinstance(agent, int) and agent >= n:
+                problems.append((("goal", "targets", i, "agent"),
+                                 f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+            if axis in AXES and AXES[axis] >= dim:
+                problems.append((("goal", "targets", i, "axis"),
+                                 f"expected axis x or y for a planar swarm (swarm.dim = 2), got {axis!r}"))
+            if (agent, axis) in seen:
+                problems.append((("goal", "targets", i),
+                                 f"expected each (agent, axis) at most once, got agent {agent} axis {axis} again"))
+            seen.add((agent, axis))
+    return problems
+
+
+class SpecConsistencyError(ValueError):
+    """Cross-field problems, each with the key path it belongs to."""
+
+    def __init__(self, problems: list[tuple[tuple, str]]):
+        self.problems = problems
+        super().__init__("; ".join(f"{'.'.join(map(str, loc))}: {msg}" for loc, msg in problems))

@@ -1,0 +1,180 @@
+"""A results directory that survives crashes, resumes, and is read as one dataset.
+
+Layout of ``results/<experiment>/``::
+
+    manifest.json                    the plan: resolved spec, grid, run keys, versions, times
+    runs/part-00000.parquet          one row per run of the plan (a Parquet dataset:
+    steps/part-00000.parquet           pandas.read_parquet("results/x/runs") reads it whole)
+    trajectories/part-00000.parquet
+    goals/part-00000.parquet         the fixed goal points of each run
+    recordings/<run_key>.rrd
+    parts/<run_key>/record.json      a run's record; written last, so it marks the run done
+    parts/<run_key>/steps.parquet    a run's tables until they are compacted into the datasets
+    parts/<run_key>/trajectories.parquet
+    .lock                            held while a swarmctl process works here
+
+Every file is written under a dot-name in its own directory and renamed into place
+(dot-files are ignored by Parquet dataset readers), so a reader never sees half a
+file, and ``kill -9`` at any moment leaves only complete runs and stray temporaries,
+which the next run removes. A run is done when its ``record.json`` exists and says
+so; the datasets are rebuilt from the records and parts (``swarmctl compact``), with
+steps and trajectories first and the runs table last.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+from pathlib import Path
+from typing import Iterator
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from swarmctl.io.atomic import write_bytes, write_with
+from swarmctl.io.tables import GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA
+
+PART = "part-00000.parquet"
+TABLES = ("steps", "trajectories", "goals")
+SCHEMAS = {"steps": STEPS_SCHEMA, "trajectories": TRAJECTORIES_SCHEMA, "goals": GOALS_SCHEMA}
+
+
+class Busy(Exception):
+    """Another swarmctl process holds the directory."""
+
+
+class ResultsDir:
+    """One experiment's results directory."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.parts = self.path / "parts"
+        self.recordings = self.path / "recordings"
+
+    # --- exclusive use ----------------------------------------------------------
+
+    @contextlib.contextmanager
+    def lock(self) -> Iterator[None]:
+        """Hold the directory exclusively (an advisory ``flock``; released when the process dies)."""
+        self.path.mkdir(parents=True, exist_ok=True)
+        handle = open(self.path / ".lock", "a+")
+        try:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.seek(0)
+                holder = handle.read().strip() or "another process"
+                raise Busy(f"--out: {self.path} is in use by another swarmctl run ({holder}); expected a directory "
+                           "no other run is writing to, wait for it or choose another --out") from None
+            handle.seek(0)
+            handle.truncate()
+            handle.write(f"pid {os.getpid()}\n")
+            handle.flush()
+            self._remove_temporaries()
+            yield
+        finally:
+            handle.close()
+
+    def _remove_temporaries(self) -> None:
+        """Temporaries of a process that was killed mid-write (``.NAME.tmp-PID``)."""
+        for tmp in self.path.rglob(".*.tmp-*"):
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+
+    # --- what is done -----------------------------------------------------------
+
+    def manifest(self) -> dict | None:
+        try:
+            return json.loads((self.path / "manifest.json").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def record(self, key: str) -> dict | None:
+        try:
+            return json.loads((self.parts / key / "record.json").read_text())
+        except (OSError, ValueError):
+            return None
+
+    def records(self, keys: list[str]) -> dict[str, dict]:
+        """The records of those runs that have one."""
+        found = {}
+        for key in keys:
+            record = self.record(key)
+            if record is not None:
+                found[key] = record
+        return found
+
+    def clear(self) -> None:
+        """Remove every output of an earlier experiment (``--force``)."""
+        for name in ("parts", "recordings", "runs", "steps", "trajectories", "goals"):
+            shutil.rmtree(self.path / name, ignore_errors=True)
+        for name in ("manifest.json", "runs.parquet", "steps.parquet", "trajectories.parquet"):
+            (self.path / name).unlink(missing_ok=True)
+
+    # --- writing one run (in any process) ----------------------------------------
+
+    def write_part(self, key: str, name: str, table: pa.Table) -> None:
+        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+
+    def write_record(self, key: str, record: dict) -> None:
+        """The run's record, written last: from now on the run is done (or failed)."""
+        write_bytes(self.parts / key / "record.json", (json.dumps(record, indent=1, sort_keys=True) + "\n").encode())
+
+    # --- the datasets ---------------------------------------------------------------
+
+    def compact(self, keys: list[str], runs: pa.Table, trajectories: bool) -> None:
+        """Rebuild the datasets for the runs ``keys`` (in this order) and drop compacted parts.
+
+        Each run's rows come from its part file if there is one, else from the current
+        dataset (runs compacted by an earlier invocation). Steps and trajectories are
+        replaced first and the runs table last, so the runs table never lists a run
+        whose rows are missing; parts are deleted only once all three are in place.
+        """
+        names = TABLES if trajectories else ("steps", "goals")
+        for name in names:
+            schema = SCHEMAS[name]
+            old = self._dataset(name, schema)
+            if old is not None:
+                # Runs of the directory that this plan leaves out (a smaller grid) go back to
+                # their part files first, so that no finished run's rows are ever lost.
+                for key in set(old["run_key"].to_pylist()) - set(keys):
+                    part = self.parts / key / f"{name}.parquet"
+                    if not part.is_file():
+                        self.write_part(key, name, old.filter(pc.equal(old["run_key"], key)))
+            pieces = []
+            for key in keys:
+                part = self.parts / key / f"{name}.parquet"
+                if part.is_file():
+                    pieces.append(pq.read_table(part))
+                elif old is not None:
+                    pieces.append(old.filter(pc.equal(old["run_key"], key)))
+            table = pa.concat_tables(pieces) if pieces else schema.empty_table()
+            self._write_dataset(name, table.cast(schema))
+        if not trajectories:
+            shutil.rmtree(self.path / "trajectories", ignore_errors=True)
+        self._write_dataset("runs", runs)
+        for key in keys:
+            for name in TABLES:
+                (self.parts / key / f"{name}.parquet").unlink(missing_ok=True)
+
+    def needs_compaction(self, keys: list[str]) -> bool:
+        """True when the datasets do not hold exactly the runs ``keys``: a run's tables are
+        still in its part files, there are no datasets yet, or they were built for another
+        plan of the same experiment (a larger grid, more repetitions)."""
+        runs = self.path / "runs" / PART
+        if not runs.is_file():
+            return True
+        if any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES):
+            return True
+        return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)
+
+    def _dataset(self, name: str, schema: pa.Schema) -> pa.Table | None:
+        path = self.path / name / PART
+        return pq.read_table(path, schema=schema) if path.is_file() else None
+
+    def _write_dataset(self, name: str, table: pa.Table) -> None:
+        write_with(self.path / name / PART, lambda tmp: pq.write_table(table, tmp, compression="zstd"))

@@ -1,0 +1,196 @@
+"""The three Parquet tables: runs, steps and trajectories.
+
+The schemas below are the documentation: every column has a fixed Arrow type and a
+description stored in the file's field metadata, so ``pandas.read_parquet``,
+pyarrow, polars and DuckDB read the same typed, snake_case columns.
+"""
+
+from __future__ import annotations
+
+import json
+from datetime import datetime
+
+import numpy as np
+import pyarrow as pa
+
+from swarmctl.control import registry
+from swarmctl.sim.loop import RunResult
+
+
+def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
+    return pa.schema([pa.field(name, kind, nullable=True, metadata={"description": doc})
+                      for name, kind, doc in fields])
+
+
+RUNS_SCHEMA = _schema(
+    ("run_key", pa.string(), "hash of the resolved run config and its seed; names the run's files"),
+    ("experiment", pa.string(), "the spec's experiment name"),
+    ("variant", pa.string(), "the spec's variant this run is (null for a spec without variants)"),
+    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved experiment spec "
+                               "without its grid"),
+    ("seed", pa.int64(), "root seed; the run's streams are SeedSequence(seed, spawn_key=(grid_index, repetition))"),
+    ("grid_index", pa.int64(), "index of the run's grid point (0 without a sweep)"),
+    ("repetition", pa.int64(), "Monte Carlo repetition at the grid point, 0-based"),
+    ("controller", pa.string(), "controller kind"),
+    ("goal", pa.string(), "goal kind"),
+    ("n_agents", pa.int64(), "number of agents"),
+    ("dim", pa.int64(), "3 in space, 2 for the planar model"),
+    ("status", pa.string(), "converged | stalled | max_steps | max_time | done | failed"),
+    ("message", pa.string(), "why the run stopped, in words"),
+    ("steps", pa.int64(), "control steps taken"),
+    ("total_time", pa.float64(), "total actuation (translation) time"),
+    ("initial_objective", pa.float64(), "V at step 0"),
+    ("final_objective", pa.float64(), "V at the last step (the value it stalled at, if stalled)"),
+    ("wall_seconds", pa.float64(), "wall-clock seconds of the simulation (varies between runs)"),
+    ("started_at", pa.timestamp("us", tz="UTC"), "wall-clock start of the run (varies between runs)"),
+    ("error", pa.string(), "the exception and traceback of a failed run, else null"),
+)
+
+GOALS_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("marker", pa.int64(), "index of the fixed goal point (for points goals: the agent it belongs to)"),
+    ("x", pa.float64(), "goal point x (world frame)"),
+    ("y", pa.float64(), "goal point y"),
+    ("z", pa.float64(), "goal point z (0 for the planar model)"),
+)
+
+_ARROW = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64()}
+
+#: Run-level numbers that controllers report (``ControllerReport.metrics``), as each
+#: registered controller declares them (:mod:`swarmctl.control.metrics`). A runs table
+#: carries the metric columns of the controllers it holds, after the fixed columns, in
+#: this order.
+METRICS: dict[str, tuple[pa.DataType, str]] = {
+    name: (_ARROW[metric.dtype], metric.description) for name, metric in registry.metrics().items()
+}
+
+#: Columns that depend on the wall clock and so differ between identical runs.
+WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at")
+
+STEPS_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("step", pa.int64(), "control step; 0 is the initial state"),
+    ("t", pa.float64(), "actuation time after this step"),
+    ("objective", pa.float64(), "V = 1/2 |C x - d|^2 after this step"),
+    ("tau", pa.float64(), "actuation time of this step (0 for step 0)"),
+    ("qx", pa.float64(), "orientation after this step: quaternion x (scalar-last, qw >= 0)"),
+    ("qy", pa.float64(), "orientation quaternion y"),
+    ("qz", pa.float64(), "orientation quaternion z"),
+    ("qw", pa.float64(), "orientation quaternion w (scalar part)"),
+)
+
+TRAJECTORIES_SCHEMA = _schema(
+    ("run_key", pa.string(), "the run (see runs.run_key)"),
+    ("step", pa.int64(), "control step; 0 is the initial state"),
+    ("agent", pa.int64(), "agent index, 0-based"),
+    ("x", pa.float64(), "world position x after this step"),
+    ("y", pa.float64(), "world position y"),
+    ("z", pa.float64(), "world position z (0 for the planar model)"),
+    ("thrust_x", pa.float64(), "world-frame thrust R v_i x after this step"),
+    ("thrust_y", pa.float64(), "world-frame thrust y"),
+    ("thrust_z", pa.float64(), "world-frame thrust z (0 for the planar model)"),
+)
+
+
+def param_column(path: str) -> str:
+    """The runs-table column of a swept key path: ``noise.thrust_sigma`` -> ``noise_thrust_sigma``."""
+    name = path.replace(".", "_").replace("-", "_")
+    return f"sweep_{name}" if name in RUNS_SCHEMA.names or name in METRICS else name
+
+
+def _param_type(values: list) -> pa.DataType:
+    if all(isinstance(v, bool) for v in values):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return pa.float64()
+    if all(isinstance(v, str) for v in values):
+        return pa.string()
+    return pa.string()  # lists and mappings: their JSON text
+
+
+def _param_value(value, kind: pa.DataType):
+    if kind == pa.float64():
+        return float(value)
+    if kind == pa.string() and not isinstance(value, str):
+        return json.dumps(value, sort_keys=True)
+    return value
+
+
+def runs_table(records: list[dict], axes: dict[str, list] | None = None) -> pa.Table:
+    """The runs table of run records (``swarmctl.experiment.campaign.run_task``), in the given order.
+
+    Swept parameters become typed columns after the fixed ones, then the metrics that
+    the runs' controllers reported.
+    """
+    axes = axes or {}
+    columns = {}
+    for name in RUNS_SCHEMA.names:
+        values = [record.get(name) for record in records]
+        if name == "started_at":
+            values = [datetime.fromisoformat(v) if isinstance(v, str) else v for v in values]
+        columns[name] = values
+    fields = list(RUNS_SCHEMA)
+    for path, values in axes.items():
+        kind = _param_type(values)
+        name = param_column(path)
+        columns[name] = [_param_value(record["params"][path], kind) for record in records]
+        fields.append(pa.field(name, kind, metadata={"description": f"swept parameter {path}"}))
+    present = {name for record in records for name in record.get("metrics", {})}
+    unknown = present - set(METRICS)
+    if unknown:
+        raise ValueError(f"Expected metrics named in tables.METRICS, got {sorted(unknown)}")
+    for name, (kind, doc) in METRICS.items():
+        if name in present:
+            columns[name] = [record.get("metrics", {}).get(name) for record in records]
+            fields.append(pa.field(name, kind, nullable=True, metadata={"description": doc}))
+    return pa.table(columns, schema=pa.schema(fields))
+
+
+def _pad3(array: np.ndarray) -> np.ndarray:
+    """Planar (.., 2) arrays get z = 0 so every table has x, y, z."""
+    if array.shape[-1] == 3:
+        return array
+    return np.concatenate([array, np.zeros(array.shape[:-1] + (1,))], axis=-1)
+
+
+def steps_table(run_key: str, result: RunResult) -> pa.Table:
+    k = len(result.time)
+    quat = result.quaternions()
+    columns = [
+        pa.array([run_key] * k, pa.string()),
+        pa.array(np.arange(k, dtype=np.int64)),
+        pa.array(result.time),
+        pa.array(result.objective),
+        pa.array(result.duration),
+        *(pa.array(np.ascontiguousarray(quat[:, j])) for j in range(4)),
+    ]
+    return pa.Table.from_arrays(columns, schema=STEPS_SCHEMA)
+
+
+def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
+    k, n = result.positions.shape[:2]
+    positions = _pad3(result.positions).reshape(k * n, 3)
+    thrust = _pad3(result.world_thrust).reshape(k * n, 3)
+    columns = [
+        pa.array([run_key] * (k * n), pa.string()),
+        pa.array(np.repeat(np.arange(k, dtype=np.int64), n)),
+        pa.array(np.tile(np.arange(n, dtype=np.int64), k)),
+        *(pa.array(np.ascontiguousarray(positions[:, j])) for j in range(3)),
+        *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
+    ]
+    return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
+
+
+def goals_table(run_key: str, result: RunResult) -> pa.Table:
+    """The fixed goal points of a run (targets, the origin); none for meeting goals."""
+    markers = _pad3(np.asarray(result.markers, dtype=float).reshape(-1, result.dim)) if len(result.markers) \
+        else np.zeros((0, 3))
+    k = len(markers)
+    columns = [
+        pa.array([run_key] * k, pa.string()),
+        pa.array(np.arange(k, dtype=np.int64)),
+        *(pa.array(np.ascontiguousarray(markers[:, j])) for j in range(3)),
+    ]
+    return pa.Table.from_arrays(columns, schema=GOALS_SCHEMA)

@@ -1,0 +1,226 @@
+"""The closed loop: controller -> commands -> exact model -> one recorded row per step.
+
+No I/O happens here; :class:`RunResult` holds arrays, and ``swarmctl.io`` turns
+them into Parquet tables and Rerun recordings at the edge.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from swarmctl.core.commands import Command, Revolve, Translate, apply
+
+from swarmctl.control.base import Controller
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.core.rotations import as_quaternion
+
+#: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
+#: that raised, and planner statuses such as ``infeasible`` reported by controllers).
+STATUSES = ("converged", "stalled", "max_steps", "max_time", "done")
+
+#: A disturbance acts on the state after every control step: ``(state, rng) -> state``.
+Disturbance = Callable[[SwarmState, np.random.Generator], SwarmState]
+
+
+@dataclass(frozen=True)
+class StopRule:
+    """When a run ends.
+
+    * ``converged``: the objective is ``<= tol``;
+    * ``stalled``: over the last ``stall_steps`` steps the objective fell by less than
+      ``stall_rtol`` times its value (a local minimum, or a controller that gave up);
+    * ``max_steps``: ``max_steps`` control steps were taken;
+    * ``max_time``: the actuation time reached ``max_time`` (the last step is cut short
+      so that the run ends exactly there);
+    * ``done``: the controller had no commands left (an open-loop plan that ended
+      with the objective above ``tol``; one that ends at or below it is ``converged``).
+
+    Open-loop controllers (``open_loop = True``) are never stopped early by the
+    convergence or stall rules: their plan runs to its end.
+    """
+
+    tol: float = 1e-6
+    max_steps: int = 1000
+    max_time: float | None = None
+    stall_steps: int = 50
+    stall_rtol: float = 1e-9
+
+    def __post_init__(self):
+        for name in ("tol", "stall_rtol"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"Expected {name} >= 0, got {value}")
+        if self.max_steps < 1:
+            raise ValueError(f"Expected max_steps >= 1, got {self.max_steps}")
+        if self.stall_steps < 1:
+            raise ValueError(f"Expected stall_steps >= 1, got {self.stall_steps}")
+        if self.max_time is not None and not self.max_time > 0:
+            raise ValueError(f"Expected max_time > 0, got {self.max_time}")
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Everything one run produced; row ``k`` is the state after ``k`` control steps.
+
+    Shapes: ``time, objective, duration`` are ``(steps + 1,)``; ``orientation`` is
+    ``(steps + 1, d, d)``; ``positions`` and ``world_thrust`` are ``(steps + 1, n, d)``.
+    Row 0 is the initial state (duration 0).
+    """
+
+    status: str
+    message: str
+    time: np.ndarray
+    objective: np.ndarray
+    duration: np.ndarray
+    orientation: np.ndarray
+    positions: np.ndarray
+    world_thrust: np.ndarray
+    markers: np.ndarray  # static goal points to draw, (k, d)
+    metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)  # from the controller
+
+    @property
+    def steps(self) -> int:
+        return len(self.time) - 1
+
+    @property
+    def total_time(self) -> float:
+        return float(self.time[-1])
+
+    @property
+    def initial_objective(self) -> float:
+        return float(self.objective[0])
+
+    @property
+    def final_objective(self) -> float:
+        return float(self.objective[-1])
+
+    @property
+    def n_agents(self) -> int:
+        return self.positions.shape[1]
+
+    @property
+    def dim(self) -> int:
+        return self.positions.shape[2]
+
+    def quaternions(self) -> np.ndarray:
+        """Orientation after each step as scalar-last quaternions ``(steps + 1, 4)``."""
+        return as_quaternion(self.orientation)
+
+
+def _clip_to(commands: list[Command], time_left: float) -> list[Command]:
+    """Shorten the translations of one step so that it uses at most ``time_left``."""
+    clipped: list[Command] = []
+    for command in commands:
+        if isinstance(command, Translate):
+            duration = min(command.duration, time_left)
+            time_left -= duration
+            clipped.append(Translate(duration))
+        else:
+            clipped.append(command)
+    return clipped
+
+
+def _duration(commands: list[Command]) -> float:
+    """Actuation time of one step: its translations and revolutions (rotations take none)."""
+    total = 0.0
+    for command in commands:
+        if isinstance(command, Translate):
+            total += command.duration
+        elif isinstance(command, Revolve):
+            total += abs(command.angle) / command.rate
+    return total
+
+
+def simulate(
+    state: SwarmState,
+    goal: Goal,
+    controller: Controller,
+    stop: StopRule,
+    rng: np.random.Generator,
+    on_step: Callable[[int, float], None] | None = None,
+    disturbances: Sequence[Disturbance] = (),
+    noise_rng: np.random.Generator | None = None,
+) -> RunResult:
+    """Run ``controller`` from ``state`` until ``stop`` says so.
+
+    ``rng`` is handed to the controller at reset; ``disturbances`` (see
+    ``swarmctl.core.disturbances``) act after every step with ``noise_rng``, a separate stream,
+    so a run is a pure function of its inputs and the generators' seeds.
+    ``on_step(step, objective)``, when given, is called after every step (progress
+    display); it must not change anything.
+    """
+    if (state.n_agents, state.dim) != (goal.n_agents, goal.dim):
+        raise ValueError(
+            f"Expected a goal for {state.n_agents} agents in {state.dim}D, "
+            f"got one for {goal.n_agents} agents in {goal.dim}D"
+        )
+    if disturbances and noise_rng is None:
+        raise ValueError("Expected a noise_rng for the disturbances, got None")
+    if not isinstance(controller, Controller):
+        raise TypeError(f"Expected a swarmctl.control.Controller, got {type(controller).__name__}")
+    open_loop = controller.open_loop
+    controller.reset(state, goal, rng)
+    history = [state]
+    objectives = [goal.objective(state.positions)]
+    durations = [0.0]
+    status, message = "max_steps", ""
+    while True:
+        step = len(history) - 1
+        value = objectives[-1]
+        if value <= stop.tol and not open_loop:
+            status, message = "converged", f"objective {value:.6g} <= tol {stop.tol:g} after {step} steps"
+            break
+        if step >= stop.stall_steps and not open_loop:
+            before = objectives[-1 - stop.stall_steps]
+            if before - value <= stop.stall_rtol * before:
+                status = "stalled"
+                message = (
+                    f"stalled at objective {value:.6g}: it fell by less than {stop.stall_rtol:g} "
+                    f"(relative) over the last {stop.stall_steps} steps"
+                )
+                break
+        if step >= stop.max_steps:
+            status, message = "max_steps", f"reached max_steps {stop.max_steps} at objective {value:.6g}"
+            break
+        if stop.max_time is not None and state.time >= stop.max_time:
+            status, message = "max_time", f"reached max_time {stop.max_time:g} at objective {value:.6g}"
+            break
+        commands = controller(state, goal)
+        if not commands:
+            if value <= stop.tol:
+                status, message = "converged", f"plan complete after {step} steps at objective {value:.6g} " \
+                                               f"<= tol {stop.tol:g}"
+            else:
+                status, message = "done", f"plan complete after {step} steps at objective {value:.6g} " \
+                                          f"(> tol {stop.tol:g})"
+            break
+        if stop.max_time is not None:
+            commands = _clip_to(commands, stop.max_time - state.time)
+        state = apply(state, commands)
+        for disturb in disturbances:
+            state = disturb(state, noise_rng)
+        durations.append(_duration(commands))
+        history.append(state)
+        objectives.append(goal.objective(state.positions))
+        if on_step is not None:
+            on_step(len(history) - 1, objectives[-1])
+    result = RunResult(
+        status=status,
+        message=message,
+        time=np.array([s.time for s in history]),
+        objective=np.array(objectives),
+        duration=np.array(durations),
+        orientation=np.stack([s.orientation for s in history]),
+        positions=np.stack([s.positions for s in history]),
+        world_thrust=np.stack([s.world_thrust() for s in history]),
+        markers=goal.markers,
+    )
+    extra = controller.report(result)
+    if extra is None:
+        return result
+    return replace(result, status=extra.status or result.status, message=extra.message or result.message,
+                   metrics=dict(extra.metrics))

@@ -1,0 +1,305 @@
+"""The minimum-time linear program of eq. (27), generalised to any goal ``C x = d``.
+
+With candidate orientations ``R_1 .. R_N`` held for durations ``t_j >= 0`` the final
+positions are ``x0 + A t``, where column ``j`` of the displacement matrix ``A`` is
+``vec(V R_j^T)`` (agent-major, ``n * d`` rows; ``V`` the ``(n, d)`` body thrust). ``A`` is
+the paper's ``R_v`` of eq. (14). For a goal ``V(x) = 1/2 |C x - d|^2`` the LP is::
+
+    minimize sum_j t_j   subject to   (C A) t = d - C x0,   t >= 0.
+
+:class:`TimeLP` builds the cvxpy problem once per shape, with ``cp.Parameter`` s for the
+constraint matrix and the right-hand side (DPP), so re-solves skip the compilation.
+Solver outcomes are data (:class:`LPSolution`), never exceptions; an infeasible LP
+says why with a rank analysis (at most ``rank R_v <= 9`` position equations are
+controllable by one shared rotation, §III-C; ``docs/reachability.md``).
+
+Interior-point solvers (Clarabel) return a point in the relative interior of the
+optimal face, with tiny, sometimes negative, durations where a vertex has zeros and
+equality residuals of about 1e-8 relative. :func:`polish` turns it into a basic
+solution (at most ``rank(C A)`` non-zero durations) that solves the equations to
+round-off, without increasing the total time.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from swarmctl.core.goals import Goal
+
+from .linalg import SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
+from .plan import EMPTY_PLAN, SegmentPlan
+from .reachability import rv_matrix
+
+# cvxpy.settings status words -> ours. cvxpy takes seconds to import: it is loaded with
+# the first TimeLP, so that specs validate without it.
+_STATUS = {
+    "optimal": "optimal",
+    "optimal_inaccurate": "optimal_inaccurate",
+    "infeasible": "infeasible",
+    "infeasible_inaccurate": "infeasible",
+    "infeasible_or_unbounded": "infeasible",  # sum t >= 0 on t >= 0: never unbounded
+    "unbounded": "unbounded",
+    "unbounded_inaccurate": "unbounded",
+}  # anything else (user_limit, solver_error, None) is "solver_error"
+
+
+@dataclass(frozen=True, eq=False)
+class LPSolution:
+    """The outcome of one LP solve.
+
+    ``durations`` is ``(N,)`` with exact zeros for unused candidates (``None`` unless the
+    status is optimal or optimal_inaccurate); ``total_time = sum(durations)`` (``nan``
+    without a solution); ``residual = |M t - b|``; ``message`` says in words what happened.
+    """
+
+    status: str
+    durations: np.ndarray | None
+    total_time: float
+    message: str
+    residual: float | None = None
+    solve_seconds: float = field(default=0.0, compare=False)
+
+    @property
+    def ok(self) -> bool:
+        """True when the durations are a usable plan (optimal or optimal_inaccurate)."""
+        return self.durations is not None
+
+    @property
+    def support(self) -> np.ndarray:
+        """Indices of the candidates with non-zero duration, in index order."""
+        if self.durations is None:
+            return np.zeros(0, dtype=int)
+        return np.flatnonzero(self.durations > 0.0)
+
+    @property
+    def segments(self) -> int:
+        """N_k: the number of non-zero durations."""
+        return len(self.support)
+
+    def plan(self, rotations: np.ndarray) -> SegmentPlan:
+        """The candidates ``rotations`` ``(N, 3, 3)`` with non-zero duration, in index order
+        (empty without a solution)."""
+        if self.durations is None:
+            return EMPTY_PLAN
+        return SegmentPlan(np.asarray(rotations)[self.support], self.durations[self.support].astype(float))
+
+
+# --- why an LP has no solution ------------------------------------------------------
+
+
+def consistency(M: np.ndarray, b: np.ndarray) -> tuple[int, int]:
+    """``(rank M, rank [M | b])``; the second exceeds the first when ``b`` is outside ``span M``."""
+    M = np.asarray(M, dtype=float)
+    b = np.asarray(b, dtype=float)
+    U, _, r = range_basis(M)
+    outside = b - U[:, :r] @ (U[:, :r].T @ b)
+    scale = np.linalg.norm(b)
+    return r, r + int(scale > 0 and np.linalg.norm(outside) > SPAN_RTOL * scale)
+
+
+def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = None,
+                       equations: int | None = None, controllable: int | None = None) -> str:
+    """Why ``M t = b, t >= 0`` has no solution, in words (rank analysis of eq. 14).
+
+    ``equations`` is the number of independent goal equations (``rank C``) and
+    ``controllable`` the rank of ``R_v``; both are optional context.
+    """
+    rank_m, rank_mb = consistency(M, b)
+    if rank_mb > rank_m:
+        span = (f"the goal is outside the span of the reachable displacements: rank(C R_v) = {rank_m} "
+                f"< rank([C R_v | d - C x0]) = {rank_mb}")
+        if equations is not None and controllable is not None and equations > controllable:
+            who = f"{n_agents} agents with this goal need" if n_agents is not None else "this goal needs"
+            return (f"{who} {equations} independent position equations; the shared rotation controls "
+                    f"at most rank(R_v) = {controllable} (eq. 14), and {span}")
+        if controllable is not None:
+            return (f"{span}; the candidate rotations control rank(R_v) = {controllable} position DOF "
+                    f"(eq. 14) but not the combination this goal needs from this start "
+                    f"(e.g. dependent thrust vectors, or a singular meeting system)")
+        return span
+    return (f"the goal equations are consistent (rank(C R_v) = rank([C R_v | d - C x0]) = {rank_m}) but no "
+            f"non-negative durations satisfy them: the {M.shape[1]} candidate rotations do not positively "
+            f"span the needed displacement; more candidates may help")
+
+
+# --- polishing ----------------------------------------------------------------------
+
+
+def _lstsq(M: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.lstsq(M, b, rcond=None)[0]
+
+
+def _vertex(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Crossover by simplex: re-solve on the interior point's support with HiGHS' dual
+    simplex, which returns a vertex (at most rank(M) durations). Used when the quick
+    purification below cannot finish (thousands of tiny interior-point durations);
+    the clipped interior point when even this fails."""
+    from scipy.optimize import linprog
+
+    clipped = np.where(t > ZERO_FRACTION * t.max(), t, 0.0)
+    support = np.flatnonzero(t > 1e-12 * t.max())
+    result = linprog(np.ones(len(support)), A_eq=M[:, support], b_eq=b, bounds=(0, None), method="highs-ds")
+    if result.status != 0:
+        return clipped
+    vertex = np.zeros_like(t)
+    vertex[support] = np.where(result.x > ZERO_FRACTION * result.x.max(initial=0.0), result.x, 0.0)
+    # The interior point violates the equations a little, so it may be a little shorter
+    # than the exact vertex: compare the equations first, the time only loosely.
+    exact = np.linalg.norm(M @ vertex - b) <= max(np.linalg.norm(M @ clipped - b), 1e-9 * max(1.0, np.linalg.norm(b)))
+    return vertex if exact and vertex.sum() <= clipped.sum() * (1 + 1e-5) else clipped
+
+
+def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """A basic solution of ``M t = b, t >= 0`` near the interior-point ``t``, no longer in total.
+
+    Clip at 0 and drop durations ``<= ZERO_FRACTION * max``; correct the rest by least
+    squares so the equations hold; then, while the support's columns are dependent,
+    move along a null vector that does not increase ``sum t`` until a duration hits
+    zero (Carathéodory); finally re-solve on the (independent) support. Falls back to
+    a simplex crossover (:func:`_vertex`) when this does not give a better,
+    non-negative solution.
+    """
+    t = np.clip(np.asarray(t, dtype=float), 0.0, None)
+    top = t.max(initial=0.0)
+    if top <= 0.0:
+        return np.where(t > ZERO_FRACTION * top, t, 0.0)
+    clipped = np.where(t > ZERO_FRACTION * top, t, 0.0)
+    S = np.flatnonzero(t > ZERO_FRACTION * top)
+    x = t[S]
+    for _ in range(4):  # correct, drop what the correction sends to (or below) zero
+        x = x + _lstsq(M[:, S], b - M[:, S] @ x)
+        keep = x > ZERO_FRACTION * x.max(initial=0.0)
+        if keep.all():
+            break
+        S, x = S[keep], x[keep]
+    else:
+        return _vertex(M, b, t)
+    rank = matrix_rank(M[:, S]) if len(S) else 0
+    while len(S) > rank:  # purify to a vertex, one dependent subset of rank + 1 columns at a time
+        order = np.argsort(-x, kind="stable")
+        sub = np.concatenate([order[:rank], order[-1:]])  # the largest durations and the smallest
+        z = np.linalg.svd(M[:, S[sub]])[2][-1]  # a null vector of these columns
+        if z.sum() > 0 or (z.sum() == 0 and not np.any(z < 0)):
+            z = -z  # sum t must not increase, and some duration must decrease
+        negative = np.flatnonzero(z < 0)
+        steps = x[sub[negative]] / -z[negative]
+        k = int(np.argmin(steps))
+        x[sub] += steps[k] * z
+        x[sub[negative[k]]] = 0.0
+        keep = x > ZERO_FRACTION * x.max(initial=0.0)
+        S, x = S[keep], x[keep]
+    if len(S):
+        x = x + _lstsq(M[:, S], b - M[:, S] @ x)
+    if np.any(x <= 0.0):
+        return _vertex(M, b, t)
+    polished = np.zeros_like(t)
+    polished[S] = x
+    before = np.linalg.norm(M @ clipped - b)
+    after = np.linalg.norm(M @ polished - b)
+    if after > before or polished.sum() > clipped.sum() * (1.0 + 1e-7) + 1e-12:
+        return _vertex(M, b, t)
+    return polished
+
+
+# --- the LP -------------------------------------------------------------------------
+
+
+class TimeLP:
+    """``minimize sum t  s.t.  M t = b, t >= 0`` for ``M`` of shape ``(rows, columns)``.
+
+    The cvxpy problem is built once (``self.problem``); :meth:`solve` only sets the
+    parameters' values. Rank-deficient ``M`` (e.g. the centering goal, or more than 9
+    equations) is handled by rotating the rows onto an orthonormal basis of its
+    range and zeroing the rest, which keeps the shape; a right-hand side outside
+    that range is reported infeasible without calling the solver (it is an exact
+    Farkas certificate).
+    """
+
+    def __init__(self, rows: int, columns: int, solver: str = "CLARABEL", **options):
+        import cvxpy as cp
+
+        if rows < 1 or columns < 1:
+            raise ValueError(f"Expected rows >= 1 and columns >= 1, got rows={rows}, columns={columns}")
+        self.rows, self.columns = int(rows), int(columns)
+        self.solver, self.options = solver, options
+        self.matrix = cp.Parameter((self.rows, self.columns), name="M")
+        self.rhs = cp.Parameter(self.rows, name="b")
+        self.t = cp.Variable(self.columns, nonneg=True, name="t")
+        self.problem = cp.Problem(cp.Minimize(cp.sum(self.t)), [self.matrix @ self.t == self.rhs])
+        self.solves = 0
+
+    def solve(self, M: np.ndarray, b: np.ndarray) -> LPSolution:
+        """Solve for this ``M`` (rows, columns) and ``b`` (rows,); never raises for solver failures."""
+        return self._solve(M, b, dict)
+
+    def _solve(self, M: np.ndarray, b: np.ndarray, context: Callable[[], dict]) -> LPSolution:
+        """:meth:`solve`; ``context()`` gives :func:`explain_infeasible`'s keywords when needed."""
+        M = np.asarray(M, dtype=float)
+        b = np.asarray(b, dtype=float)
+        if M.shape != (self.rows, self.columns) or b.shape != (self.rows,):
+            raise ValueError(f"Expected M of shape {(self.rows, self.columns)} and b of shape ({self.rows},), "
+                             f"got {M.shape} and {b.shape}")
+        if not (np.all(np.isfinite(M)) and np.all(np.isfinite(b))):
+            raise ValueError("Expected finite M and b, got NaN or inf")
+        self.solves += 1
+        started = time.perf_counter()
+        if not np.any(b):
+            zero = np.zeros(self.columns)
+            return LPSolution("optimal", zero, 0.0, "already at the goal: all durations zero", 0.0)
+        U, _, r = range_basis(M)
+        M_solve, b_solve = M, b
+        if r < self.rows:
+            M_solve, b_solve = U.T @ M, U.T @ b
+            if np.linalg.norm(b_solve[r:]) > SPAN_RTOL * np.linalg.norm(b):
+                return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()),
+                                  None, time.perf_counter() - started)
+            M_solve[r:], b_solve[r:] = 0.0, 0.0
+        self.matrix.value, self.rhs.value = M_solve, b_solve
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # "solution may be inaccurate": the status says so
+                self.problem.solve(solver=self.solver, **self.options)
+        except Exception as exc:  # cp.error.SolverError and anything a solver raises: data, not a crash
+            return LPSolution("solver_error", None, float("nan"),
+                              f"{self.solver} failed: {type(exc).__name__}: {exc}", None,
+                              time.perf_counter() - started)
+        raw = self.problem.status
+        status = _STATUS.get(raw, "solver_error")
+        seconds = time.perf_counter() - started
+        if status in ("optimal", "optimal_inaccurate"):
+            if self.t.value is None or not np.all(np.isfinite(self.t.value)):
+                return LPSolution("solver_error", None, float("nan"),
+                                  f"{self.solver} reported {raw} but returned no durations", None, seconds)
+            durations = polish(M, b, self.t.value)
+            residual = float(np.linalg.norm(M @ durations - b))
+            k = int(np.count_nonzero(durations))
+            message = (f"{raw}: {k} of {self.columns} durations non-zero, total time "
+                       f"{durations.sum():.6g}, |M t - b| = {residual:.3g}")
+            return LPSolution(status, durations, float(durations.sum()), message, residual, seconds)
+        if status == "infeasible":
+            note = "" if raw == "infeasible" else f" ({self.solver} status {raw})"
+            return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()) + note,
+                              None, seconds)
+        if status == "unbounded":
+            return LPSolution("unbounded", None, float("nan"),
+                              f"{self.solver} reported {raw}, which cannot happen for sum t over t >= 0: "
+                              f"a numerical failure", None, seconds)
+        return LPSolution("solver_error", None, float("nan"), f"{self.solver} stopped with status {raw}",
+                          None, seconds)
+
+    def solve_goal(self, goal: Goal, positions: np.ndarray, thrust: np.ndarray,
+                   rotations: np.ndarray) -> LPSolution:
+        """The LP from ``positions`` to ``goal`` over the candidate ``rotations``.
+
+        An infeasible answer explains itself with the goal's equation count
+        (``rank C``) and ``rank R_v``.
+        """
+        A = rv_matrix(thrust, rotations)
+        M, b = goal.C @ A, goal.error(positions)
+        return self._solve(M, b, lambda: dict(n_agents=goal.n_agents, equations=matrix_rank(goal.C),
+                                               controllable=matrix_rank(A)))

@@ -1,0 +1,99 @@
+"""The package's layers depend one way: a lower layer never imports a higher one.
+
+core <- theory <- control <- sim <- io <- experiment <- paper <- cli (docs/architecture.md).
+Every ``import`` and ``from ... import`` in every module is read with ``ast``, wherever it
+stands (function-level imports included).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "swarmctl"
+LAYERS = ("core", "theory", "control", "sim", "io", "experiment", "paper", "cli")
+
+
+def layer_of(module: str) -> int | None:
+    """The layer index of a ``swarmctl`` module name (None for the package root itself)."""
+    parts = module.split(".")
+    if parts[0] != "swarmctl":
+        return None
+    if len(parts) == 1:
+        return None  # ``swarmctl`` itself: the version, importable from anywhere
+    return LAYERS.index(parts[1])
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imported_modules(path: Path, source: str | None = None) -> list[tuple[int, str]]:
+    """``(line, absolute module)`` for every import of ``path`` (or of ``source`` as if it
+    were that file), relative ones resolved."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = []
+    for node in ast.walk(ast.parse(path.read_text() if source is None else source, str(path))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, alias.name) for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module
+            found.append((node.lineno, target))
+            # ``from swarmctl import theory`` imports the subpackage ``swarmctl.theory``.
+            if target == "swarmctl":
+                found += [(node.lineno, f"swarmctl.{alias.name}") for alias in node.names
+                          if alias.name in LAYERS]
+    return found
+
+
+def backward_imports(path: Path, source: str | None = None) -> list[str]:
+    own = layer_of(module_name(path))
+    return [f"{path.relative_to(PACKAGE.parent)}:{line} imports {target}"
+            for line, target in imported_modules(path, source)
+            if own is not None and (other := layer_of(target)) is not None and other > own]
+
+
+MODULES = sorted(PACKAGE.rglob("*.py"))
+
+
+def test_every_module_is_in_a_layer():
+    for path in MODULES:
+        name = module_name(path)
+        assert name == "swarmctl" or layer_of(name) is not None, name
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
+def test_no_module_imports_a_higher_layer(path):
+    assert backward_imports(path) == []
+
+
+def test_the_check_finds_a_backward_import():
+    """The test above can fail: a core module that imports the simulator is caught, in
+    both spellings and inside a function; importing a lower layer is fine."""
+    fake = PACKAGE / "core" / "goals.py"
+    source = ("from swarmctl.sim.loop import simulate\nfrom .rotations import rx\n\n"
+              "def f():\n    from ..io import tables\n")
+    assert backward_imports(fake, source) == [
+        "swarmctl/core/goals.py:1 imports swarmctl.sim.loop",
+        "swarmctl/core/goals.py:5 imports swarmctl.io",
+    ]
+
+
+def test_the_package_root_holds_only_the_cli_the_version_and_the_layers():
+    top = sorted(p.name for p in PACKAGE.iterdir() if not p.name.startswith("__pycache__"))
+    assert top == sorted(["__init__.py", "__main__.py", "cli.py", *LAYERS[:-1]]) or \
+        top == sorted(["__init__.py", "cli.py", *LAYERS[:-1]])
+
+
+@pytest.mark.xfail(strict=True, reason="paper/, cli.py and the loader are split next")
+def test_no_module_is_longer_than_about_500_lines():
+    long = {str(p.relative_to(PACKAGE)): n for p in MODULES if (n := len(p.read_text().splitlines())) > 520}
+    assert long == {}
