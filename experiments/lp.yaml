@@ -23,4 +23,4 @@ variants:
   chain: {controller: {sampler: chain, rotations: 201}}
   haar: {controller: {sampler: haar}}
   euler_xyx_sorted: {controller: {order: sorted}}
-  optimal: {controller: {kind: optimal}}         # the exact minimum time T* (DESIGN.md section 5)
+  optimal: {controller: {kind: optimal}}         # the exact minimum time T* (docs/minimum-time.md)

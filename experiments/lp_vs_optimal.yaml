@@ -1,6 +1,6 @@
 # The paper's Fig. 7a with its limit drawn in: the LP (eq. 27) over N Euler-XYX candidate
 # rotations against the exact minimum time T* = s1 + s2 - sign(det S) s3 of the same
-# three-agent problem (DESIGN.md section 5). Every LP run reports optimal_time and
+# three-agent problem (docs/minimum-time.md). Every LP run reports optimal_time and
 # time_ratio = LP(N) / T* (>= 1, approaching 1 as N grows); the optimal variant gives 1.
 # Five problems (repetitions), the same five for every variant; a small N may give an
 # infeasible LP (its candidates do not positively span the goal), reported as such.

@@ -1,4 +1,4 @@
-# Beyond the paper (DESIGN.md section 5): the time-optimal open loop. Three agents with
+# Beyond the paper (docs/minimum-time.md): the time-optimal open loop. Three agents with
 # independent thrusts reach any goals in T* = s1 + s2 - sign(det S) s3 with at most three
 # segments (closed form, S = (Xhat - X) V^-1); any other linear goal is an SDP over
 # conv SO(3) with at most four segments; two agents meet fastest in |x1 - x2| / |v1 - v2|.

@@ -3,6 +3,7 @@ on bad input, overrides, and the validate / schema / list / show commands."""
 
 from __future__ import annotations
 
+import functools
 import json
 import shutil
 import subprocess
@@ -12,21 +13,15 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
+import helpers
+from helpers import DATA, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()
+BASE = (DATA / "base.yaml").read_text()
 SWARMCTL = Path(sys.executable).with_name("swarmctl")
 
-runner = CliRunner()
-
-
-def invoke(*args: str, **kwargs):
-    result = runner.invoke(app, [str(a) for a in args], **kwargs)
-    assert "Traceback" not in result.output, result.output
-    return result
+# every in-process invocation here also checks that no traceback reached the output
+invoke = functools.partial(helpers.invoke, allow_traceback=False)
 
 
 def line_of(text: str, needle: str) -> int:

@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
 from swarmctl.theory.assessment import analyze
 from swarmctl.theory.reachability import objective_floor
 from swarmctl.control.feedback import Greedy
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import StopRule
 
-ROOT = Path(__file__).resolve().parents[1]
+from helpers import EXPERIMENTS, invoke, run_controller
 
 
 def swarm(n: int, seed: int, dim: int = 3) -> SwarmState:
@@ -42,8 +39,8 @@ def test_greedy_stalls_at_the_floor_with_four_agents(seed):
     goal = Goal.points(np.random.default_rng(seed + 10).normal(size=(4, 3)) * 2)
     floor, _ = objective_floor(state, goal)
     assert floor > 0.1
-    result = simulate(state, goal, Greedy(), StopRule(tol=1e-9, max_steps=100000, stall_steps=200, stall_rtol=1e-12),
-                      np.random.default_rng(0))
+    result = run_controller(state, goal, Greedy(),
+                            StopRule(tol=1e-9, max_steps=100000, stall_steps=200, stall_rtol=1e-12), rng=0)
     assert result.status == "stalled"
     assert result.final_objective == pytest.approx(floor, rel=1e-5)
 
@@ -70,13 +67,12 @@ def test_analyze_report():
 
 
 def test_analyze_command(tmp_path):
-    runner = CliRunner()
-    result = runner.invoke(app, ["analyze", str(ROOT / "experiments" / "meet_mean.yaml"), "--json"])
+    result = invoke("analyze", EXPERIMENTS / "meet_mean.yaml", "--json")
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)["meet_mean"]
     assert report["reachable"] and "meeting_point" in report
-    text = runner.invoke(app, ["analyze", str(ROOT / "experiments" / "perturbation.yaml")])
+    text = invoke("analyze", EXPERIMENTS / "perturbation.yaml")
     assert text.exit_code == 0
     assert "not reachable by any command sequence" in text.stdout and "controllable position DOF: 9" in text.stdout
-    bad = runner.invoke(app, ["analyze", str(ROOT / "experiments" / "meet_mean.yaml"), "swarm.n=-1"])
+    bad = invoke("analyze", EXPERIMENTS / "meet_mean.yaml", "swarm.n=-1")
     assert bad.exit_code == 2 and "swarm.n" in bad.stderr

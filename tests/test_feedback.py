@@ -7,18 +7,16 @@ import pytest
 
 from swarmctl.control.feedback import Greedy, RandomRotation, best_rotation
 from swarmctl.core.goals import Goal
-from swarmctl.core.swarm import SwarmState
 from swarmctl.core.rotations import is_rotation
 from swarmctl.sim.loop import StopRule, simulate
+
+from helpers import octant_state, run_controller
 
 
 def problem(seed: int, n: int = 3):
     """The reference code's setting: positions randn*5, goals randn*2, thrust rand normalized."""
     rng = np.random.default_rng(seed)
-    x = rng.normal(size=(n, 3)) * 5
-    v = rng.random((n, 3))
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    return SwarmState.create(x, v), Goal.points(rng.normal(size=(n, 3)) * 2)
+    return octant_state(rng, n), Goal.points(rng.normal(size=(n, 3)) * 2)
 
 
 def well_conditioned(count: int, limit: float = 10.0) -> list[int]:
@@ -33,8 +31,8 @@ def well_conditioned(count: int, limit: float = 10.0) -> list[int]:
 
 def run(controller, seed, tol=1e-4, max_steps=20000, stall_steps=200):
     state, goal = problem(seed)
-    return simulate(state, goal, controller, StopRule(tol=tol, max_steps=max_steps, stall_steps=stall_steps),
-                    np.random.default_rng(100 + seed))
+    return run_controller(state, goal, controller, StopRule(tol=tol, max_steps=max_steps, stall_steps=stall_steps),
+                          rng=100 + seed)
 
 
 @pytest.mark.parametrize("controller", [RandomRotation("haar"), RandomRotation("euler-xyx"),

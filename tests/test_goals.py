@@ -1,4 +1,4 @@
-"""Goals as one quadratic form V = 1/2 |C x - d|^2 (DESIGN.md §3)."""
+"""Goals as one quadratic form V = 1/2 |C x - d|^2 (docs/goals.md)."""
 
 from __future__ import annotations
 

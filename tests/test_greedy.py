@@ -1,4 +1,4 @@
-"""The exact greedy controller (paper §III-F, DESIGN.md §5) and full greedy runs."""
+"""The exact greedy controller (paper §III-F, docs/greedy.md) and full greedy runs."""
 
 from __future__ import annotations
 
@@ -13,6 +13,8 @@ from swarmctl.control import Greedy, best_rotation
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule, simulate
+
+from helpers import run_controller
 
 SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)
@@ -117,7 +119,7 @@ def run(seed, n, goal_kind, stop, dim=3):
     else:
         raise AssertionError(goal_kind)
     state = SwarmState.create(x, v)
-    return state, goal, simulate(state, goal, Greedy(), stop, rng)
+    return state, goal, run_controller(state, goal, Greedy(), stop, rng=rng)  # the rng goes on from the problem
 
 
 def check_run_invariants(state, goal, result):
@@ -175,7 +177,7 @@ def test_four_agents_with_arbitrary_goals_stall_at_least_squares_residual(seed):
     assert result.status == "stalled", result.message
     check_run_invariants(state, goal, result)
     # Final positions are x_i + S v_i for some 3x3 S: the best any control can do is the
-    # least-squares residual of the goal error against {S v_i} (DESIGN §5), and the greedy
+    # least-squares residual of the goal error against {S v_i} (docs/reachability.md), and the greedy
     # stops only where sum_i r_i v_i^T = 0, i.e. exactly there.
     error = goal.d.reshape(4, 3) - state.positions
     St, *_ = np.linalg.lstsq(state.thrust, error, rcond=None)

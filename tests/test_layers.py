@@ -88,12 +88,10 @@ def test_the_check_finds_a_backward_import():
 
 
 def test_the_package_root_holds_only_the_cli_the_version_and_the_layers():
-    top = sorted(p.name for p in PACKAGE.iterdir() if not p.name.startswith("__pycache__"))
-    assert top == sorted(["__init__.py", "__main__.py", "cli.py", *LAYERS[:-1]]) or \
-        top == sorted(["__init__.py", "cli.py", *LAYERS[:-1]])
+    top = sorted(p.name for p in PACKAGE.iterdir() if p.name != "__pycache__")
+    assert top == sorted(["__init__.py", *LAYERS])
 
 
-@pytest.mark.xfail(strict=True, reason="paper/, cli.py and the loader are split next")
 def test_no_module_is_longer_than_about_500_lines():
     long = {str(p.relative_to(PACKAGE)): n for p in MODULES if (n := len(p.read_text().splitlines())) > 520}
     assert long == {}

@@ -16,22 +16,11 @@ from swarmctl.theory.reachability import rv_matrix, rv_rank
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.core.rotation_sampling import ROTATION_SAMPLERS, sample_rotations
-from swarmctl.sim.loop import StopRule, simulate
+
+from helpers import reference_problem as problem  # (seed, n, thrust="sphere"): starts randn * 5, goals randn * 2
+from helpers import run_controller as run  # (state, goal, controller, stop=StopRule(), rng=0)
 
 THRUSTS = ("positive-octant", "sphere")  # the reference's normalized rand, and uniform on the sphere
-
-
-def problem(seed: int, n: int, thrust: str = "sphere"):
-    """Reference initial conditions: starts randn * 5, goals randn * 2."""
-    rng = np.random.default_rng(seed)
-    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
-    x0 = 5.0 * rng.standard_normal((n, 3))
-    goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
-    return SwarmState.create(x0, V), goal
-
-
-def run(state, goal, controller, seed=0):
-    return simulate(state, goal, controller, StopRule(), np.random.default_rng(seed))
 
 
 # --- rotation sets ------------------------------------------------------------------
@@ -105,7 +94,7 @@ def test_displacement_matrix_columns_and_rank():
 def test_lp_plan_reaches_the_goals(seed, n, thrust):
     state, goal = problem(seed, n, thrust)
     controller = LPPlan(rotations=200)
-    result = run(state, goal, controller, seed)
+    result = run(state, goal, controller, rng=seed)
     solution = controller.solution
     assert solution.status == "optimal", solution.message
     M = goal.C @ rv_matrix(state.thrust, controller.candidates)
@@ -181,9 +170,9 @@ def test_four_agents_meet_at_the_eq_26_point(thrust):
 
 def test_segment_order_changes_the_path_not_the_end():
     state, goal = problem(4, 3)
-    solved = run(state, goal, LPPlan(order="solved"), seed=9)
+    solved = run(state, goal, LPPlan(order="solved"), rng=9)
     ordered = LPPlan(order="sorted")
-    by_length = run(state, goal, ordered, seed=9)
+    by_length = run(state, goal, ordered, rng=9)
     assert solved.steps == by_length.steps >= 3
     np.testing.assert_allclose(solved.positions[-1], by_length.positions[-1], atol=1e-9)
     assert not np.allclose(solved.positions[1:-1], by_length.positions[1:-1])

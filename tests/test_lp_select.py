@@ -6,27 +6,21 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from swarmctl.core import sampling
 from swarmctl.control.lp_select import LPSelect
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import StopRule
 
-
-def problem(seed: int, n: int = 3):
-    rng = np.random.default_rng(seed)
-    V = sampling.sphere(rng, n, 3)
-    x0 = 5.0 * rng.standard_normal((n, 3))
-    goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
-    return SwarmState.create(x0, V), goal
+from helpers import reference_problem as problem  # (seed, n=3): sphere thrusts, starts randn * 5, goals randn * 2
+from helpers import run_controller
 
 
 def run(seed, controller=None, n=3, max_steps=300):
     state, goal = problem(seed, n)
     controller = controller or LPSelect()
     stop = StopRule(tol=1e-6, max_steps=max_steps, stall_steps=max_steps)
-    return simulate(state, goal, controller, stop, np.random.default_rng(seed + 100))
+    return run_controller(state, goal, controller, stop, rng=seed + 100)
 
 
 def non_increasing(objective):

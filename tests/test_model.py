@@ -1,4 +1,4 @@
-"""Exact kinematics of the swarm model (DESIGN.md §2, paper §III-B, eq. 7 and 8)."""
+"""Exact kinematics of the swarm model (docs/model.md, paper §III-B, eq. 7 and 8)."""
 
 from __future__ import annotations
 
@@ -213,7 +213,7 @@ def test_eq7_returns_every_agent_to_its_start(seed, rate, frame, identity_start)
 @SETTINGS
 @given(seed=seeds, rate=rates)
 def test_eq8_waypoints_are_world_axis_waypoints(seed, rate):
-    # DESIGN §6: the waypoints printed in eq. (8) are those of revolutions about the
+    # docs/errata.md: the waypoints printed in eq. (8) are those of revolutions about the
     # fixed world axes, although the paper says "current local axes". All eight, as
     # extracted, agree with the world-axis composition (none is garbled).
     rng = np.random.default_rng(seed)

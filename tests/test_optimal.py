@@ -1,4 +1,4 @@
-"""The time-optimal open loop (DESIGN.md section 5): T*, the tetrahedron plan, the SDP,
+"""The time-optimal open loop (docs/minimum-time.md): T*, the tetrahedron plan, the SDP,
 two agents meeting, unreachable goals, and the LP measured against T*."""
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from swarmctl import theory
 from swarmctl.control.playback import PlanPlayback
 from swarmctl.theory import planner
 
-from swarmctl.core import sampling
 from swarmctl.theory.meeting import fastest_meeting_time, four_agent_meeting_point
 from swarmctl.theory.reachability import objective_floor
 from swarmctl.control.lp_plan import LPPlan
@@ -22,31 +21,31 @@ from swarmctl.theory.lp import TimeLP
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.core.rotation_sampling import sample_rotations
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import StopRule
+
+from helpers import reference_problem, run_controller
 
 NS = (20, 50, 100, 200, 500, 1000, 5000)
 SEEDS = range(20)
-
+STOP = StopRule(tol=1e-12)  # every run here stops at V <= 1e-12
 
 
 def executed(state, goal, plan):
     """Positions after the simulator played ``plan`` back from ``state``."""
     stop = StopRule(tol=0.0, max_steps=plan.segments + 1)
-    return simulate(state, goal, PlanPlayback(plan), stop, np.random.default_rng(0)).positions[-1]
+    return run_controller(state, goal, PlanPlayback(plan), stop, rng=0).positions[-1]
+
 
 def problem(seed: int, n: int = 3, thrust: str | None = None):
-    """Reference initial conditions (starts randn * 5, goals randn * 2); thrusts alternate
-    between the reference's positive octant (ill-conditioned) and uniform on the sphere."""
+    """Reference initial conditions (starts randn * 5, goals randn * 2) from seed 1000 + ``seed``, in a random
+    start orientation; thrusts alternate between the reference's positive octant (ill-conditioned) and uniform
+    on the sphere."""
     thrust = thrust or ("positive-octant" if seed % 2 else "sphere")
-    rng = np.random.default_rng(1000 + seed)
-    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
-    x0 = 5.0 * rng.standard_normal((n, 3))
-    goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
-    return SwarmState.create(x0, V, Rotation.random(rng=rng).as_matrix()), goal
+    return reference_problem(1000 + seed, n, thrust, random_orientation=True)
 
 
 def run(state, goal, controller, seed=0):
-    return simulate(state, goal, controller, StopRule(tol=1e-12), np.random.default_rng(seed))
+    return run_controller(state, goal, controller, STOP, rng=seed)
 
 
 def square_S(state, goal):

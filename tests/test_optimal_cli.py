@@ -8,18 +8,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
-
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
+from helpers import EXPERIMENTS, run_spec
 
 
 def runs(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
-    out = tmp_path / name
-    result = CliRunner().invoke(app, ["run", str(EXPERIMENTS / f"{name}.yaml"), *overrides, "--out", str(out),
-                                      "--quiet"])
-    assert result.exit_code == 0, result.output
+    out = run_spec(EXPERIMENTS / f"{name}.yaml", tmp_path / name, *overrides)
     table = out / "runs.parquet" if (out / "runs.parquet").exists() else out / "runs"
     return pd.read_parquet(table).set_index("variant")
 
@@ -47,6 +41,7 @@ def test_optimal_scenario(tmp_path):
     assert closest["residual"] == pytest.approx(infeasible["residual"], rel=1e-9)
 
 
+@pytest.mark.slow
 def test_lp_against_the_optimum(tmp_path):
     table = runs(tmp_path, "lp_vs_optimal")
     table = table.reset_index()

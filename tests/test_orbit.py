@@ -12,6 +12,8 @@ from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.sim.loop import StopRule, simulate
 
+from helpers import run_controller
+
 PI = np.pi
 X, Y = np.eye(3)[0], np.eye(3)[1]
 STOP = StopRule(max_steps=100_000)
@@ -25,7 +27,7 @@ def swarm(seed, n=6, dim=3, orientation=None):
 
 def run(state, controller, goal=None):
     goal = Goal.points(state.positions) if goal is None else goal
-    return simulate(state, goal, controller, STOP, np.random.default_rng(0))
+    return run_controller(state, goal, controller, STOP, rng=0)
 
 
 def helix(theta, v):
@@ -85,7 +87,7 @@ def test_eq7_final_orientation_is_identity():
 
 
 def test_eq7_waypoints_in_body_frame_differ_from_world_frame():
-    """Both close, but through different paths (DESIGN.md §6, errata on eq. 8)."""
+    """Both close, but through different paths (docs/errata.md, eq. 8)."""
     state = swarm(6)
     body = run(state, Orbit("eq7", frame="body", substeps=1))
     world = run(state, Orbit("eq7", frame="world", substeps=1))

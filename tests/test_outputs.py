@@ -11,24 +11,21 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from rerun.chunk import RrdReader
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
 from swarmctl.io import tables
 from swarmctl.experiment.build import build, execute
 from swarmctl.experiment.sweep import load_plan
 from swarmctl.experiment.loader import load
 
-ROOT = Path(__file__).resolve().parents[1]
-GREEDY = ROOT / "experiments" / "greedy.yaml"
+from helpers import EXPERIMENTS, run_spec
+
+GREEDY = EXPERIMENTS / "greedy.yaml"
 
 
 def _run(out: Path, *overrides: str, single: bool = True) -> Path:
     """Run greedy.yaml; ``single`` drops its variants and runs the exact solver alone."""
     overrides = ("variants={}", *overrides) if single else overrides
-    result = CliRunner().invoke(app, ["run", str(GREEDY), *overrides, "--out", str(out), "--quiet"])
-    assert result.exit_code == 0, result.output
-    return out
+    return run_spec(GREEDY, out, *overrides)
 
 
 @pytest.fixture(scope="module")
@@ -124,6 +121,7 @@ def test_no_temporary_files_are_left(outputs):
     assert leftovers == []
 
 
+@pytest.mark.slow
 def test_same_spec_and_seed_give_the_same_bytes(tmp_path):
     first = _run(tmp_path / "a")
     second = _run(tmp_path / "b")
@@ -149,6 +147,7 @@ def test_planar_swarm_runs_through_the_same_path(tmp_path):
     np.testing.assert_allclose(steps[["qx", "qy"]].to_numpy(), 0.0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_variants_run_from_the_same_problem(tmp_path):
     out = _run(tmp_path / "variants", single=False)
     runs = pd.read_parquet(out / "runs")
@@ -166,13 +165,12 @@ def test_variants_run_from_the_same_problem(tmp_path):
     assert exact <= nm * (1 + 1e-3)
 
 
+@pytest.mark.slow
 def test_goals_dataset_holds_the_fixed_targets(outputs, tmp_path):
     goals = pd.read_parquet(outputs / "goals")
     problem = build(load(GREEDY, ["variants={}"]))
     assert list(goals.columns) == tables.GOALS_SCHEMA.names
     np.testing.assert_array_equal(goals.sort_values("marker")[["x", "y", "z"]].to_numpy(), problem.goal.markers)
     meet = tmp_path / "meet"
-    result = CliRunner().invoke(app, ["run", str(ROOT / "experiments" / "meet_mean.yaml"), "record.rerun=none",
-                                      "--out", str(meet), "--quiet"])
-    assert result.exit_code == 0, result.output
+    run_spec(EXPERIMENTS / "meet_mean.yaml", meet, "record.rerun=none")
     assert len(pd.read_parquet(meet / "goals")) == 0  # a meeting goal has no fixed point

@@ -26,7 +26,7 @@ def ten_agents(seed: int, sigma: float):
 def test_ten_agents_reach_the_origin_with_perturbations(seed):
     result = ten_agents(seed, 0.1)
     assert result.status == "converged", result.message
-    assert 2 * result.final_objective <= 1.0  # sum of squared errors <= 1 (DESIGN §4)
+    assert 2 * result.final_objective <= 1.0  # sum of squared errors <= 1 (docs/validation.md)
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -16,20 +16,18 @@ from rerun.chunk import RrdReader  # noqa: E402
 
 from swarmctl.control import Greedy  # noqa: E402
 from swarmctl.core.goals import Goal  # noqa: E402
-from swarmctl.core.swarm import SwarmState  # noqa: E402
 from swarmctl.io.recording import write_recording  # noqa: E402
-from swarmctl.sim.loop import RunResult, StopRule, simulate  # noqa: E402
+from swarmctl.sim.loop import RunResult, StopRule  # noqa: E402
+
+from helpers import octant_state, run_controller  # noqa: E402
 
 RERUN = Path(sys.executable).with_name("rerun")
 
 
 def _run(dim: int, goal: Goal, seed: int = 1, max_steps: int = 1000) -> RunResult:
-    rng = np.random.default_rng(seed)
-    n = goal.n_agents
-    x = rng.normal(size=(n, dim)) * 5
-    v = rng.random((n, dim))
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    return simulate(SwarmState.create(x, v), goal, Greedy(), StopRule(tol=1e-6, max_steps=max_steps), rng)
+    rng = np.random.default_rng(seed)  # draws the swarm, then goes on into the run
+    state = octant_state(rng, goal.n_agents, dim)
+    return run_controller(state, goal, Greedy(), StopRule(tol=1e-6, max_steps=max_steps), rng=rng)
 
 
 @pytest.fixture(scope="module")

@@ -2,18 +2,23 @@
 
 One module-scoped `reproduce(quick=True)` run of every figure (about a minute on two
 cores); then one test per claim, and tests of the outputs, of `redraw` and of bad input.
+The run writes to `$SWARMCTL_PAPER_OUT` when that is set (CI keeps the figures and the
+report there, see .ci/run), else to a temporary directory.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import pandas as pd
 import pytest
 
-from swarmctl.paper.reproduce import CLAIMS, FIGURES, Report, figure_names, redraw, reproduce
+from swarmctl.paper.registry import CLAIMS, FIGURES, figure_names
+from swarmctl.paper.report import PaperReport
+from swarmctl.paper.reproduce import redraw, reproduce
 
 #: The range a claim's headline value must fall in (on top of the claim passing): the
 #: numbers the paper's statements imply, with round-off room.
@@ -36,7 +41,7 @@ SENSIBLE = {
     "fig7a.decreasing": (-math.inf, 1e-9),
     "fig7a.flat": (0, 0.05),
     "fig7a.above_tstar": (1 - 1e-6, 2),
-    "fig7a.lp200": (1, 1.15),  # DESIGN.md section 4: 0.3-15 % above T*
+    "fig7a.lp200": (1, 1.15),  # docs/validation.md: 0.3-15 % above T*
     "fig7b.competitive": (2 / 3, 1.5),
     "fig7b.random_twice": (1.5, 2.5),
     "fig7c.noise": (1, 3),  # slow-down factor of the mean time to converge
@@ -46,14 +51,23 @@ SENSIBLE = {
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory) -> Report:
-    return reproduce(quick=True, out_dir=tmp_path_factory.mktemp("paper"), jobs=2)
+def quick(tmp_path_factory):
+    out = os.environ.get("SWARMCTL_PAPER_OUT")
+    report: PaperReport = reproduce(quick=True, out_dir=Path(out) if out else tmp_path_factory.mktemp("paper"),
+                                    jobs=2)
+    written = {p: p.read_bytes() for p in (report.path, report.out_dir / "report.json")}
+    yield report
+    # The redraw tests below rewrite the report (one of them with fig3 only); the one kept
+    # in $SWARMCTL_PAPER_OUT is reproduce's own, with every claim and the run times.
+    for path, data in written.items():
+        path.write_bytes(data)
 
 
 def test_every_claim_has_a_sensible_range():
     assert sorted(SENSIBLE) == sorted(CLAIMS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("claim_id", CLAIMS)
 def test_claim(quick, claim_id):
     claim = quick.claim(claim_id)
@@ -62,6 +76,7 @@ def test_claim(quick, claim_id):
     assert claim.value is not None and lo <= claim.value <= hi, f"{claim_id}: value {claim.value}, {claim.measured}"
 
 
+@pytest.mark.slow
 def test_report_lists_every_claim_once_and_nothing_failed(quick):
     assert [c.id for c in quick.claims] == CLAIMS
     assert quick.failed == []
@@ -70,6 +85,7 @@ def test_report_lists_every_claim_once_and_nothing_failed(quick):
     assert quick.errors == {}
 
 
+@pytest.mark.slow
 def test_report_markdown_has_a_row_per_claim_with_working_links(quick):
     text = quick.path.read_text()
     assert quick.path == quick.out_dir / "report.md"
@@ -86,6 +102,7 @@ def test_report_markdown_has_a_row_per_claim_with_working_links(quick):
     assert data["failed"] == [] and len(data["claims"]) == len(CLAIMS)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(FIGURES))
 def test_figure_files_exist_and_are_not_trivial(quick, name):
     png, pdf = quick.out_dir / "figures" / f"{name}.png", quick.out_dir / "figures" / f"{name}.pdf"
@@ -99,6 +116,7 @@ def test_figure_files_exist_and_are_not_trivial(quick, name):
     assert image[..., :3].std() > 0.05  # not blank
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(FIGURES))
 def test_results_are_what_swarmctl_run_writes(quick, name):
     out = quick.out_dir / name
@@ -113,6 +131,7 @@ def test_results_are_what_swarmctl_run_writes(quick, name):
     assert not (out / "parts").exists() or not any((out / "parts").glob("*/steps.parquet"))  # compacted
 
 
+@pytest.mark.slow
 def test_quick_shrinks_the_monte_carlo(quick):
     runs = {name: pd.read_parquet(quick.out_dir / name / "runs") for name in ("fig7c", "fig7d", "fig7a")}
     assert runs["fig7c"].groupby("variant").size().to_dict() == {"noiseless": 10, "noisy": 10}
@@ -120,6 +139,7 @@ def test_quick_shrinks_the_monte_carlo(quick):
     assert "lp_5000" not in set(runs["fig7a"]["variant"])
 
 
+@pytest.mark.slow
 def test_redraw_gives_the_same_claims_without_running(quick):
     before = {p: p.stat().st_mtime_ns for p in quick.out_dir.glob("*/runs/*.parquet")}
     again = redraw(quick.out_dir)
@@ -133,6 +153,7 @@ def test_redraw_gives_the_same_claims_without_running(quick):
     assert again.path.is_file()
 
 
+@pytest.mark.slow
 def test_redraw_of_one_figure(quick):
     report = redraw(quick.out_dir, ["fig3"])
     assert [c.figure for c in report.claims] == ["fig3", "fig3"]

@@ -7,21 +7,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load_experiment
 
-ROOT = Path(__file__).resolve().parents[1]
-EXPERIMENTS = ROOT / "experiments"
+from helpers import EXPERIMENTS, invoke, run_spec
 
 
 def run(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
-    out = tmp_path / name
-    result = CliRunner().invoke(app, ["run", str(EXPERIMENTS / f"{name}.yaml"), *overrides, "record.rerun=false",
-                                      "--out", str(out), "--quiet"])
-    assert result.exit_code == 0, result.output
+    out = run_spec(EXPERIMENTS / f"{name}.yaml", tmp_path / name, *overrides, "record.rerun=false")
     return pd.read_parquet(out / "runs").set_index("variant")
 
 
@@ -59,6 +53,7 @@ def test_lp_with_four_agents_is_infeasible_as_data(tmp_path):
     assert "rank(R_v) = 9" in row.message and row.steps == 0
 
 
+@pytest.mark.slow
 def test_feedback_scenario_orders_the_methods(tmp_path):
     runs = run(tmp_path, "feedback")
     assert (runs["status"] == "converged").all()
@@ -87,7 +82,7 @@ def test_perturbation_scenario(tmp_path):
 ])
 def test_bad_scenario_input_exits_2_naming_the_key(tmp_path, monkeypatch, spec, override, needle):
     monkeypatch.chdir(tmp_path)
-    result = CliRunner().invoke(app, ["run", str(EXPERIMENTS / f"{spec}.yaml"), override])
+    result = invoke("run", EXPERIMENTS / f"{spec}.yaml", override)
     assert result.exit_code == 2
     assert needle in result.stderr, result.stderr
     assert "Traceback" not in result.output

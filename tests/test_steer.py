@@ -12,9 +12,11 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule, simulate
 
+from helpers import run_controller
+
 
 def steer(state, target):
-    return simulate(state, Goal.points(np.atleast_2d(target)), SteerOne(), StopRule(), np.random.default_rng(0))
+    return run_controller(state, Goal.points(np.atleast_2d(target)), SteerOne(), StopRule(), rng=0)
 
 
 def check_arrival(state, target, result):

@@ -13,21 +13,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from typer.testing import CliRunner
 
-from swarmctl.cli import app
 from swarmctl.io.store import ResultsDir
 from swarmctl.io.tables import WALL_CLOCK_COLUMNS
 from swarmctl.experiment.build import build
 from swarmctl.experiment.sweep import load_plan
 
-SPEC = Path(__file__).parent / "data" / "sweep.yaml"
+from helpers import DATA, invoke
+
+SPEC = DATA / "sweep.yaml"
 SWARMCTL = str(Path(sys.executable).with_name("swarmctl"))
 GRID = ["noise.thrust_sigma=0.05,0.1", "controller.tol=0.5,1,2"]
-
-
-def invoke(*args: str):
-    return CliRunner().invoke(app, [str(a) for a in args])
 
 
 def dataset(out: Path, name: str) -> pd.DataFrame:
@@ -35,6 +31,7 @@ def dataset(out: Path, name: str) -> pd.DataFrame:
     return frame.drop(columns=[c for c in WALL_CLOCK_COLUMNS if c in frame.columns])
 
 
+@pytest.mark.slow
 def test_grid_with_repetitions_runs_once(tmp_path):
     out = tmp_path / "out"
     first = invoke("run", SPEC, *GRID, "--repetitions", "4", "--out", out)
@@ -129,6 +126,7 @@ def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
     assert runs.loc[1.0, "status"] != "failed" and runs.loc[1.0, "run_key"] == failed_key
 
 
+@pytest.mark.slow
 def test_kill_minus_nine_then_resume_equals_an_uninterrupted_sweep(tmp_path):
     grid = ["noise.thrust_sigma=0.05,0.1,0.15", "controller.tol=0.5,1", "-r", "4"]
     reference = tmp_path / "reference"
@@ -165,6 +163,7 @@ def test_a_busy_directory_is_refused(tmp_path):
     assert "is in use by another swarmctl run" in result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", [["--jobs", "2"], ["--scheduler", "local-threads:2"], ["--scheduler", "local:2"]],
                          ids=["processes", "dask-threads", "dask-processes"])
 def test_every_executor_gives_the_same_bytes(tmp_path, how):

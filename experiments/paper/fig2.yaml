@@ -1,5 +1,5 @@
 # Paper Fig. 2 (section II): the planar model. Two planar agents with different headings
-# can meet at exactly one point (eq. 3, corrected in DESIGN.md section 6), so a swarm of n
+# can meet at exactly one point (eq. 3, corrected in docs/errata.md), so a swarm of n
 # agents has n (n - 1) / 2 potential meeting points (left panel, computed from the
 # initial state in the trajectories table). Right panel: a shared rotation sequence
 # (exact greedy feedback on the pair goal) brings agents 1 and 5 (0-based 0 and 4)

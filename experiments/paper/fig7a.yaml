@@ -1,7 +1,7 @@
 # Paper Fig. 7a (sections III-D, IV): the open-loop LP (eq. 27) over N Euler-XYX
 # candidate rotations, total path length (= total actuation time: unit thrust) against N,
 # with its limit T* = s1 + s2 - sign(det S) s3, the least time over all rotations
-# (DESIGN.md section 5; every LP run reports it as optimal_time, and the optimal variant
+# (docs/minimum-time.md; every LP run reports it as optimal_time, and the optimal variant
 # executes a T* plan). Each repetition is one problem, shared by every N (variants share
 # seeds); the candidates of a smaller N are the first ones of a larger N (the sampler
 # draws the angles row by row from the same stream), so the sets are nested and LP(N)

@@ -29,7 +29,7 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 
 #: A problem with a controller's use: the spec key it belongs to and what is wrong.
-Problem = tuple[tuple[str, ...], str]
+SettingsProblem = tuple[tuple[str, ...], str]
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ class Controller(ABC):
     dims_reason: ClassVar[str] = ""
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
         """Why this controller cannot run on ``n_agents`` agents in ``dim`` D towards a goal of
         ``goal_kind`` with these settings (the spec's ``controller`` section as plain data);
         keys are relative to the spec's root. Empty when it can."""

@@ -35,7 +35,7 @@ from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.core.rotations import project_to_rotation, rx, ry
 from swarmctl.core.swarm import SwarmState
 
-from .base import Controller, Problem
+from .base import Controller, SettingsProblem
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
@@ -96,7 +96,7 @@ class Greedy(Controller):
         self.solver, self.mode = solver, mode
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
         if dim == 2 and settings.get("solver") == "nelder-mead":
             return [(("controller", "solver"), "expected solver 'exact' for a planar swarm (swarm.dim = 2), "
                      "got 'nelder-mead' (it searches XYX angles)")]

@@ -9,7 +9,7 @@ Two sequences, one *cycle* each:
 * ``eq7``: the eight half-revolutions of eq. (7),
   ``Rx(pi) Ry(-pi) Rx(-pi) Ry(pi) Rx(-pi) Ry(pi) Rx(pi) Ry(-pi) = I``, applied left
   to right. Every agent returns to its start and R returns to R0, about the body
-  axes and about the world axes alike (DESIGN.md §4, §6); the largest excursion
+  axes and about the world axes alike (docs/validation.md, docs/errata.md); the largest excursion
   scales as ``1 / w``.
 
 Every revolution is split into ``substeps`` equal sub-revolutions, one control step
@@ -29,12 +29,12 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 
 from . import metrics as m
-from .base import Controller, ControllerReport, Problem
+from .base import Controller, ControllerReport, SettingsProblem
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
 SEQUENCES = ("single-axis", "eq7")
-AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+AXIS_VECTORS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
 FRAMES = ("body", "world")
 
 #: Eq. (7) as successive revolutions, left to right: (axis name, signed angle).
@@ -72,8 +72,8 @@ class Orbit(Controller):
                  frame: str = "body", substeps: int = 16):
         if sequence not in SEQUENCES:
             raise ValueError(f"Expected sequence to be one of {list(SEQUENCES)}, got {sequence!r}")
-        if axis not in AXES:
-            raise ValueError(f"Expected axis to be one of {list(AXES)}, got {axis!r}")
+        if axis not in AXIS_VECTORS:
+            raise ValueError(f"Expected axis to be one of {list(AXIS_VECTORS)}, got {axis!r}")
         if frame not in FRAMES:
             raise ValueError(f"Expected frame to be one of {list(FRAMES)}, got {frame!r}")
         if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
@@ -104,7 +104,7 @@ class Orbit(Controller):
         return len(self.revolutions()) * self.substeps
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
         sequence, axis = settings.get("sequence", "eq7"), settings.get("axis", "x")
         if dim == 2 and (sequence != "single-axis" or axis != "z"):
             return [(("controller", "sequence"), "expected sequence single-axis about axis z for a planar swarm "
@@ -116,7 +116,7 @@ class Orbit(Controller):
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
-        cycle = [(AXES[name], angle / self.substeps)
+        cycle = [(AXIS_VECTORS[name], angle / self.substeps)
                  for name, angle in self.revolutions() for _ in range(self.substeps)]
         self._plan = cycle * self.cycles
         self._next = 0

@@ -21,7 +21,7 @@ from swarmctl.core.rotations import aligning_rotation
 from swarmctl.core.swarm import SwarmState
 
 from . import metrics as m
-from .base import Controller, ControllerReport, Problem
+from .base import Controller, ControllerReport, SettingsProblem
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
@@ -44,7 +44,7 @@ class SteerOne(Controller):
         self._done = False
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[Problem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
         found = super().problems(n_agents, dim, goal_kind, settings)
         if n_agents != 1:
             found.append((("swarm", "n"), f"expected 1 agent for the steer controller (eq. 4-6), got {n_agents}"))

@@ -1,4 +1,4 @@
-"""Goals as one quadratic form, ``V(x) = 1/2 |C x - d|^2`` (DESIGN.md §3).
+"""Goals as one quadratic form, ``V(x) = 1/2 |C x - d|^2`` (docs/goals.md).
 
 ``x`` is the stacked position vector ``positions.reshape(-1)`` (agent-major:
 ``[x1, y1, z1, x2, ...]``) and ``C`` is linear: the identity (fixed points, the

@@ -2,7 +2,7 @@
 
 Conventions used everywhere in swarmctl:
 
-* Matrices are the standard right-handed ones (DESIGN.md §2), e.g.
+* Matrices are the standard right-handed ones (docs/model.md), e.g.
   ``rx(a) = [[1, 0, 0], [0, cos a, -sin a], [0, sin a, cos a]]``.
   The paper's eq. (10) and (12) print the transposes; these are the matrices that
   reproduce its helix formula and that the reference code uses.
@@ -102,7 +102,7 @@ def project_to_rotation(M: np.ndarray) -> np.ndarray:
 
     This is also the solution of Wahba's problem ``argmax_R tr(R^T M)``: with
     ``M = sum_i r_i v_i^T`` it maximizes ``sum_i r_i . R v_i`` over SO(d)
-    (DESIGN.md §5). Works for any ``d`` and for batches ``(..., d, d)``.
+    (docs/greedy.md). Works for any ``d`` and for batches ``(..., d, d)``.
     """
     M = np.asarray(M, dtype=float)
     U, _, Wt = np.linalg.svd(M)

@@ -9,7 +9,7 @@ Array shapes (one convention for the whole package):
 
 Kinematics (eq. 28): ``dx_i/dt = R(t) v_i``. Every command is integrated exactly:
 a held orientation gives a straight line, a revolution at a constant rate gives the
-closed form of DESIGN.md §2. There is no time stepping and no I/O here.
+closed form of docs/model.md. There is no time stepping and no I/O here.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ class SwarmState:
 
     def revolve(self, axis: np.ndarray, rate: float, angle: float, frame: Frame = "body") -> SwarmState:
         """Revolve through ``angle`` (signed) about ``axis`` at ``rate > 0`` rad per unit time,
-        translating all the while. Exact closed form, no sub-steps (DESIGN.md §2).
+        translating all the while. Exact closed form, no sub-steps (docs/model.md).
 
         With ``K = [a]x``, ``A = |angle|``, ``s = sign(angle)`` the body-axis displacement is
         ``R0 (A I + s (1 - cos A) K + (A - sin A) K^2) v / rate``; about a world axis the

@@ -24,11 +24,11 @@ from swarmctl.core.sampling import VECTOR_SAMPLERS
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import Disturbance, RunResult, StopRule, simulate
 
-from .spec import AXES, ExperimentSpec
+from .spec import AXIS_INDEX, ExperimentSpec
 
 
 @dataclass(frozen=True)
-class Problem:
+class RunInputs:
     """Everything ``simulate`` needs for one run."""
 
     state: SwarmState
@@ -62,12 +62,12 @@ def _goal(spec: ExperimentSpec, rng: np.random.Generator, positions: np.ndarray)
     if goal.kind == "pair":
         return Goal.meet_pair(n, goal.agents[0], goal.agents[1], dim)
     if goal.kind == "coordinates":
-        targets = [(t.agent, AXES[t.axis], t.value) for t in goal.targets]
+        targets = [(t.agent, AXIS_INDEX[t.axis], t.value) for t in goal.targets]
         return Goal.coordinates(n, targets, dim)
     raise ValueError(f"Expected a known goal kind, got {goal.kind!r}")  # unreachable after validation
 
 
-def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> Problem:
+def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> RunInputs:
     """The simulation inputs of a run: its spec and its seed material.
 
     The run's ``SeedSequence(spec.seed, spawn_key=(grid_index, repetition))`` is split
@@ -95,7 +95,7 @@ def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> Problem:
         disturbances.append(ThrustPerturbation(spec.noise.thrust_sigma))
     if spec.noise.position_sigma > 0:
         disturbances.append(PositionNoise(spec.noise.position_sigma))
-    return Problem(SwarmState.create(positions, thrust), goal, registry.kind(c.kind).build(c), stop, control,
+    return RunInputs(SwarmState.create(positions, thrust), goal, registry.kind(c.kind).build(c), stop, control,
                    tuple(disturbances), noise)
 
 

@@ -17,10 +17,14 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
-from swarmctl.experiment.executors import InlineExecutor
-from swarmctl.experiment.build import execute
-from swarmctl.experiment.spec import ExperimentSpec
-from swarmctl.experiment.sweep import Plan, RunTask
+from swarmctl.io import tables
+from swarmctl.io.manifest import write_manifest
+from swarmctl.io.store import ResultsDir
+
+from .build import execute
+from .executors import InlineExecutor
+from .spec import ExperimentSpec
+from .sweep import RunPlan, RunTask
 
 
 class OutputConflict(Exception):
@@ -36,9 +40,6 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
 
 def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> dict:
     """Run one task and write its outputs; return its record. Runs in any process."""
-    from swarmctl.io import tables
-    from swarmctl.io.store import ResultsDir
-
     store = ResultsDir(job["out"])
     spec = ExperimentSpec.model_validate(job["spec"])
     key = job["key"]
@@ -53,7 +54,7 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
             if spec.record.trajectories:
                 store.write_part(key, "trajectories", tables.trajectories_table(key, result))
             if job["record"]:
-                from swarmctl.io.recording import write_recording
+                from swarmctl.io.recording import write_recording  # rerun-sdk loads slowly; only when recording
 
                 title = spec.experiment if job["variant"] is None else f"{spec.experiment} [{job['variant']}]"
                 write_recording(store.recordings / f"{key}.rrd", result, run_key=key, experiment=title,
@@ -105,10 +106,8 @@ class Summary:
         return [r for r in self.executed if r["status"] == "failed"]
 
 
-def status_of(plan: Plan, out_dir: Path) -> dict[str, str]:
+def status_of(plan: RunPlan, out_dir: Path) -> dict[str, str]:
     """For ``swarmctl plan``: each run key -> 'done', 'failed' or 'todo'."""
-    from swarmctl.io.store import ResultsDir
-
     store = ResultsDir(out_dir)
     manifest = store.manifest()
     if manifest is not None and manifest.get("spec_hash") != plan.spec.spec_hash():
@@ -121,7 +120,7 @@ def status_of(plan: Plan, out_dir: Path) -> dict[str, str]:
     return states
 
 
-def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, force: bool = False,
+def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict, force: bool = False,
              retry_failed: bool = False, on_start: Callable[[int, int], None] | None = None,
              on_done: Callable[[dict], None] | None = None,
              on_step: Callable[[int, float], None] | None = None) -> Summary:
@@ -131,10 +130,6 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
     ``on_start(todo, skipped)`` and ``on_done(record)`` report progress; ``on_step`` is
     passed to in-process runs only (a long run's progress bar).
     """
-    from swarmctl.io import tables
-    from swarmctl.io.manifest import write_manifest
-    from swarmctl.io.store import ResultsDir
-
     store = ResultsDir(out_dir)
     with store.lock():
         existing = store.manifest()
@@ -180,14 +175,39 @@ def run_plan(plan: Plan, out_dir: Path, executor: Executor, *, manifest: dict, f
         wait(futures)
         done = [k for k in keys if k in records]
         if todo or store.needs_compaction(done):
-            runs = tables.runs_table([records[k] for k in done], plan.axes)
-            store.compact(done, runs,
-                          trajectories=any(t.spec.record.trajectories for t in plan.tasks))
+            _compact(store, keys, records, plan.axes, any(t.spec.record.trajectories for t in plan.tasks))
         write_manifest(out_dir / "manifest.json", _manifest(plan, manifest, started_at, datetime.now(timezone.utc)))
     return summary
 
 
-def _manifest(plan: Plan, base: dict, started_at: datetime, finished_at: datetime | None) -> dict[str, Any]:
+def _compact(store: ResultsDir, keys: list[str], records: dict[str, dict], axes: list[str],
+             trajectories: bool) -> list[str]:
+    """Rebuild the datasets from the run records of ``keys`` that exist; the keys compacted."""
+    done = [k for k in keys if k in records]
+    store.compact(done, tables.runs_table([records[k] for k in done], axes), trajectories=trajectories)
+    return done
+
+
+class NotResults(ValueError):
+    """The directory has no manifest: it is not (yet) a results directory."""
+
+
+def compact_results(out_dir: Path) -> tuple[int, int]:
+    """Rebuild the datasets of a results directory from its run records (after a crash);
+    ``(runs compacted, runs planned)``. Raises :class:`NotResults`, or ``Busy`` when
+    another process holds the directory."""
+    store = ResultsDir(out_dir)
+    manifest = store.manifest()
+    if manifest is None:
+        raise NotResults(f"RESULTS_DIR: expected a results directory with manifest.json, got {out_dir}")
+    with store.lock():
+        keys = manifest["run_keys"]
+        trajectories = (out_dir / "trajectories").exists() or any(out_dir.glob("parts/*/trajectories.parquet"))
+        done = _compact(store, keys, store.records(keys), manifest["grid"]["axes"], trajectories)
+    return len(done), len(keys)
+
+
+def _manifest(plan: RunPlan, base: dict, started_at: datetime, finished_at: datetime | None) -> dict[str, Any]:
     document = dict(base)
     document.update({
         "experiment": plan.spec.experiment,

@@ -1,4 +1,4 @@
-"""Reading a spec file: YAML with line numbers, Hydra-style overrides, readable errors.
+"""Validating a spec file: readable errors for YAML, overrides and variants.
 
 Every problem becomes one line ``FILE:LINE: KEY.PATH: expected ..., got ...``; all
 problems of a file are reported together, as :class:`SpecError`, and nothing is run
@@ -15,232 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ValidationError
 
-from swarmctl.experiment.spec import ExperimentSpec, SpecConsistencyError, consistency_problems
-
-
-class SpecError(Exception):
-    """Bad input: one line per problem; the CLI prints them and exits with code 2."""
-
-    def __init__(self, lines: list[str]):
-        self.lines = lines
-        super().__init__("\n".join(lines))
-
-
-# --- YAML with line numbers -------------------------------------------------------
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that reads ``1e-6`` as a float (YAML 1.2), not as a string."""
-
-
-_FLOAT = re.compile(
-    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-    |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""",
-    re.X,
-)
-_Loader.yaml_implicit_resolvers = {
-    key: [(tag, rx) for tag, rx in resolvers if tag != "tag:yaml.org,2002:float"]
-    for key, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
-}
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
-
-
-def _key(loc: tuple) -> tuple:
-    """Paths are compared as text: YAML keys may load as numbers or booleans."""
-    return tuple(str(part) for part in loc)
-
-
-def _lines(node: yaml.Node, path: tuple, out: dict, problems: list[str], source: str) -> None:
-    """Map each key path (as text, see _key) to its 1-based line; flag duplicate keys,
-    which YAML would silently drop."""
-    out[path] = node.start_mark.line + 1
-    if isinstance(node, yaml.MappingNode):
-        seen: dict[Any, int] = {}
-        for key_node, value_node in node.value:
-            key = key_node.value
-            line = key_node.start_mark.line + 1
-            if key in seen:
-                where = ".".join(map(str, path + (key,)))
-                problems.append(f"{source}:{line}: {where}: duplicate key (first given on line {seen[key]})")
-            seen[key] = line
-            _lines(value_node, path + (key,), out, problems, source)
-            out[path + (key,)] = line
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            _lines(item, path + (str(i),), out, problems, source)
-
-
-@dataclass
-class RawSpec:
-    """A spec as read from a file, before validation, with where each key came from."""
-
-    data: dict
-    source: str
-    lines: dict  # key path (as text) -> line in the file
-    overridden: dict  # key path (as text) -> the override text that set it
-
-    def where(self, loc: tuple) -> str:
-        """``file:line`` of the deepest known prefix of ``loc``, or the override that set or created it."""
-        loc = _key(loc)
-        for k in range(len(loc), 0, -1):
-            prefix = loc[:k]
-            if prefix in self.overridden:
-                return f"override '{self.overridden[prefix]}'"
-            if prefix in self.lines:
-                return f"{self.source}:{self.lines[prefix]}"
-            created = [text for key, text in self.overridden.items() if key[:k] == prefix]
-            if created:  # the override made this section, which the file does not have
-                return f"override '{created[-1]}'"
-        return self.source
-
-
-def read_yaml(path: str | Path) -> RawSpec:
-    """Read a YAML mapping; raise SpecError for missing, non-text, malformed or empty files."""
-    path = Path(path)
-    source = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise SpecError([f"{source}: spec file not found"]) from None
-    except IsADirectoryError:
-        raise SpecError([f"{source}: expected a YAML file, got a directory"]) from None
-    except OSError as exc:
-        raise SpecError([f"{source}: cannot read the spec file ({exc.strerror})"]) from None
-    if b"\x00" in raw:
-        raise SpecError([f"{source}: expected a YAML text file, got binary data"])
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise SpecError([f"{source}: expected a UTF-8 text file, got undecodable bytes at offset {exc.start}"]) from None
-    try:
-        node = yaml.compose(text, Loader=_Loader)
-        data = yaml.load(text, Loader=_Loader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        line = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
-        raise SpecError([f"{source}{line}: invalid YAML: {exc.problem or exc.context}"]) from None
-    except yaml.YAMLError as exc:
-        raise SpecError([f"{source}: invalid YAML: {exc}"]) from None
-    if data is None:
-        raise SpecError([f"{source}: expected a mapping with keys experiment, swarm, goal, controller, got an empty file"])
-    if not isinstance(data, dict):
-        raise SpecError([f"{source}:1: expected a mapping with keys experiment, swarm, goal, controller, "
-                         f"got {_describe(data)}"])
-    lines: dict = {}
-    problems: list[str] = []
-    _lines(node, (), lines, problems, source)
-    if problems:
-        raise SpecError(problems)
-    return RawSpec(data, source, lines, {})
-
-
-# --- overrides --------------------------------------------------------------------
-
-
-def parse_key(text: str, override: str) -> tuple:
-    parts = text.split(".")
-    if not text or any(not p for p in parts):
-        raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got an empty key part"])
-    return tuple(int(p) if p.isdigit() else p for p in parts)
-
-
-def split_top_level(text: str) -> list[str]:
-    """Split on commas outside brackets, braces and quotes: ``0,0.5,[1, 2]`` -> 3 parts."""
-    parts, depth, quote, current = [], 0, None, []
-    for char in text:
-        if quote:
-            quote = None if char == quote else quote
-        elif char in "'\"":
-            quote = char
-        elif char in "[{(":
-            depth += 1
-        elif char in "]})":
-            depth -= 1
-        elif char == "," and depth == 0:
-            parts.append("".join(current))
-            current = []
-            continue
-        current.append(char)
-    parts.append("".join(current))
-    return parts
-
-
-def _yaml_value(text: str, override: str) -> Any:
-    try:
-        return yaml.load(text, Loader=_Loader) if text.strip() else None
-    except yaml.YAMLError as exc:
-        problem = getattr(exc, "problem", None) or type(exc).__name__
-        raise SpecError([f"override '{override}': expected a YAML value, got {text!r} ({problem})"]) from None
-
-
-def set_path(data: dict, key: tuple, value: Any, label: str) -> None:
-    """Set ``data[key[0]][key[1]]... = value``, creating mappings on the way; ``label`` names
-    the source in errors (an override, a sweep entry)."""
-    node = data
-    for depth, part in enumerate(key[:-1]):
-        where = ".".join(map(str, key[:depth])) or "the spec"
-        if isinstance(node, dict):
-            node = node.setdefault(part, {})
-        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
-            node = node[part]
-        else:
-            raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {_describe(node)}"])
-    last = key[-1]
-    if isinstance(node, dict):
-        node[last] = value
-    elif isinstance(node, list) and isinstance(last, int) and last < len(node):
-        node[last] = value
-    else:
-        where = ".".join(map(str, key[:-1])) or "the spec"
-        raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {_describe(node)}"])
-
-
-def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
-    """Set ``key.path=value`` pairs (Hydra style); values are YAML (``0.01``, ``[1, 2]``, ``null``).
-
-    A comma list at the top level, ``noise.thrust_sigma=0,0.05,0.1``, makes the key a
-    sweep axis (``sweep: {noise.thrust_sigma: [0, 0.05, 0.1]}``), as Hydra's multirun does.
-    """
-    for override in overrides:
-        key_text, sep, value_text = override.partition("=")
-        if not sep:
-            raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got no '='"])
-        key = parse_key(key_text.strip(), override)
-        parts = split_top_level(value_text)
-        if len(parts) > 1:
-            values = [_yaml_value(part, override) for part in parts]
-            sweep = raw.data.setdefault("sweep", {})
-            if not isinstance(sweep, dict):
-                raise SpecError([f"override '{override}': sweep: expected a mapping, got {_describe(sweep)}"])
-            sweep[key_text.strip()] = values
-            raw.overridden[_key(("sweep", key_text.strip()))] = override
-            continue
-        set_path(raw.data, key, _yaml_value(value_text, override), f"override '{override}'")
-        raw.overridden[_key(key)] = override
-    return raw
+from .overrides import apply_overrides
+from .source import RawSpec, SpecError, describe_value, key_of, read_yaml
+from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
 
 
 # --- validation and the wording of errors -----------------------------------------
-
-
-def _describe(value: Any) -> str:
-    if isinstance(value, dict):
-        return "a mapping"
-    if isinstance(value, list):
-        return f"a list of {len(value)}"
-    if isinstance(value, str):
-        return repr(value)
-    if value is None:
-        return "null"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
 
 
 def _tag(node: Any) -> Any:
@@ -357,23 +139,23 @@ def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
         if isinstance(given, dict):
             tags = _tags(raw.data, loc, key)
             return loc + (key,), f"required key is missing (expected one of {', '.join(map(repr, tags))})"
-        return loc, f"expected a mapping with key {key}, got {_describe(given)}"
+        return loc, f"expected a mapping with key {key}, got {describe_value(given)}"
     if kind == "invalid_key":
-        return loc, f"expected a string key, got {_describe(given)}"
+        return loc, f"expected a string key, got {describe_value(given)}"
     if kind == "finite_number":
         return loc, f"expected a finite number, got {given!r}"
     if kind in ("float_type", "float_parsing"):
-        return loc, f"expected a number, got {_describe(given)}"
+        return loc, f"expected a number, got {describe_value(given)}"
     if kind in ("int_type", "int_parsing", "int_from_float"):
-        return loc, f"expected an integer, got {_describe(given)}"
+        return loc, f"expected an integer, got {describe_value(given)}"
     if kind in ("bool_type", "bool_parsing"):
-        return loc, f"expected true or false, got {_describe(given)}"
+        return loc, f"expected true or false, got {describe_value(given)}"
     if kind in ("string_type",):
-        return loc, f"expected a string, got {_describe(given)}"
+        return loc, f"expected a string, got {describe_value(given)}"
     if kind in ("list_type",):
-        return loc, f"expected a list, got {_describe(given)}"
+        return loc, f"expected a list, got {describe_value(given)}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
-        return loc, f"expected a mapping, got {_describe(given)}"
+        return loc, f"expected a mapping, got {describe_value(given)}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()))
@@ -383,10 +165,10 @@ def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
         return loc, f"expected at least {least} item{'' if least == 1 else 's'}, got {ctx.get('actual_length')}"
     if kind == "vectors_type":
         return loc, f"expected a list of rows or a sampler mapping such as {{sample: normal, scale: 1}}, " \
-                    f"got {_describe(given)}"
+                    f"got {describe_value(given)}"
     message = error["msg"]
     message = message.removeprefix("Value error, ")
-    return loc, message if "got" in message else f"{message[0].lower()}{message[1:]}, got {_describe(given)}"
+    return loc, message if "got" in message else f"{message[0].lower()}{message[1:]}, got {describe_value(given)}"
 
 
 def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
@@ -450,7 +232,7 @@ def _merge(base: Any, patch: Any, path: tuple = ()) -> Any:
 def _variant_raw(raw: RawSpec, name: str) -> RawSpec:
     """The merged data of one variant, with line numbers from the variant where it set a key."""
     base = {k: v for k, v in raw.data.items() if k != "variants"}
-    prefix = _key(("variants", name))
+    prefix = key_of(("variants", name))
     lines = {k: v for k, v in raw.lines.items() if k[:1] != ("variants",)}
     lines.update({k[2:]: v for k, v in raw.lines.items() if k[:2] == prefix and len(k) > 2})
     overridden = {k: v for k, v in raw.overridden.items() if k[:1] != ("variants",)}
@@ -486,7 +268,7 @@ def validate_experiment(raw: RawSpec) -> Experiment:
             # Keys the variant set are named under variants.NAME; the others as in the base.
             patch_keys = _flat_keys(patch)
             for loc, msg in problems:
-                text = _key(loc)
+                text = key_of(loc)
                 own = any(text[: len(k)] == k or k[: len(text)] == text for k in patch_keys)
                 where = raw.where(("variants", name) + loc) if own else merged.where(loc)
                 lines.append(f"{where}: variants.{name}: {'.'.join(map(str, loc))}: {msg}")
@@ -502,7 +284,7 @@ def _flat_keys(data: Any, path: tuple = ()) -> list[tuple]:
     keys = []
     if isinstance(data, dict):
         for key, value in data.items():
-            keys.append(_key(path + (key,)))
+            keys.append(key_of(path + (key,)))
             keys.extend(_flat_keys(value, path + (key,)))
     return keys
 

@@ -154,7 +154,7 @@ class PairGoal(StrictModel):
     agents: tuple[int, int] = Field(description="the two agents, 0-based")
 
 
-AXES = {"x": 0, "y": 1, "z": 2}
+AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
 
 
 class CoordinateTarget(StrictModel):
@@ -424,7 +424,7 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
             if isinstance(agent, int) and agent >= n:
                 problems.append((("goal", "targets", i, "agent"),
                                  f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
-            if axis in AXES and AXES[axis] >= dim:
+            if axis in AXIS_INDEX and AXIS_INDEX[axis] >= dim:
                 problems.append((("goal", "targets", i, "axis"),
                                  f"expected axis x or y for a planar swarm (swarm.dim = 2), got {axis!r}"))
             if (agent, axis) in seen:

@@ -22,17 +22,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarmctl.experiment.spec import ExperimentSpec, axis_values
-from swarmctl.experiment.loader import (
-    Experiment,
-    RawSpec,
-    SpecError,
-    parse_key,
-    apply_overrides,
-    read_yaml,
-    set_path,
-    validate_experiment,
-)
+from .loader import Experiment, validate_experiment
+from .overrides import apply_overrides, parse_key, set_path
+from .source import RawSpec, SpecError, read_yaml
+from .spec import ExperimentSpec, axis_values
 
 
 @dataclass(frozen=True)
@@ -57,7 +50,7 @@ class RunTask:
 
 
 @dataclass(frozen=True)
-class Plan:
+class RunPlan:
     """A validated experiment and every run it asks for, in a fixed order."""
 
     spec: ExperimentSpec  # the whole spec, with its variants and grid
@@ -101,7 +94,7 @@ def _point_raw(raw: RawSpec, point: dict[str, Any]) -> RawSpec:
     return RawSpec(data, raw.source, lines, overridden)
 
 
-def expand(raw: RawSpec) -> Plan:
+def expand(raw: RawSpec) -> RunPlan:
     """Validate the spec and every run of its grid; raise SpecError listing the problems."""
     whole = validate_experiment(raw).spec
     axes = {path: axis_values(axis) for path, axis in whole.sweep.items()}
@@ -126,10 +119,10 @@ def expand(raw: RawSpec) -> Plan:
             break  # the first problems say enough; a huge grid need not list every point
     if lines:
         raise SpecError(lines)
-    return Plan(whole, axes, tasks)
+    return RunPlan(whole, axes, tasks)
 
 
-def load_plan(path: str | Path, overrides: list[str] | None = None, repetitions: int | None = None) -> Plan:
+def load_plan(path: str | Path, overrides: list[str] | None = None, repetitions: int | None = None) -> RunPlan:
     """Read a spec file, apply overrides (comma lists become sweep axes) and expand its runs."""
     raw = apply_overrides(read_yaml(path), list(overrides or []))
     if repetitions is not None:

@@ -20,7 +20,7 @@ from swarmctl.core.rotations import as_quaternion
 
 #: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
 #: that raised, and planner statuses such as ``infeasible`` reported by controllers).
-STATUSES = ("converged", "stalled", "max_steps", "max_time", "done")
+RUN_STATUSES = ("converged", "stalled", "max_steps", "max_time", "done")
 
 #: A disturbance acts on the state after every control step: ``(state, rng) -> state``.
 Disturbance = Callable[[SwarmState, np.random.Generator], SwarmState]

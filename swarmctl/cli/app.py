@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -15,7 +14,10 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmctl.experiment.loader import SpecError, load
+from swarmctl.experiment.loader import load
+from swarmctl.experiment.source import SpecError
+
+from .progress import StepProgress, SweepProgress
 
 app = typer.Typer(
     name="swarmctl",
@@ -52,37 +54,6 @@ def _bad_input(lines: list[str]) -> None:
     raise typer.Exit(2)
 
 
-class _Progress:
-    """A progress bar that appears only once a run has taken more than a second."""
-
-    def __init__(self, total: int, label: str, enabled: bool):
-        self.total, self.label, self.enabled = total, label, enabled
-        self.start = time.perf_counter()
-        self.bar = None
-
-    def __call__(self, step: int, objective: float) -> None:
-        if not self.enabled:
-            return
-        if self.bar is None:
-            if time.perf_counter() - self.start < 1.0:
-                return
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                TextColumn("V = {task.fields[objective]:.3g}"), TimeElapsedColumn(),
-                                console=err, transient=True)
-            self.bar.start()
-            self.task = self.bar.add_task(self.label, total=self.total, objective=objective)
-        self.bar.update(self.task, completed=step, objective=objective)
-
-    def close(self) -> None:
-        """End this run's bar; the next run's steps start a new one (after its first second)."""
-        if self.bar is not None:
-            self.bar.stop()
-        self.bar = None
-        self.start = time.perf_counter()
-
-
 def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None):
     from swarmctl.experiment.sweep import load_plan
 
@@ -92,43 +63,6 @@ def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | 
         return load_plan(spec_path, overrides, repetitions)
     except SpecError as exc:
         _bad_input(exc.lines)
-
-
-class _SweepProgress:
-    """Done, failed, skipped, running and ETA for a plan of many runs (rich)."""
-
-    def __init__(self, label: str, enabled: bool, workers: int):
-        self.label, self.enabled, self.workers = label, enabled, workers
-        self.bar = None
-        self.done = self.failed = self.skipped = self.todo = 0
-
-    def start(self, todo: int, skipped: int) -> None:
-        self.todo, self.skipped = todo, skipped
-        if not self.enabled or todo <= 1:
-            return
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                            TextColumn("{task.fields[counts]}"), TextColumn("ETA"), TimeRemainingColumn(),
-                            console=err, transient=True)
-        self.bar.start()
-        self.task = self.bar.add_task(self.label, total=todo, counts=self._counts())
-
-    def _counts(self) -> str:
-        running = min(self.workers, self.todo - self.done - self.failed)
-        return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}"
-
-    def finished(self, record: dict) -> None:
-        if record["status"] == "failed":
-            self.failed += 1
-        else:
-            self.done += 1
-        if self.bar is not None:
-            self.bar.update(self.task, completed=self.done + self.failed, counts=self._counts())
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.stop()
 
 
 @app.command()
@@ -189,8 +123,9 @@ def run(
     base = environment(source=str(spec_path), overrides=list(overrides or []), executor=executor_name)
     workers = int(scheduler.partition(":")[2]) if scheduler and scheduler.startswith("local") else jobs
     few = len(plan.tasks) <= 12  # a line per run; more runs get a progress bar instead
-    sweep_progress = _SweepProgress(plan.spec.experiment, enabled=not quiet and not few, workers=workers)
-    step_progress = _Progress(plan.tasks[0].spec.controller.max_steps, plan.spec.experiment, enabled=not quiet)
+    sweep_progress = SweepProgress(plan.spec.experiment, enabled=not quiet and not few, workers=workers, console=err)
+    step_progress = StepProgress(plan.tasks[0].spec.controller.max_steps, plan.spec.experiment, enabled=not quiet,
+                                 console=err)
 
     def done(record: dict) -> None:
         sweep_progress.finished(record)
@@ -285,28 +220,18 @@ def compact(
 
     Example: `swarmctl compact results/perturbation`
     """
-    from swarmctl.io import tables
-    from swarmctl.io.store import Busy, ResultsDir
+    from swarmctl.experiment.campaign import NotResults, compact_results
+    from swarmctl.io.store import Busy
 
-    store = ResultsDir(results_dir)
-    manifest = store.manifest()
-    if manifest is None:
-        _bad_input([f"RESULTS_DIR: expected a results directory with manifest.json, got {results_dir}"])
     try:
-        with store.lock():
-            keys = manifest["run_keys"]
-            records = store.records(keys)
-            done = [k for k in keys if k in records]
-            runs = tables.runs_table([records[k] for k in done], manifest["grid"]["axes"])
-            trajectories = (results_dir / "trajectories").exists() or any(results_dir.glob("parts/*/trajectories.parquet"))
-            store.compact(done, runs, trajectories=trajectories)
-    except Busy as exc:
+        done, planned = compact_results(results_dir)
+    except (NotResults, Busy) as exc:
         _bad_input([str(exc)])
-    out.print(f"compacted {len(done)} of {len(keys)} runs in {results_dir}", markup=False)
+    out.print(f"compacted {done} of {planned} runs in {results_dir}", markup=False)
 
 
-@app.command()
-def validate(
+@app.command("validate")
+def validate_command(
     spec_path: SpecArg,
     overrides: Overrides = None,
 ) -> None:
@@ -320,8 +245,8 @@ def validate(
               f"{len(plan.tasks)} runs)", markup=False)
 
 
-@app.command()
-def analyze(
+@app.command("analyze")
+def analyze_command(
     spec_path: SpecArg,
     overrides: Overrides = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
@@ -336,7 +261,7 @@ def analyze(
 
     Example: `swarmctl analyze experiments/meet_mean.yaml`
     """
-    from swarmctl.theory.assessment import analyze as analyze_swarm
+    from swarmctl.theory.assessment import analyze
     from swarmctl.experiment.build import build
     from swarmctl.experiment.loader import load_experiment
 
@@ -347,7 +272,7 @@ def analyze(
     reports = {}
     for variant, run_spec in experiment.runs:
         problem = build(run_spec)
-        reports[variant or experiment.spec.experiment] = analyze_swarm(problem.state, problem.goal)
+        reports[variant or experiment.spec.experiment] = analyze(problem.state, problem.goal)
     if as_json:
         sys.stdout.write(json.dumps(reports, indent=2) + "\n")
         return

@@ -1,0 +1,75 @@
+"""Progress on stderr while runs go: one bar per long run, one for a plan of many runs (rich)."""
+
+from __future__ import annotations
+
+import time
+
+from rich.console import Console
+
+
+class StepProgress:
+    """A progress bar that appears only once a run has taken more than a second."""
+
+    def __init__(self, total: int, label: str, enabled: bool, console: Console):
+        self.total, self.label, self.enabled, self.console = total, label, enabled, console
+        self.start = time.perf_counter()
+        self.bar = None
+
+    def __call__(self, step: int, objective: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            if time.perf_counter() - self.start < 1.0:
+                return
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("V = {task.fields[objective]:.3g}"), TimeElapsedColumn(),
+                                console=self.console, transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(self.label, total=self.total, objective=objective)
+        self.bar.update(self.task, completed=step, objective=objective)
+
+    def close(self) -> None:
+        """End this run's bar; the next run's steps start a new one (after its first second)."""
+        if self.bar is not None:
+            self.bar.stop()
+        self.bar = None
+        self.start = time.perf_counter()
+
+
+class SweepProgress:
+    """Done, failed, skipped, running and ETA for a plan of many runs (rich)."""
+
+    def __init__(self, label: str, enabled: bool, workers: int, console: Console):
+        self.label, self.enabled, self.workers, self.console = label, enabled, workers, console
+        self.bar = None
+        self.done = self.failed = self.skipped = self.todo = 0
+
+    def start(self, todo: int, skipped: int) -> None:
+        self.todo, self.skipped = todo, skipped
+        if not self.enabled or todo <= 1:
+            return
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TextColumn("{task.fields[counts]}"), TextColumn("ETA"), TimeRemainingColumn(),
+                            console=self.console, transient=True)
+        self.bar.start()
+        self.task = self.bar.add_task(self.label, total=todo, counts=self._counts())
+
+    def _counts(self) -> str:
+        running = min(self.workers, self.todo - self.done - self.failed)
+        return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}"
+
+    def finished(self, record: dict) -> None:
+        if record["status"] == "failed":
+            self.failed += 1
+        else:
+            self.done += 1
+        if self.bar is not None:
+            self.bar.update(self.task, completed=self.done + self.failed, counts=self._counts())
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()

@@ -1,0 +1,92 @@
+"""Hydra-style overrides: ``KEY.PATH=VALUE`` on the command line, merged into a spec."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import yaml
+
+from .source import RawSpec, SpecError, describe_value, key_of, LineLoader
+
+
+def parse_key(text: str, override: str) -> tuple:
+    parts = text.split(".")
+    if not text or any(not p for p in parts):
+        raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got an empty key part"])
+    return tuple(int(p) if p.isdigit() else p for p in parts)
+
+
+def split_top_level(text: str) -> list[str]:
+    """Split on commas outside brackets, braces and quotes: ``0,0.5,[1, 2]`` -> 3 parts."""
+    parts, depth, quote, current = [], 0, None, []
+    for char in text:
+        if quote:
+            quote = None if char == quote else quote
+        elif char in "'\"":
+            quote = char
+        elif char in "[{(":
+            depth += 1
+        elif char in "]})":
+            depth -= 1
+        elif char == "," and depth == 0:
+            parts.append("".join(current))
+            current = []
+            continue
+        current.append(char)
+    parts.append("".join(current))
+    return parts
+
+
+def _yaml_value(text: str, override: str) -> Any:
+    try:
+        return yaml.load(text, Loader=LineLoader) if text.strip() else None
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise SpecError([f"override '{override}': expected a YAML value, got {text!r} ({problem})"]) from None
+
+
+def set_path(data: dict, key: tuple, value: Any, label: str) -> None:
+    """Set ``data[key[0]][key[1]]... = value``, creating mappings on the way; ``label`` names
+    the source in errors (an override, a sweep entry)."""
+    node = data
+    for depth, part in enumerate(key[:-1]):
+        where = ".".join(map(str, key[:depth])) or "the spec"
+        if isinstance(node, dict):
+            node = node.setdefault(part, {})
+        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
+            node = node[part]
+        else:
+            raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {describe_value(node)}"])
+    last = key[-1]
+    if isinstance(node, dict):
+        node[last] = value
+    elif isinstance(node, list) and isinstance(last, int) and last < len(node):
+        node[last] = value
+    else:
+        where = ".".join(map(str, key[:-1])) or "the spec"
+        raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {describe_value(node)}"])
+
+
+def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
+    """Set ``key.path=value`` pairs (Hydra style); values are YAML (``0.01``, ``[1, 2]``, ``null``).
+
+    A comma list at the top level, ``noise.thrust_sigma=0,0.05,0.1``, makes the key a
+    sweep axis (``sweep: {noise.thrust_sigma: [0, 0.05, 0.1]}``), as Hydra's multirun does.
+    """
+    for override in overrides:
+        key_text, sep, value_text = override.partition("=")
+        if not sep:
+            raise SpecError([f"override '{override}': expected KEY.PATH=VALUE, got no '='"])
+        key = parse_key(key_text.strip(), override)
+        parts = split_top_level(value_text)
+        if len(parts) > 1:
+            values = [_yaml_value(part, override) for part in parts]
+            sweep = raw.data.setdefault("sweep", {})
+            if not isinstance(sweep, dict):
+                raise SpecError([f"override '{override}': sweep: expected a mapping, got {describe_value(sweep)}"])
+            sweep[key_text.strip()] = values
+            raw.overridden[key_of(("sweep", key_text.strip()))] = override
+            continue
+        set_path(raw.data, key, _yaml_value(value_text, override), f"override '{override}'")
+        raw.overridden[key_of(key)] = override
+    return raw

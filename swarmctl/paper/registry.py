@@ -1,0 +1,125 @@
+"""The registry of the paper's figures: one :class:`FigureDef` per figure panel.
+
+Each entry names its spec under ``experiments/paper/``, how ``--quick`` shrinks it (fewer
+Monte Carlo runs, a smaller N grid), the claims it checks (the paper's statements; ours
+are marked), the function that draws it and the function that measures its claims.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from swarmctl.paper import claims as C
+from swarmctl.paper import drawing_control as DC
+from swarmctl.paper import drawing_kinematics as DK
+from swarmctl.paper.claims import Measurement
+from swarmctl.paper.results import Results
+
+#: Where the paper's specs live (shipped with the source tree).
+SPECS = Path(__file__).resolve().parents[2] / "experiments" / "paper"
+
+
+@dataclass(frozen=True)
+class Mode:
+    """How one figure runs: overrides (``KEY=VALUE``, as on the command line) and repetitions."""
+
+    overrides: tuple[str, ...] = ()
+    repetitions: int | None = None  # None: the spec's own
+
+
+@dataclass(frozen=True)
+class FigureDef:
+    name: str
+    title: str
+    spec: Path
+    claims: dict[str, str]  # claim id -> the paper's statement ("ours: ..." for additions)
+    draw: Callable[[Results, Path], list[Path]]
+    check: Callable[[Results], dict[str, Measurement]]
+    full: Mode = Mode()
+    quick: Mode = Mode()
+
+
+def _variants(variants: dict) -> str:
+    """A ``variants=...`` override (JSON is YAML flow syntax)."""
+    return "variants=" + json.dumps(variants, separators=(", ", ": "))
+
+
+_QUICK_FIG7A = {f"lp_{n}": {"controller": {"rotations": n}} for n in (10, 20, 50, 100, 200, 500)}
+_QUICK_FIG7A["optimal"] = {"controller": {"kind": "optimal"}}
+
+
+def _fig(name, title, claims, draw, check, full=Mode(), quick=Mode()) -> FigureDef:
+    return FigureDef(name, title, SPECS / f"{name}.yaml", claims, draw, check, full, quick)
+
+
+FIGURES: dict[str, FigureDef] = {f.name: f for f in [
+    _fig("fig2", "planar pairwise meeting points; two agents brought together", {
+        "fig2.pairs": "n > 2 agents in the plane have n(n-1)/2 potential meeting locations (Fig. 2)",
+        "fig2.eq3": "ours: the corrected eq. (3) gives the same point as solving x1 + t R v1 = x2 + t R v2 directly",
+        "fig2.meet": "two agents can meet at only one unique location (eq. 3); a shared control brings agents "
+                     "1 and 5 together (Fig. 2 right; 0-based agents 0 and 4)",
+    }, DK.draw_fig2, C.check_fig2),
+    _fig("fig3", "helix under single-axis revolution", {
+        "fig3.helix": "after one revolution about local x each agent has been displaced by [2 pi v_x, 0, 0] "
+                      "(at 1 rad/s)",
+        "fig3.circle": "in 2D, revolving about the local z-axis gives circular orbits of radius r = |v|/w",
+    }, DK.draw_fig3, C.check_fig3),
+    _fig("fig4", "closed orbits of seven agents under eq. (7)", {
+        "fig4.closed": "eight revolutions (eq. 7) return all self-propelled agents to their initial positions",
+        "fig4.inverse_w": "the maximum deviation scales linearly with the inverse of the angular velocity",
+    }, DK.draw_fig4, C.check_fig4),
+    _fig("fig5", "open-loop LP, two and three agents", {
+        "fig5.same_time": "all spheres reach the goal location at the same time",
+        "fig5.same_distance": "all spheres move the same total distance",
+        "fig5.segments": "LP selects N_k << N rotations, usually N_k = 9 (N = 200)",
+    }, DC.draw_fig5, C.check_fig5),
+    _fig("fig6ab", "greedy feedback, three agents to goals", {
+        "fig6ab.monotone": "the objective decreases monotonically along the trajectory (section III-E)",
+        "fig6ab.reach": "three agents reach arbitrary goal locations simultaneously (Fig. 6a)",
+        "fig6ab.exact_vs_nm": "ours: the exact greedy rotation (Wahba) does the same or better than the "
+                              "reference Nelder-Mead search",
+    }, DC.draw_fig6ab, C.check_fig6ab, full=Mode(repetitions=10), quick=Mode(repetitions=3)),
+    _fig("fig6cd", "four agents meet at their mean", {
+        "fig6cd.monotone": "the objective (spread) decreases monotonically (Fig. 6d)",
+        "fig6cd.eq26": "four agents meet at the unique position of eq. (26)",
+    }, DC.draw_fig6cd, C.check_fig6cd, full=Mode(repetitions=20), quick=Mode(repetitions=5)),
+    _fig("fig7a", "LP total path length vs N, with T*", {
+        "fig7a.decreasing": "path lengths decrease monotonically with the number of rotation matrices N",
+        "fig7a.flat": "the total path length has little change when N >= 200 (here: < 5 % to the largest N)",
+        "fig7a.above_tstar": "ours: no LP plan is shorter than the minimum time T* = s1 + s2 - sign(det S) s3",
+        "fig7a.lp200": "ours: LP(200) / T*, how far the paper's N = 200 is from the optimum",
+    }, DC.draw_fig7a, C.check_fig7a, full=Mode(repetitions=20),
+        quick=Mode((_variants(_QUICK_FIG7A),), repetitions=5)),
+    _fig("fig7b", "random vs LP-selected vs greedy feedback", {
+        "fig7b.competitive": "methods (ii) LP-selected and (iii) greedy have competitive performance "
+                             "(here: mean time within a factor 1.5)",
+        "fig7b.random_twice": "method (i) random takes about twice as long to converge (here: 1.5 to 2.5 x greedy)",
+    }, DC.draw_fig7b, C.check_fig7b, full=Mode(repetitions=30), quick=Mode(repetitions=4)),
+    _fig("fig7c", "greedy with and without position noise", {
+        "fig7c.noise": "position noise slows greedy control down but does not prevent convergence "
+                       "(50 runs, mean and std)",
+    }, DC.draw_fig7c, C.check_fig7c, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
+    _fig("fig7d", "ten agents with and without thrust perturbations", {
+        "fig7d.stall": "without perturbations greedy control gets trapped in a local minimum",
+        "fig7d.converge": "with thrust perturbations the shared control brings n > 4 agents (ten) to the origin: "
+                          "all runs converge (50 runs, mean and std)",
+    }, DC.draw_fig7d, C.check_fig7d, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
+]}
+
+#: Every claim id, in report order.
+CLAIMS: list[str] = [claim for f in FIGURES.values() for claim in f.claims]
+
+
+def figure_names(names: Sequence[str] | None) -> list[str]:
+    """The figures to work on, in registry order; ValueError naming unknown ones."""
+    if not names:
+        return list(FIGURES)
+    unknown = [n for n in names if n not in FIGURES]
+    if unknown:
+        raise ValueError(f"unknown figure{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
+                         f"expected one of: {', '.join(FIGURES)}")
+    return [n for n in FIGURES if n in set(names)]
+

@@ -1,0 +1,251 @@
+"""One results directory as the paper's figures and claims read it.
+
+Everything comes from what ``swarmctl run`` (or ``swarmctl reproduce``) wrote: the
+Parquet datasets ``runs/``, ``steps/``, ``trajectories/`` and ``goals/``, and
+``manifest.json`` (the layout is in :mod:`swarmctl.io.store`). A run's start state is
+its step-0 row (positions and world thrust in ``trajectories/``, the orientation as the
+steps table's quaternion) and a fixed-point goal is its rows in ``goals/``. Only what no
+table records is rebuilt from the manifest's resolved spec and the run's seed material
+(:meth:`Results.problem`).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.spatial.transform import Rotation
+
+from swarmctl.core.goals import Goal
+from swarmctl.theory import meeting
+
+
+class ResultsError(ValueError):
+    """A results directory that is missing or lacks what a figure needs."""
+
+
+@dataclass
+class Results:
+    """One results directory: its datasets as DataFrames and its manifest."""
+
+    path: Path
+    manifest: dict
+    runs: pd.DataFrame
+    steps: pd.DataFrame
+    trajectories: pd.DataFrame | None
+    goals: pd.DataFrame | None = None  # None: written before the goals dataset existed
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Results:
+        path = Path(path)
+        manifest_path = path / "manifest.json"
+        if not manifest_path.is_file() or not (path / "runs").is_dir() or not (path / "steps").is_dir():
+            raise ResultsError(f"Expected a results directory with manifest.json, runs/ and steps/, got {path}")
+        manifest = json.loads(manifest_path.read_text())
+        runs = pd.read_parquet(path / "runs")
+        steps = pd.read_parquet(path / "steps").sort_values(["run_key", "step"], kind="stable")
+        trajectories = None
+        if (path / "trajectories").is_dir():
+            trajectories = pd.read_parquet(path / "trajectories").sort_values(["run_key", "step", "agent"],
+                                                                               kind="stable")
+        goals = None
+        if (path / "goals").is_dir():
+            goals = pd.read_parquet(path / "goals").sort_values(["run_key", "marker"], kind="stable")
+        return cls(path, manifest, runs, steps, trajectories, goals)
+
+    @property
+    def experiment(self) -> str:
+        return self.manifest.get("experiment", self.path.name)
+
+    # --- rows -------------------------------------------------------------------
+
+    def select(self, variant: str | None = None) -> pd.DataFrame:
+        """The runs of one variant (all runs for None), by repetition."""
+        runs = self.runs if variant is None else self.runs[self.runs["variant"] == variant]
+        return runs.sort_values(["grid_index", "repetition"], kind="stable")
+
+    def run(self, variant: str | None = None, repetition: int = 0) -> pd.Series:
+        runs = self.select(variant)
+        runs = runs[runs["repetition"] == repetition]
+        if runs.empty:
+            raise ResultsError(f"{self.path}: no run of variant {variant!r}, repetition {repetition}")
+        return runs.iloc[0]
+
+    @cached_property
+    def _steps_by_run(self) -> dict[str, pd.DataFrame]:
+        return {key: frame for key, frame in self.steps.groupby("run_key", sort=False)}
+
+    @cached_property
+    def _traj_by_run(self) -> dict[str, pd.DataFrame]:
+        if self.trajectories is None:
+            return {}
+        return {key: frame for key, frame in self.trajectories.groupby("run_key", sort=False)}
+
+    @cached_property
+    def _goals_by_run(self) -> dict[str, pd.DataFrame]:
+        if self.goals is None:
+            return {}
+        return {key: frame for key, frame in self.goals.groupby("run_key", sort=False)}
+
+    @cached_property
+    def _run_rows(self) -> pd.DataFrame:
+        return self.runs.set_index("run_key")
+
+    def curve(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, V)`` after each step of a run, step 0 first."""
+        frame = self._steps_by_run[key]
+        return frame["t"].to_numpy(), frame["objective"].to_numpy()
+
+    def orientation(self, key: str, step: int = 0) -> np.ndarray:
+        """The orientation R (body -> world) after ``step``, from the steps table's quaternion."""
+        frame = self._steps_by_run[key]
+        row = frame[frame["step"] == step].iloc[0]
+        return Rotation.from_quat([row.qx, row.qy, row.qz, row.qw]).as_matrix()
+
+    def _agents(self, key: str, columns: list[str]) -> np.ndarray:
+        if key not in self._traj_by_run:
+            raise ResultsError(f"{self.path}: run {key} has no trajectories (record.trajectories: false?)")
+        frame = self._traj_by_run[key]
+        n = int(frame["agent"].max()) + 1
+        values = frame[columns].to_numpy()
+        return values.reshape(-1, n, len(columns))
+
+    def positions(self, key: str, dim: int = 3) -> np.ndarray:
+        """Positions ``(steps + 1, n, dim)`` of a run (planar runs: ``dim = 2``)."""
+        return self._agents(key, ["x", "y", "z"][:dim])
+
+    def thrust(self, key: str, dim: int = 3) -> np.ndarray:
+        """World-frame thrust ``R v_i`` ``(steps + 1, n, dim)``."""
+        return self._agents(key, ["thrust_x", "thrust_y", "thrust_z"][:dim])
+
+    # --- the problem behind a run -------------------------------------------------
+
+    @cached_property
+    def _tasks(self) -> dict:
+        from swarmctl.experiment.source import RawSpec
+        from swarmctl.experiment.sweep import expand
+
+        plan = expand(RawSpec(self.manifest["spec"], f"{self.path / 'manifest.json'}", {}, {}))
+        return {task.key: task for task in plan.tasks}
+
+    def task(self, key: str):
+        """The run's task (resolved spec and seed material), re-expanded from the manifest."""
+        try:
+            return self._tasks[key]
+        except KeyError:
+            raise ResultsError(f"{self.path}: run {key} is not in the manifest's plan") from None
+
+    def problem(self, key: str):
+        """The run's initial problem (state, goal), rebuilt from the manifest; checked
+        against the run's first row in the trajectories table when there is one.
+
+        Only for what the tables do not hold: the start state of a run recorded without
+        trajectories (``record.trajectories: false``, Fig. 7d) and goals without fixed
+        points. Everything else is read from the tables (:meth:`positions`,
+        :meth:`thrust`, :meth:`orientation`, :meth:`goal`).
+        """
+        if key in self._cache:
+            return self._cache[key]
+        from swarmctl.experiment.build import build
+
+        task = self.task(key)
+        problem = build(task.spec, task.spawn_key)
+        if key in self._traj_by_run:
+            dim = task.spec.swarm.dim
+            start = self.positions(key, dim)[0]
+            if not np.allclose(start, problem.state.positions, rtol=0, atol=1e-9):
+                raise ResultsError(f"{self.path}: run {key} rebuilt from the manifest does not start where its "
+                                   "trajectories table starts (was the code changed since it ran?)")
+        self._cache[key] = problem
+        return problem
+
+    def goal_points(self, key: str) -> np.ndarray:
+        """Goal markers of a run (fixed targets, the origin), ``(k, dim)``; empty for meeting goals."""
+        if self.goals is None:  # an older results directory: only the rebuilt goal knows them
+            return np.asarray(self.problem(key).goal.markers, dtype=float)
+        dim = int(self._run_rows.loc[key, "dim"])
+        frame = self._goals_by_run.get(key)
+        if frame is None:
+            return np.zeros((0, dim))
+        return frame[["x", "y", "z"]].to_numpy()[:, :dim]
+
+    def goal(self, key: str) -> Goal:
+        """The run's goal ``V = 1/2 |C x - d|^2``; fixed-point goals from the goals table."""
+        row = self._run_rows.loc[key]
+        if self.goals is not None and row["goal"] == "points":
+            return Goal.points(self.goal_points(key))
+        if row["goal"] == "origin":
+            return Goal.origin(int(row["n_agents"]), int(row["dim"]))
+        # Meeting and coordinate goals have no fixed points to record; which agents meet or
+        # which coordinates are held is only in the spec.
+        return self.problem(key).goal
+
+
+# --- what several figures and claims derive from a run -------------------------------------
+
+
+def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
+    """Objective of each run on a common time grid, ``(len(keys), len(grid))``.
+
+    Runs take steps of different lengths, so their ``(t_k, V_k)`` samples do not line
+    up. Each run is linearly interpolated between its recorded steps (``np.interp``:
+    within one hold V is a convex quadratic in t, so the straight segment lies on or
+    above the true curve) and, after its last step, held at its final value (a run that
+    converged or stalled stays there). Means and standard deviations over runs are taken
+    on these rows, point by point.
+    """
+    rows = []
+    for key in keys:
+        t, v = results.curve(key)
+        rows.append(np.interp(grid, t, v, right=v[-1]))
+    return np.array(rows)
+
+
+def time_grid(results: Results, keys: list[str], points: int = 600) -> np.ndarray:
+    end = max(results.curve(k)[0][-1] for k in keys)
+    return np.linspace(0.0, end, points)
+
+
+
+def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
+    """``(variant, rate, frame)`` of the eq. (7) runs."""
+    out = []
+    for variant in results.runs["variant"].unique():
+        spec = results.task(results.run(variant).run_key).spec
+        out.append((variant, spec.controller.rate, spec.controller.frame))
+    return sorted(out, key=lambda v: (v[2], v[1]))
+
+
+
+def goal_distances(results: Results, key: str) -> np.ndarray:
+    """Distance of each agent to its goal after every step, ``(steps + 1, n)`` (points goals)."""
+    return np.linalg.norm(results.positions(key) - results.goal_points(key)[None], axis=-1)
+
+
+
+def meeting_point(results: Results, key: str) -> np.ndarray:
+    """Eq. (26)'s meeting point from a run's initial positions and thrusts (trajectories)."""
+    return meeting.four_agent_meeting_point(results.positions(key)[0], results.thrust(key)[0])
+
+
+
+def lp_table(results: Results) -> pd.DataFrame:
+    """Fig. 7a's runs: one row per (problem, N) with plan time, T* and their ratio."""
+    lp = results.runs[results.runs["controller"] == "lp"].copy()
+    lp["N"] = [int(results.task(k).spec.controller.rotations) for k in lp["run_key"]]
+    lp["feasible"] = lp["solver_status"].isin(["optimal", "optimal_inaccurate"]) & lp["plan_time"].notna()
+    return lp.sort_values(["repetition", "N"], kind="stable")
+
+
+
+def converged_times(results: Results, variants: list[str]) -> pd.DataFrame:
+    """Total time to convergence per problem (rows: repetition) and variant (columns); NaN if not converged."""
+    runs = results.runs[results.runs["variant"].isin(variants)]
+    times = runs.assign(tt=np.where(runs["status"] == "converged", runs["total_time"], np.nan))
+    return times.pivot_table(index="repetition", columns="variant", values="tt", dropna=False)[variants]
+

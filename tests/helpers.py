@@ -1,0 +1,86 @@
+"""Helpers shared by the test modules (importable as ``helpers``: tests/ is on ``sys.path``, see conftest.py).
+
+* ``invoke`` / ``run_spec``: the ``swarmctl`` CLI in process through typer's ``CliRunner``;
+* ``run_controller``: one simulator run of a controller on a state and goal, with a ``StopRule`` and a seeded rng;
+* ``reference_problem`` / ``octant_state``: the reference code's random initial conditions, in the two draw orders
+  the tests use.
+
+Each takes every setting the callers differ in as a parameter, so a test says what it runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from click.testing import Result
+from scipy.spatial.transform import Rotation
+from typer.testing import CliRunner
+
+from swarmctl.cli import app
+from swarmctl.core import sampling
+from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.loop import RunResult, StopRule, simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = ROOT / "experiments"
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def _generator(rng: int | np.random.Generator) -> np.random.Generator:
+    return rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+
+
+# --- the CLI -------------------------------------------------------------------------
+
+
+def invoke(*args: object, allow_traceback: bool = True, **kwargs) -> Result:
+    """``swarmctl ARGS...`` in process (each argument passed as ``str``); ``kwargs`` go to ``CliRunner.invoke``
+    (``env=``, ``input=``, ...). With ``allow_traceback=False`` the output must not hold a Python traceback."""
+    result = CliRunner().invoke(app, [str(a) for a in args], **kwargs)
+    if not allow_traceback:
+        assert "Traceback" not in result.output, result.output
+    return result
+
+
+def run_spec(spec: Path, out: Path, *overrides: str) -> Path:
+    """``swarmctl run SPEC OVERRIDES... --out OUT --quiet``, which must exit 0; returns ``out``."""
+    result = invoke("run", spec, *overrides, "--out", out, "--quiet")
+    assert result.exit_code == 0, result.output
+    return out
+
+
+# --- the simulator -------------------------------------------------------------------
+
+
+def run_controller(state: SwarmState, goal: Goal, controller, stop: StopRule | None = None,
+                   rng: int | np.random.Generator = 0) -> RunResult:
+    """``simulate`` with ``stop`` (default ``StopRule()``) and ``rng``: a seed for ``np.random.default_rng``,
+    or a generator passed on as it is (to go on with the stream that drew the problem)."""
+    return simulate(state, goal, controller, StopRule() if stop is None else stop, _generator(rng))
+
+
+# --- random problems -----------------------------------------------------------------
+
+
+def reference_problem(rng: int | np.random.Generator, n: int = 3, thrust: str = "sphere",
+                      random_orientation: bool = False) -> tuple[SwarmState, Goal]:
+    """Reference initial conditions drawn from ``rng`` (a seed or a generator) in this order: thrusts from
+    ``sampling.VECTOR_SAMPLERS[thrust]``, starts randn * 5, goal points randn * 2, and with
+    ``random_orientation`` a uniform start orientation (``scipy`` ``Rotation.random``); else R = I."""
+    rng = _generator(rng)
+    V = sampling.VECTOR_SAMPLERS[thrust](rng, n, 3)
+    x0 = 5.0 * rng.standard_normal((n, 3))
+    goal = Goal.points(2.0 * rng.standard_normal((n, 3)))
+    orientation = Rotation.random(rng=rng).as_matrix() if random_orientation else None
+    return SwarmState.create(x0, V, orientation), goal
+
+
+def octant_state(rng: np.random.Generator, n: int, dim: int = 3) -> SwarmState:
+    """The reference code's swarm, drawn from ``rng`` in this order: positions randn * 5, then thrusts
+    rand normalized (the positive octant)."""
+    x = rng.normal(size=(n, dim)) * 5
+    v = rng.random((n, dim))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return SwarmState.create(x, v)
