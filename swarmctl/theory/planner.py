@@ -40,7 +40,7 @@ import numpy as np
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 
-from .linalg import RANK_RTOL, matrix_rank
+from .linalg import RANK_RTOL, matrix_rank, rank_from_singular_values
 from .meeting import MeetingCircle, least_turn_rotation, two_agent_meeting
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import Reachability, goal_map, reachability_of
@@ -166,7 +166,7 @@ def single_vector(goal: Goal, state: SwarmState) -> SingleVector | None:
     if not np.array_equal(C, np.kron(D, np.eye(3))):
         return None
     U, sigma, Wt = np.linalg.svd(D)
-    if sigma.size == 0 or sigma[0] == 0 or (sigma.size > 1 and sigma[1] > RANK_RTOL * sigma[0]):
+    if rank_from_singular_values(sigma) != 1:
         return None
     a, c = U[:, 0] * sigma[0], Wt[0]
     u = c @ state.thrust
