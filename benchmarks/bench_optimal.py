@@ -25,12 +25,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from swarmctl import theory
-
 from swarmctl.core import sampling
 from swarmctl.core.goals import Goal
-from swarmctl.theory.lp import TimeLP
-from swarmctl.core.swarm import SwarmState
 from swarmctl.core.rotation_sampling import sample_rotations
+from swarmctl.core.swarm import SwarmState
+from swarmctl.theory.lp import TimeLP
 
 NS = (20, 50, 100, 200, 500, 1000, 5000)
 

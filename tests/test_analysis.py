@@ -6,13 +6,12 @@ import numpy as np
 import pytest
 
 from swarmctl import theory
-
-from swarmctl.core import rotations, sampling
-from swarmctl.theory.meeting import SingularMeetingError
 from swarmctl.control import Greedy
+from swarmctl.core import rotations, sampling
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.theory.meeting import SingularMeetingError
 
 # --- rank of R_v ------------------------------------------------------------------
 

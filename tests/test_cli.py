@@ -10,11 +10,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import helpers
 import pandas as pd
 import pytest
 import yaml
-
-import helpers
 from helpers import DATA, ROOT
 
 BASE = (DATA / "base.yaml").read_text()

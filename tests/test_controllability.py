@@ -6,15 +6,14 @@ import json
 
 import numpy as np
 import pytest
+from helpers import EXPERIMENTS, invoke, run_controller
 
-from swarmctl.theory.assessment import analyze
-from swarmctl.theory.reachability import objective_floor
 from swarmctl.control.feedback import Greedy
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule
-
-from helpers import EXPERIMENTS, invoke, run_controller
+from swarmctl.theory.assessment import analyze
+from swarmctl.theory.reachability import objective_floor
 
 
 def swarm(n: int, seed: int, dim: int = 3) -> SwarmState:

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import octant_state, run_controller
 
 from swarmctl.control.feedback import Greedy, RandomRotation, best_rotation
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotations import is_rotation
 from swarmctl.sim.loop import StopRule, simulate
-
-from helpers import octant_state, run_controller
 
 
 def problem(seed: int, n: int = 3):

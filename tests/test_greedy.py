@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import run_controller
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from swarmctl.core import rotations
 from swarmctl.control import Greedy, best_rotation
+from swarmctl.core import rotations
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule, simulate
-
-from helpers import run_controller
 
 SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)

@@ -5,20 +5,18 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
-
-from swarmctl.theory.linalg import SOLVER_STATUSES
-
-from swarmctl.core import rotations, sampling
-from swarmctl.control.lp_plan import LPPlan
-from swarmctl.core.goals import Goal
-from swarmctl.theory.lp import TimeLP
-from swarmctl.theory.reachability import rv_matrix, rv_rank
-from swarmctl.core.swarm import SwarmState
-from swarmctl.io.tables import METRICS
-from swarmctl.core.rotation_sampling import ROTATION_SAMPLERS, sample_rotations
-
 from helpers import reference_problem as problem  # (seed, n, thrust="sphere"): starts randn * 5, goals randn * 2
 from helpers import run_controller as run  # (state, goal, controller, stop=StopRule(), rng=0)
+
+from swarmctl.control.lp_plan import LPPlan
+from swarmctl.core import rotations, sampling
+from swarmctl.core.goals import Goal
+from swarmctl.core.rotation_sampling import ROTATION_SAMPLERS, sample_rotations
+from swarmctl.core.swarm import SwarmState
+from swarmctl.io.tables import METRICS
+from swarmctl.theory.linalg import SOLVER_STATUSES
+from swarmctl.theory.lp import TimeLP
+from swarmctl.theory.reachability import rv_matrix, rv_rank
 
 THRUSTS = ("positive-octant", "sphere")  # the reference's normalized rand, and uniform on the sphere
 

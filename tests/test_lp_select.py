@@ -5,15 +5,14 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from helpers import reference_problem as problem  # (seed, n=3): sphere thrusts, starts randn * 5, goals randn * 2
+from helpers import run_controller
 
 from swarmctl.control.lp_select import LPSelect
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.sim.loop import StopRule
-
-from helpers import reference_problem as problem  # (seed, n=3): sphere thrusts, starts randn * 5, goals randn * 2
-from helpers import run_controller
 
 
 def run(seed, controller=None, n=3, max_steps=300):

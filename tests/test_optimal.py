@@ -6,24 +6,22 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from helpers import reference_problem, run_controller
 from scipy.spatial.transform import Rotation
 
 from swarmctl import theory
-from swarmctl.control.playback import PlanPlayback
-from swarmctl.theory import planner
-
-from swarmctl.theory.meeting import fastest_meeting_time, four_agent_meeting_point
-from swarmctl.theory.reachability import objective_floor
 from swarmctl.control.lp_plan import LPPlan
+from swarmctl.control.playback import PlanPlayback
 from swarmctl.control.time_optimal import OptimalPlan
 from swarmctl.core.goals import Goal
-from swarmctl.theory.lp import TimeLP
+from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
-from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.sim.loop import StopRule
-
-from helpers import reference_problem, run_controller
+from swarmctl.theory import planner
+from swarmctl.theory.lp import TimeLP
+from swarmctl.theory.meeting import fastest_meeting_time, four_agent_meeting_point
+from swarmctl.theory.reachability import objective_floor
 
 NS = (20, 50, 100, 200, 500, 1000, 5000)
 SEEDS = range(20)

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import run_controller
 
-from swarmctl.core import rotations, sampling
 from swarmctl.control.orbit import Orbit
+from swarmctl.core import rotations, sampling
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.sim.loop import StopRule, simulate
-
-from helpers import run_controller
 
 PI = np.pi
 X, Y = np.eye(3)[0], np.eye(3)[1]

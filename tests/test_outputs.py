@@ -10,14 +10,13 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
+from helpers import EXPERIMENTS, run_spec
 from rerun.chunk import RrdReader
 
-from swarmctl.io import tables
 from swarmctl.experiment.build import build, execute
-from swarmctl.experiment.sweep import load_plan
 from swarmctl.experiment.loader import load
-
-from helpers import EXPERIMENTS, run_spec
+from swarmctl.experiment.sweep import load_plan
+from swarmctl.io import tables
 
 GREEDY = EXPERIMENTS / "greedy.yaml"
 

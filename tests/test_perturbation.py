@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
 from swarmctl.experiment.build import build
-from swarmctl.sim.loop import simulate
 from swarmctl.experiment.loader import load, load_experiment
-
-from pathlib import Path
+from swarmctl.sim.loop import simulate
 
 SPEC = Path(__file__).resolve().parents[1] / "experiments" / "perturbation.yaml"
 

@@ -7,9 +7,9 @@ import pytest
 
 from swarmctl.control import registry
 from swarmctl.control.base import Controller
-from swarmctl.experiment.build import build
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
+from swarmctl.experiment.build import build
 from swarmctl.experiment.spec import ExperimentSpec, consistency_problems
 from swarmctl.sim.loop import simulate
 

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import EXPERIMENTS, invoke, run_spec
 
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load_experiment
-
-from helpers import EXPERIMENTS, invoke, run_spec
 
 
 def run(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:

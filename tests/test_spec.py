@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from swarmctl.experiment.spec import ExperimentSpec
 from swarmctl.experiment.loader import SpecError, load, read_yaml
+from swarmctl.experiment.spec import ExperimentSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()

@@ -4,15 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import run_controller
 
+from swarmctl.control.steer import SteerOne
 from swarmctl.core import rotations, sampling
 from swarmctl.core.commands import Rotate, Translate
-from swarmctl.control.steer import SteerOne
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import StopRule, simulate
-
-from helpers import run_controller
 
 
 def steer(state, target):

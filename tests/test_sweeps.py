@@ -13,13 +13,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import DATA, invoke
 
-from swarmctl.io.store import ResultsDir
-from swarmctl.io.tables import WALL_CLOCK_COLUMNS
 from swarmctl.experiment.build import build
 from swarmctl.experiment.sweep import load_plan
-
-from helpers import DATA, invoke
+from swarmctl.io.store import ResultsDir
+from swarmctl.io.tables import WALL_CLOCK_COLUMNS
 
 SPEC = DATA / "sweep.yaml"
 SWARMCTL = str(Path(sys.executable).with_name("swarmctl"))

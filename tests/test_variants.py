@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from swarmctl.experiment.build import build
-from swarmctl.experiment.sweep import run_key
 from swarmctl.experiment.loader import SpecError, load_experiment
+from swarmctl.experiment.sweep import run_key
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()

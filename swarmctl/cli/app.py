@@ -261,9 +261,9 @@ def analyze_command(
 
     Example: `swarmctl analyze experiments/meet_mean.yaml`
     """
-    from swarmctl.theory.assessment import analyze
     from swarmctl.experiment.build import build
     from swarmctl.experiment.loader import load_experiment
+    from swarmctl.theory.assessment import analyze
 
     try:
         experiment = load_experiment(spec_path, overrides)

@@ -21,7 +21,6 @@ from .overrides import apply_overrides
 from .source import RawSpec, SpecError, describe_value, key_of, read_yaml
 from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
 
-
 # --- validation and the wording of errors -----------------------------------------
 
 

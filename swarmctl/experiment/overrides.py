@@ -6,7 +6,7 @@ from typing import Any
 
 import yaml
 
-from .source import RawSpec, SpecError, describe_value, key_of, LineLoader
+from .source import LineLoader, RawSpec, SpecError, describe_value, key_of
 
 
 def parse_key(text: str, override: str) -> tuple:

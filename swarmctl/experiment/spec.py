@@ -15,7 +15,6 @@ import re
 from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-
 from pydantic import (
     BaseModel,
     Discriminator,
@@ -27,9 +26,6 @@ from pydantic import (
 
 from swarmctl.control import registry
 from swarmctl.core.strict import StrictModel
-
-
-
 
 # --- vectors: explicit or sampled -------------------------------------------------
 

@@ -14,11 +14,24 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
-from swarmctl.paper.drawing import (LEN, METHOD_STYLE, T_LABEL, V_LABEL, agent_color, agent_handles, auto_view,
-                                    equal_3d, goals_3d, label_3d, marker_handles, mean_std, paths_3d,
-                                    plain_log_ticks, save)
+from swarmctl.paper.drawing import (
+    LEN,
+    METHOD_STYLE,
+    T_LABEL,
+    V_LABEL,
+    agent_color,
+    agent_handles,
+    auto_view,
+    equal_3d,
+    goals_3d,
+    label_3d,
+    marker_handles,
+    mean_std,
+    paths_3d,
+    plain_log_ticks,
+    save,
+)
 from swarmctl.paper.results import Results, converged_times, lp_table, meeting_point, resample, time_grid
-
 
 # --- Fig. 5 --------------------------------------------------------------------------
 

@@ -12,11 +12,19 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from swarmctl.paper.drawing import (LEN, agent_color, agent_handles, equal_3d, label_3d, marker_handles, paths_3d,
-                                    plain_log_ticks, save)
+from swarmctl.paper.drawing import (
+    LEN,
+    agent_color,
+    agent_handles,
+    equal_3d,
+    label_3d,
+    marker_handles,
+    paths_3d,
+    plain_log_ticks,
+    save,
+)
 from swarmctl.paper.results import Results, fig4_variants
 from swarmctl.theory import meeting
-
 
 # --- Fig. 2 --------------------------------------------------------------------------
 

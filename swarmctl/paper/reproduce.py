@@ -76,8 +76,8 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
     """
     from swarmctl.experiment.campaign import run_plan
     from swarmctl.experiment.executors import make_executor
-    from swarmctl.io.manifest import environment
     from swarmctl.experiment.sweep import load_plan
+    from swarmctl.io.manifest import environment
 
     selected = figure_names(names)
     out_dir = Path(out_dir)

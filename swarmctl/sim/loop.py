@@ -11,12 +11,11 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from swarmctl.core.commands import Command, Revolve, Translate, apply
-
 from swarmctl.control.base import Controller
+from swarmctl.core.commands import Command, Revolve, Translate, apply
 from swarmctl.core.goals import Goal
-from swarmctl.core.swarm import SwarmState
 from swarmctl.core.rotations import as_quaternion
+from swarmctl.core.swarm import SwarmState
 
 #: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
 #: that raised, and planner statuses such as ``infeasible`` reported by controllers).
