@@ -71,7 +71,7 @@ class LPPlan(PlanPlayback):
         self.check(state, goal)
         self.goal = goal
         self.candidates = sample_rotations(self.sampler, self.rotations, rng)
-        shape = (goal.C.shape[0], self.rotations)
+        shape = (goal.rows, self.rotations)
         if shape not in self._lps:
             self._lps[shape] = TimeLP(*shape)
         self.solution = self._lps[shape].solve_goal(goal, state.positions, state.thrust, self.candidates)

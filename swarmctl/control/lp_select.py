@@ -62,7 +62,7 @@ class LPSelect(Controller):
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.rng = rng
-        shape = (goal.C.shape[0], self.candidates)
+        shape = (goal.rows, self.candidates)
         if shape not in self._lps:
             self._lps[shape] = TimeLP(*shape)
         self.lp = self._lps[shape]

@@ -3,8 +3,10 @@
 ``x`` is the stacked position vector ``positions.reshape(-1)`` (agent-major:
 ``[x1, y1, z1, x2, ...]``) and ``C`` is linear: the identity (fixed points, the
 origin), a row mask (per-coordinate targets), the centering projection (meet at the
-running mean) or pairwise differences (meet at agent k). Every goal then gives,
-with no per-agent code,
+running mean) or pairwise differences (meet at agent k). C is a structured map
+(:mod:`swarmctl.core.goal_maps`), applied in O(n) and never stored densely; ``Goal.C``
+builds the matrix on request, for the theory of small swarms. Every goal then gives,
+with no per-agent code and in O(n) time and memory,
 
 * the objective ``V``;
 * the per-agent residual ``r = C^T (d - C x)`` (minus the gradient), ``(n, d)``;
@@ -16,16 +18,19 @@ with no per-agent code,
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
+from .goal_maps import Centering, Differences, GoalMap, Identity, Mask
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, eq=False)
 class Goal:
     """A goal ``V = 1/2 |C x - d|^2``; build one with the named constructors below."""
 
     kind: str
-    C: np.ndarray  # (m, n*d)
+    map: GoalMap  # C, applied without forming it
     d: np.ndarray  # (m,)
     n_agents: int
     dim: int
@@ -41,33 +46,28 @@ class Goal:
         if targets.ndim != 2 or targets.shape[1] not in (2, 3):
             raise ValueError(f"Expected targets to have shape (n_agents, 3) or (n_agents, 2), got {targets.shape}")
         n, dim = targets.shape
-        return cls("points", np.eye(n * dim), targets.reshape(-1), n, dim, "every agent to its own target", targets)
+        return cls("points", Identity(n, dim), targets.reshape(-1), n, dim, "every agent to its own target", targets)
 
     @classmethod
     def origin(cls, n_agents: int, dim: int = 3) -> Goal:
         """All agents to the origin (paper Fig. 7d)."""
-        goal = cls.points(np.zeros((n_agents, dim)))
-        return cls("origin", goal.C, goal.d, n_agents, dim, "all agents to the origin", np.zeros((1, dim)))
+        return cls("origin", Identity(n_agents, dim), np.zeros(n_agents * dim), n_agents, dim,
+                   "all agents to the origin", np.zeros((1, dim)))
 
     @classmethod
     def meet_mean(cls, n_agents: int, dim: int = 3) -> Goal:
         """All agents meet at their running mean: ``V = 1/2 sum |x_i - mean(x)|^2`` (Fig. 6c)."""
-        centering = np.eye(n_agents) - np.full((n_agents, n_agents), 1.0 / n_agents)
-        C = np.kron(centering, np.eye(dim))
-        return cls("mean", C, np.zeros(n_agents * dim), n_agents, dim, "all agents meet at their running mean",
-                   np.zeros((0, dim)))
+        return cls("mean", Centering(n_agents, dim), np.zeros(n_agents * dim), n_agents, dim,
+                   "all agents meet at their running mean", np.zeros((0, dim)))
 
     @classmethod
     def meet_agent(cls, n_agents: int, agent: int, dim: int = 3) -> Goal:
         """All other agents chase agent ``agent``: ``V = 1/2 sum_{i != k} |x_i - x_k|^2``."""
         if not 0 <= agent < n_agents:
             raise ValueError(f"Expected agent index in [0, {n_agents - 1}], got {agent}")
-        others = [i for i in range(n_agents) if i != agent]
-        D = np.zeros((len(others), n_agents))
-        D[np.arange(len(others)), others] = 1.0
-        D[:, agent] = -1.0
-        C = np.kron(D, np.eye(dim))
-        return cls("agent", C, np.zeros(C.shape[0]), n_agents, dim, f"all agents meet agent {agent}",
+        others = np.delete(np.arange(n_agents), agent)
+        C = Differences(n_agents, dim, others, np.full(len(others), agent))
+        return cls("agent", C, np.zeros(C.rows), n_agents, dim, f"all agents meet agent {agent}",
                    np.zeros((0, dim)))
 
     @classmethod
@@ -78,9 +78,7 @@ class Goal:
                 raise ValueError(f"Expected agent index in [0, {n_agents - 1}], got {agent}")
         if first == second:
             raise ValueError(f"Expected two different agents, got {first} twice")
-        D = np.zeros((1, n_agents))
-        D[0, first], D[0, second] = 1.0, -1.0
-        C = np.kron(D, np.eye(dim))
+        C = Differences(n_agents, dim, np.array([first]), np.array([second]))
         return cls("pair", C, np.zeros(dim), n_agents, dim, f"agents {first} and {second} meet", np.zeros((0, dim)))
 
     @classmethod
@@ -101,23 +99,33 @@ class Goal:
             values.append(float(value))
         if len(set(rows)) != len(rows):
             raise ValueError("Expected each (agent, axis) pair at most once in coordinate targets")
-        C = np.eye(n_agents * dim)[rows]
-        return cls("coordinates", C, np.array(values), n_agents, dim,
+        return cls("coordinates", Mask(n_agents, dim, np.array(rows, dtype=int)), np.array(values), n_agents, dim,
                    f"{len(rows)} coordinate targets", np.zeros((0, dim)))
 
     # --- the quadratic form ---------------------------------------------------
 
-    def _flat(self, positions: np.ndarray) -> np.ndarray:
-        positions = np.asarray(positions, dtype=float)
-        if positions.shape != (self.n_agents, self.dim):
+    @property
+    def rows(self) -> int:
+        """m, the number of goal coordinates (the rows of C)."""
+        return self.map.rows
+
+    @cached_property
+    def C(self) -> np.ndarray:
+        """The matrix C, ``(m, n d)``, built on first use: for the theory of small swarms
+        (ranks, the LP, the SDP). The simulation never builds it."""
+        return self.map.dense()
+
+    def _agents(self, name: str, array: np.ndarray) -> np.ndarray:
+        array = np.asarray(array, dtype=float)
+        if array.shape != (self.n_agents, self.dim):
             raise ValueError(
-                f"Expected positions of shape ({self.n_agents}, {self.dim}) for this goal, got {positions.shape}"
+                f"Expected {name} of shape ({self.n_agents}, {self.dim}) for this goal, got {array.shape}"
             )
-        return positions.reshape(-1)
+        return array
 
     def error(self, positions: np.ndarray) -> np.ndarray:
         """``d - C x``, shape ``(m,)``."""
-        return self.d - self.C @ self._flat(positions)
+        return self.d - self.map.apply(self._agents("positions", positions))
 
     def objective(self, positions: np.ndarray) -> float:
         """``V = 1/2 |C x - d|^2``."""
@@ -126,38 +134,26 @@ class Goal:
 
     def residual(self, positions: np.ndarray) -> np.ndarray:
         """Per-agent residual ``r = C^T (d - C x)``, ``(n, d)``; zero exactly at a minimum of V."""
-        return (self.C.T @ self.error(positions)).reshape(self.n_agents, self.dim)
-
-    def _velocities(self, velocities: np.ndarray) -> np.ndarray:
-        velocities = np.asarray(velocities, dtype=float)
-        if velocities.shape != (self.n_agents, self.dim):
-            raise ValueError(
-                f"Expected velocities of shape ({self.n_agents}, {self.dim}) for this goal, got {velocities.shape}"
-            )
-        return velocities.reshape(-1)
+        return self.map.adjoint(self.error(positions))
 
     def rate(self, positions: np.ndarray, velocities: np.ndarray) -> float:
         """``-dV/dt = sum_i r_i . w_i`` when the agents move with world velocities ``w`` (n, d)."""
-        return float(self.residual(positions).reshape(-1) @ self._velocities(velocities))
+        w = self._agents("velocities", velocities)
+        return float(self.residual(positions).reshape(-1) @ w.reshape(-1))
 
     def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> float:
         """The hold time minimizing ``V(x + tau w)`` over ``tau >= 0`` (eq. 31 generalised)."""
-        w = self._velocities(velocities)
-        Cw = self.C @ w
+        w = self._agents("velocities", velocities)
+        Cw = self.map.apply(w)
         numerator = float(self.error(positions) @ Cw)
         denominator = float(Cw @ Cw)
         # |C w| at round-off level relative to |w| means w does not move V (e.g. identical
         # thrusts under a meeting goal); dividing would give an absurd step.
-        if numerator <= 0.0 or denominator <= 1e-24 * float(w @ w):
+        if numerator <= 0.0 or denominator <= 1e-24 * float(np.vdot(w, w)):
             return 0.0
         return numerator / denominator
 
     def rate_depends_on_rotation(self) -> bool:
         """True when ``|C R V|`` changes with R (coordinate masks): the greedy step
         then maximizes the rate of decrease, not the decrease itself."""
-        CtC = self.C.T @ self.C
-        # |C w|^2 = w^T (C^T C) w is rotation invariant iff C^T C = P kron I_d for some P.
-        n, d = self.n_agents, self.dim
-        blocks = CtC.reshape(n, d, n, d)
-        scalar = np.einsum("iaja->ij", blocks) / d
-        return not np.allclose(blocks, np.einsum("ij,ab->iajb", scalar, np.eye(d)))
+        return not self.map.rotation_invariant()

@@ -300,6 +300,8 @@ class TimeLP:
         (``rank C``) and ``rank R_v``.
         """
         A = rv_matrix(thrust, rotations)
-        M, b = goal.C @ A, goal.error(positions)
+        # Column j of C R_v is C applied to the displacement field V R_j^T: no dense C.
+        columns = A.T.reshape(len(A.T), goal.n_agents, goal.dim)
+        M, b = np.stack([goal.map.apply(c) for c in columns], axis=1), goal.error(positions)
         return self._solve(M, b, lambda: dict(n_agents=goal.n_agents, equations=matrix_rank(goal.C),
                                                controllable=matrix_rank(A)))

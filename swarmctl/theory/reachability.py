@@ -85,21 +85,15 @@ def span_basis(dim: int) -> np.ndarray:
     raise ValueError(f"Expected dim 2 or 3, got {dim}")
 
 
-def displacement_map(thrust: np.ndarray) -> np.ndarray:
-    """``L`` of shape ``(n d, k)``: the stacked displacements ``S v_i`` are ``L s`` for
-    ``S = sum_k s_k B_k`` over :func:`span_basis` (``s = vec(S)`` in space)."""
-    thrust = check_agents("thrust", thrust)
-    basis = span_basis(thrust.shape[1])
-    # Column k: agent i moves by B_k v_i.
-    return np.einsum("kab,ib->iak", basis, thrust).reshape(thrust.size, len(basis))
-
-
 def goal_map(goal: Goal, thrust: np.ndarray) -> np.ndarray:
     """``G`` of shape ``(m, k)`` (``k = 9`` in space): ``C x_end = C x0 + G s`` with
     ``x_end,i = x0,i + S v_i`` (``s = vec(S)``, row-major). Realizing the goal is
     ``G s = d - C x0``. Pass body thrust for absolute orientations S, world thrust for
-    orientations relative to the current one."""
-    return goal.C @ displacement_map(thrust)
+    orientations relative to the current one. O(n): C is applied to each of the k
+    displacement fields, never formed."""
+    thrust = check_agents("thrust", thrust)
+    fields = np.einsum("kab,ib->kia", span_basis(thrust.shape[1]), thrust)  # (k, n, d): B_k v_i
+    return np.stack([goal.map.apply(field) for field in fields], axis=1)
 
 
 @dataclass(frozen=True)
