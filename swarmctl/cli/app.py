@@ -14,7 +14,6 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmctl.experiment.loader import load
 from swarmctl.experiment.source import SpecError
 
 from .progress import StepProgress, SweepProgress
@@ -323,6 +322,8 @@ def list_specs(
 
     Example: `swarmctl list experiments`
     """
+    from swarmctl.experiment.loader import load
+
     if not directory.is_dir():
         _bad_input([f"DIRECTORY: expected a directory of specs, got {directory} (not found)"])
     table = Table(box=None, pad_edge=False)

@@ -27,7 +27,6 @@ from typing import Any, Literal, Mapping
 
 import numpy as np
 from pydantic import Field
-from scipy.optimize import minimize
 
 from swarmctl.core.commands import Command, Rotate, Translate
 from swarmctl.core.goals import Goal
@@ -129,6 +128,8 @@ class Greedy(Controller):
             return -float(np.sum(_increment(self.mode, step, angles) * P))
 
         start = self.rng.uniform(-np.pi, np.pi, size=self.mode)
+        from scipy.optimize import minimize  # a quarter of a second to import: only for this solver
+
         best = minimize(vdot, start, method="Nelder-Mead")
         return _increment(self.mode, step, best.x)
 

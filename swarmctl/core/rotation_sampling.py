@@ -19,9 +19,9 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from . import rotations
+from .rotations import rotation_class
 
 #: Names accepted by :func:`sample_rotations` (the spec's ``sampler`` of the LP controllers).
 RotationSampler = Literal["euler-xyx", "chain", "haar"]
@@ -43,7 +43,7 @@ def xyx_matrices(angles: np.ndarray) -> np.ndarray:
     angles = np.asarray(angles, dtype=float)
     if angles.ndim != 2 or angles.shape[1] != 3:
         raise ValueError(f"Expected angles to have shape (k, 3), got {angles.shape}")
-    return Rotation.from_euler("XYX", angles).as_matrix()
+    return rotation_class().from_euler("XYX", angles).as_matrix()
 
 
 def _chain(u: np.ndarray) -> np.ndarray:
@@ -68,5 +68,5 @@ def sample_rotations(kind: str, count: int, rng: np.random.Generator) -> np.ndar
     elif kind == "chain":
         R = _chain(rng.uniform(0.0, 2.0 * np.pi, size=count - 1))
     else:
-        R = Rotation.random(count, rng=rng).as_matrix().reshape(count, 3, 3)
+        R = rotation_class().random(count, rng=rng).as_matrix().reshape(count, 3, 3)
     return rotations.renormalize(R)

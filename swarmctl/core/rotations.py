@@ -19,9 +19,16 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 Frame = Literal["body", "world"]
+
+def rotation_class():
+    """scipy's Rotation, imported on first use: it takes about half a second, and loading
+    or validating a spec needs none of it."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
 
 _EYE = {2: np.eye(2), 3: np.eye(3)}
 _THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
@@ -29,17 +36,17 @@ _THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
 
 def rx(angle: float) -> np.ndarray:
     """Rotation by ``angle`` about the x axis."""
-    return Rotation.from_rotvec([angle, 0.0, 0.0]).as_matrix()
+    return rotation_class().from_rotvec([angle, 0.0, 0.0]).as_matrix()
 
 
 def ry(angle: float) -> np.ndarray:
     """Rotation by ``angle`` about the y axis."""
-    return Rotation.from_rotvec([0.0, angle, 0.0]).as_matrix()
+    return rotation_class().from_rotvec([0.0, angle, 0.0]).as_matrix()
 
 
 def rz(angle: float) -> np.ndarray:
     """Rotation by ``angle`` about the z axis."""
-    return Rotation.from_rotvec([0.0, 0.0, angle]).as_matrix()
+    return rotation_class().from_rotvec([0.0, 0.0, angle]).as_matrix()
 
 
 def rot2(angle: float) -> np.ndarray:
@@ -56,7 +63,7 @@ def axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     norm = np.linalg.norm(axis)
     if not np.isfinite(norm) or norm == 0.0:
         raise ValueError(f"Expected a non-zero finite axis, got {axis.tolist()}")
-    return Rotation.from_rotvec(axis / norm * angle).as_matrix()
+    return rotation_class().from_rotvec(axis / norm * angle).as_matrix()
 
 
 def skew(a: np.ndarray) -> np.ndarray:
@@ -144,13 +151,13 @@ def as_quaternion(R: np.ndarray) -> np.ndarray:
         stack = lifted
     elif stack.shape[-2:] != (3, 3):
         raise ValueError(f"Expected rotation matrices of shape (..., 3, 3) or (..., 2, 2), got {R.shape}")
-    quat = Rotation.from_matrix(stack).as_quat(canonical=True)
+    quat = rotation_class().from_matrix(stack).as_quat(canonical=True)
     return quat[0] if single else quat
 
 
 def haar(rng: np.random.Generator, size: int | None = None) -> np.ndarray:
     """Uniformly distributed (Haar) random rotation matrices."""
-    return Rotation.random(size, rng=rng).as_matrix()
+    return rotation_class().random(size, rng=rng).as_matrix()
 
 
 #: Below this ``|w x vhat| / |w|`` the axis of eq. (5) is undefined; the direction error

@@ -30,9 +30,8 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from swarmctl.core.rotations import aligning_rotation, rot2, skew
+from swarmctl.core.rotations import aligning_rotation, rot2, rotation_class, skew
 from swarmctl.core.swarm import check_agents
 
 from .linalg import rank_from_singular_values
@@ -225,7 +224,7 @@ def least_turn_rotation(u, w, orientation=None) -> np.ndarray:
     B = R0 @ R_now.T
     b, c = float(np.trace(K @ B)), float(np.trace(K @ K @ B))
     phi = float(np.arctan2(b, -c)) if abs(b) + abs(c) > 1e-15 else 0.0
-    return Rotation.from_rotvec(phi * w_hat).as_matrix() @ R0
+    return rotation_class().from_rotvec(phi * w_hat).as_matrix() @ R0
 
 
 @dataclass(frozen=True, eq=False)
@@ -246,7 +245,7 @@ class MeetingCircle:
 
     def at(self, angle: float) -> np.ndarray:
         """The point of the circle at ``angle`` from ``point`` about ``normal``."""
-        return self.centre + Rotation.from_rotvec(angle * self.normal).as_matrix() @ (self.point - self.centre)
+        return self.centre + rotation_class().from_rotvec(angle * self.normal).as_matrix() @ (self.point - self.centre)
 
 
 def two_agent_meeting(x1, x2, v1, v2, orientation=None) -> tuple[SegmentPlan, MeetingCircle | None]:

@@ -16,9 +16,8 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from swarmctl.core.rotations import skew
+from swarmctl.core.rotations import rotation_class, skew
 
 from .linalg import ZERO_FRACTION
 from .plan import EMPTY_PLAN, SegmentPlan
@@ -189,7 +188,7 @@ def gram_plan(Y: np.ndarray) -> SegmentPlan:
     order = np.flatnonzero(keep)[::-1]  # largest first
     if len(order) == 0:
         return EMPTY_PLAN
-    rotations = Rotation.from_quat(vectors[:, order].T).as_matrix()
+    rotations = rotation_class().from_quat(vectors[:, order].T).as_matrix()
     return SegmentPlan(rotations, values[order].copy())
 
 
@@ -222,7 +221,7 @@ def refine(plan: SegmentPlan, G: np.ndarray, target: np.ndarray, iterations: int
             columns.append(G @ R.reshape(-1))
         J = np.stack(columns, axis=1)
         step = np.linalg.lstsq(J, r, rcond=None)[0].reshape(-1, 4)
-        new_R = np.einsum("kab,kbc->kac", Rotation.from_rotvec(step[:, :3]).as_matrix(), rotations)
+        new_R = np.einsum("kab,kbc->kac", rotation_class().from_rotvec(step[:, :3]).as_matrix(), rotations)
         new_t = durations + step[:, 3]
         if np.any(new_t <= 0.0):
             break
