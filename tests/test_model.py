@@ -390,3 +390,17 @@ def test_rotate_rejects_a_non_rotation(dR):
     state = SwarmState.create(np.zeros((2, 3)), np.ones((2, 3)))
     with pytest.raises(ValueError, match="dR|rotation"):
         state.rotate(dR)
+
+
+def test_elementary_rotations_are_the_standard_matrices_and_agree_with_scipy():
+    """rx, ry, rz are written out (for speed); they are the right-handed matrices of
+    docs/model.md and equal scipy's rotation vectors to round-off."""
+    from swarmctl.core.rotations import rx, ry, rz
+
+    e = np.eye(3)
+    np.testing.assert_allclose(rx(np.pi / 2) @ e[1], e[2], atol=1e-15)
+    np.testing.assert_allclose(ry(np.pi / 2) @ e[2], e[0], atol=1e-15)
+    np.testing.assert_allclose(rz(np.pi / 2) @ e[0], e[1], atol=1e-15)
+    for angle in np.random.default_rng(3).uniform(-10, 10, 50):
+        for k, R in enumerate((rx(angle), ry(angle), rz(angle))):
+            np.testing.assert_allclose(R, Rotation.from_rotvec(angle * e[k]).as_matrix(), rtol=0, atol=1e-15)

@@ -16,6 +16,7 @@ Everything works for ``d = 3`` and, where it makes sense, ``d = 2`` (planar mode
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 import numpy as np
@@ -34,19 +35,27 @@ _EYE = {2: np.eye(2), 3: np.eye(3)}
 _THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
 
 
+# The elementary rotations are written out (the standard matrices of docs/model.md): the
+# Nelder-Mead greedy builds three per objective evaluation, and scipy's from_rotvec costs
+# twenty times as much for one matrix. They agree with it to round-off (tests/test_model.py).
+
+
 def rx(angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the x axis."""
-    return rotation_class().from_rotvec([angle, 0.0, 0.0]).as_matrix()
+    """Rotation by ``angle`` about the x axis: ``[[1, 0, 0], [0, c, -s], [0, s, c]]``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def ry(angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the y axis."""
-    return rotation_class().from_rotvec([0.0, angle, 0.0]).as_matrix()
+    """Rotation by ``angle`` about the y axis: ``[[c, 0, s], [0, 1, 0], [-s, 0, c]]``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def rz(angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the z axis."""
-    return rotation_class().from_rotvec([0.0, 0.0, angle]).as_matrix()
+    """Rotation by ``angle`` about the z axis: ``[[c, -s, 0], [s, c, 0], [0, 0, 1]]``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def rot2(angle: float) -> np.ndarray:
