@@ -23,9 +23,9 @@ class GoalMap(ABC):
     dim: int
 
     @property
-    @abstractmethod
     def rows(self) -> int:
-        """m, the number of goal coordinates."""
+        """m, the number of goal coordinates (by default one per coordinate of every agent)."""
+        return self.n_agents * self.dim
 
     @abstractmethod
     def apply(self, x: np.ndarray) -> np.ndarray:
@@ -39,10 +39,10 @@ class GoalMap(ABC):
     def dense(self) -> np.ndarray:
         """The matrix C, ``(rows, n_agents * dim)``. Quadratic in n: small swarms only."""
 
-    @abstractmethod
     def rotation_invariant(self) -> bool:
         """True when ``|C (V R^T)|`` does not depend on the rotation R for any thrust V, i.e.
-        ``C^T C = P kron I_dim``."""
+        ``C^T C = P kron I_dim``: so for every map that treats an agent's axes alike."""
+        return True
 
 
 @dataclass(frozen=True)
@@ -52,10 +52,6 @@ class Identity(GoalMap):
     n_agents: int
     dim: int
 
-    @property
-    def rows(self) -> int:
-        return self.n_agents * self.dim
-
     def apply(self, x):
         return x.reshape(-1)
 
@@ -64,9 +60,6 @@ class Identity(GoalMap):
 
     def dense(self):
         return np.eye(self.n_agents * self.dim)
-
-    def rotation_invariant(self):
-        return True
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,10 +98,6 @@ class Centering(GoalMap):
     n_agents: int
     dim: int
 
-    @property
-    def rows(self) -> int:
-        return self.n_agents * self.dim
-
     def apply(self, x):
         return (x - x.mean(axis=0)).reshape(-1)
 
@@ -119,9 +108,6 @@ class Centering(GoalMap):
     def dense(self):
         n = self.n_agents
         return np.kron(np.eye(n) - np.full((n, n), 1.0 / n), np.eye(self.dim))
-
-    def rotation_invariant(self):
-        return True
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,6 +150,3 @@ class Differences(GoalMap):
         D[rows, self.first] += 1.0
         D[rows, self.second] -= 1.0
         return np.kron(D, np.eye(self.dim))
-
-    def rotation_invariant(self):
-        return True

@@ -12,41 +12,97 @@ Modules, each one concept (``docs/reachability.md``, ``docs/minimum-time.md``):
 * ``planner``: T* in closed form and :func:`solve`, the minimum-time planner;
 * ``assessment``: :func:`analyze`, all of it as one report.
 
-Nothing here simulates, controls or writes files. ``lp`` and ``sdp`` import cvxpy
-(about a second), so the names below are loaded on first use.
+Nothing here simulates, controls or writes files; cvxpy is loaded with the first LP
+or SDP problem, not with these modules.
 """
 
-from __future__ import annotations
+from swarmctl.theory.assessment import analyze
+from swarmctl.theory.linalg import RANK_RTOL, SOLVER_STATUSES, SPAN_RTOL, ZERO_FRACTION, matrix_rank
+from swarmctl.theory.lp import LPSolution, TimeLP, polish
+from swarmctl.theory.meeting import (
+    MeetingCircle,
+    SingularMeetingError,
+    fastest_meeting_time,
+    four_agent_integrated_rotation,
+    four_agent_meeting_point,
+    least_turn_rotation,
+    meeting_matrix,
+    pairwise_meeting_points,
+    planar_fastest_meeting,
+    planar_meeting_point,
+    planar_meeting_point_from_thrust,
+    two_agent_meeting,
+)
+from swarmctl.theory.plan import EMPTY_PLAN, SegmentPlan
+from swarmctl.theory.planner import (
+    ACCEPT_RTOL,
+    METHODS,
+    MODES,
+    OptimalSolution,
+    minimum_time,
+    optimal_time,
+    single_vector,
+    solve,
+    special_svd,
+    tetrahedron_plan,
+)
+from swarmctl.theory.reachability import (
+    Reachability,
+    controllable_dof,
+    goal_map,
+    objective_floor,
+    reachability_of,
+    rv_matrix,
+    rv_rank,
+)
+from swarmctl.theory.sdp import SOLVERS, SDPSolution, TimeSDP, gram_plan, quaternion_map, refine, rotation_from_gram
 
-import importlib
-
-_HOMES = {
-    "SegmentPlan": "plan", "EMPTY_PLAN": "plan",
-    "matrix_rank": "linalg", "RANK_RTOL": "linalg", "SPAN_RTOL": "linalg", "ZERO_FRACTION": "linalg",
-    "SOLVER_STATUSES": "linalg",
-    "rv_matrix": "reachability", "rv_rank": "reachability", "controllable_dof": "reachability",
-    "goal_map": "reachability", "reachability_of": "reachability", "Reachability": "reachability",
-    "objective_floor": "reachability",
-    "SingularMeetingError": "meeting", "meeting_matrix": "meeting",
-    "four_agent_integrated_rotation": "meeting", "four_agent_meeting_point": "meeting",
-    "fastest_meeting_time": "meeting", "planar_fastest_meeting": "meeting", "planar_meeting_point": "meeting",
-    "planar_meeting_point_from_thrust": "meeting", "pairwise_meeting_points": "meeting",
-    "two_agent_meeting": "meeting", "MeetingCircle": "meeting", "least_turn_rotation": "meeting",
-    "TimeLP": "lp", "LPSolution": "lp", "polish": "lp",
-    "TimeSDP": "sdp", "SDPSolution": "sdp", "quaternion_map": "sdp", "rotation_from_gram": "sdp",
-    "gram_plan": "sdp", "refine": "sdp", "SOLVERS": "sdp",
-    "special_svd": "planner", "minimum_time": "planner", "tetrahedron_plan": "planner", "solve": "planner",
-    "optimal_time": "planner", "OptimalSolution": "planner", "single_vector": "planner", "MODES": "planner",
-    "METHODS": "planner", "ACCEPT_RTOL": "planner",
-    "analyze": "assessment",
-}
-
-__all__ = sorted(_HOMES)
-
-
-def __getattr__(name: str):
-    if name not in _HOMES:
-        raise AttributeError(f"module 'swarmctl.theory' has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_HOMES[name]}"), name)
-    globals()[name] = value
-    return value
+__all__ = [
+    "ACCEPT_RTOL",
+    "EMPTY_PLAN",
+    "LPSolution",
+    "METHODS",
+    "MODES",
+    "MeetingCircle",
+    "OptimalSolution",
+    "RANK_RTOL",
+    "Reachability",
+    "SDPSolution",
+    "SOLVERS",
+    "SOLVER_STATUSES",
+    "SPAN_RTOL",
+    "SegmentPlan",
+    "SingularMeetingError",
+    "TimeLP",
+    "TimeSDP",
+    "ZERO_FRACTION",
+    "analyze",
+    "controllable_dof",
+    "fastest_meeting_time",
+    "four_agent_integrated_rotation",
+    "four_agent_meeting_point",
+    "goal_map",
+    "gram_plan",
+    "least_turn_rotation",
+    "matrix_rank",
+    "meeting_matrix",
+    "minimum_time",
+    "objective_floor",
+    "optimal_time",
+    "pairwise_meeting_points",
+    "planar_fastest_meeting",
+    "planar_meeting_point",
+    "planar_meeting_point_from_thrust",
+    "polish",
+    "quaternion_map",
+    "reachability_of",
+    "refine",
+    "rotation_from_gram",
+    "rv_matrix",
+    "rv_rank",
+    "single_vector",
+    "solve",
+    "special_svd",
+    "tetrahedron_plan",
+    "two_agent_meeting",
+]
