@@ -84,8 +84,8 @@ def test_nelder_mead_mode_1_alternates_x_and_y():
     state, goal = problem(2)
     controller = Greedy("nelder-mead", mode=1)
     controller.reset(state, goal, np.random.default_rng(0))
-    first = controller(state, goal)[0].matrix
-    second = controller(state, goal)[0].matrix
+    first = state.orientation.T @ controller(state, goal)[0].orientation  # the increment
+    second = state.orientation.T @ controller(state, goal)[0].orientation
     # an Rx increment fixes the x axis, an Ry increment the y axis
     np.testing.assert_allclose(first @ [1, 0, 0], [1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(second @ [0, 1, 0], [0, 1, 0], atol=1e-12)

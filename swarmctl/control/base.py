@@ -67,6 +67,7 @@ class Controller(ABC):
     * ``open_loop`` (False): a plan that runs to its end, never stopped early;
     * ``dims`` ((2, 3)): the swarm dimensions it works in;
     * :meth:`problems`: further rules between its settings and the swarm or goal;
+    * :meth:`warm_up`: one-off work of a process (imports) that no run should be timed with;
     * :meth:`report` (None): metrics and a status of its own for the finished run.
     """
 
@@ -102,6 +103,10 @@ class Controller(ABC):
         found = self.problems(state.n_agents, state.dim, goal.kind, self.settings())
         if found:
             raise ValueError(found[0][1][0].upper() + found[0][1][1:])
+
+    def warm_up(self) -> None:
+        """Do the once-per-process work (importing a solver library) before a run is timed,
+        so that a run's ``wall_seconds`` is the same whether it is the first or not."""
 
     @abstractmethod
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:

@@ -28,10 +28,10 @@ from typing import Any, Literal, Mapping
 import numpy as np
 from pydantic import Field
 
-from swarmctl.core.commands import Command, Rotate, Translate
+from swarmctl.core.commands import Command, Hold
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import sample_rotations
-from swarmctl.core.rotations import project_to_rotation, rx, ry
+from swarmctl.core.rotations import project_to_rotation, rotation_class, rx, ry
 from swarmctl.core.swarm import SwarmState
 
 from .base import Controller, SettingsProblem
@@ -69,7 +69,7 @@ def best_rotation(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
 def _hold(state: SwarmState, goal: Goal, target: np.ndarray) -> list[Command]:
     """Turn to the absolute orientation ``target`` and hold it for eq. (31)'s step."""
     tau = goal.optimal_step(state.positions, state.world_thrust(target))
-    return [Rotate(state.orientation.T @ target), Translate(tau)]
+    return [Hold(target, tau)]
 
 
 def _increment(mode: int, step: int, angles: np.ndarray) -> np.ndarray:
@@ -103,6 +103,10 @@ class Greedy(Controller):
 
     def settings(self) -> dict[str, Any]:
         return {"solver": self.solver, "mode": self.mode}
+
+    def warm_up(self) -> None:
+        if self.solver == "nelder-mead":
+            import scipy.optimize  # noqa: F401 - a quarter of a second, once per process
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
@@ -147,6 +151,9 @@ class RandomRotation(Controller):
         if sampler not in RandomSampler.__args__:
             raise ValueError(f"Expected sampler 'haar' or 'euler-xyx', got {sampler!r}")
         self.sampler = sampler
+
+    def warm_up(self) -> None:
+        rotation_class()  # scipy's Rotation draws the Haar samples
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)

@@ -84,7 +84,7 @@ class LPPlan(PlanPlayback):
 
     def report(self, result) -> ControllerReport:
         solution = self.solution
-        residual = float(np.linalg.norm(self.goal.error(result.positions[-1])))
+        residual = float(np.linalg.norm(self.goal.error(result.final.positions)))
         metrics = {
             "solver_status": solution.status,
             "segments": solution.segments,

@@ -120,8 +120,19 @@ class Orbit(Controller):
                  for name, angle in self.revolutions() for _ in range(self.substeps)]
         self._plan = cycle * self.cycles
         self._next = 0
+        self._start = state.positions
+        self._deviation = 0.0  # the largest distance from the start over the states seen
+        self._cycle_drift: dict[int, float] = {}  # completed cycles -> largest distance after them
+
+    def _observe(self, step: int, positions: np.ndarray) -> None:
+        """Track the run's excursion from the states it passes (every step, whatever is recorded)."""
+        distance = float(np.linalg.norm(positions - self._start, axis=-1).max())
+        self._deviation = max(self._deviation, distance)
+        if step and step % self.steps_per_cycle == 0:
+            self._cycle_drift[step // self.steps_per_cycle] = distance
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
+        self._observe(self._next, state.positions)
         if self._next >= len(self._plan):
             return []
         axis, angle = self._plan[self._next]
@@ -131,19 +142,17 @@ class Orbit(Controller):
     # --- what the run showed ----------------------------------------------------
 
     def report(self, result) -> ControllerReport:
-        """Drift and excursion from the recorded states (``result.positions``).
+        """Drift and excursion from the states the run passed through.
 
         ``drift_per_cycle`` uses the state after the last *completed* cycle (a run cut
         short by max_steps / max_time counts only the cycles it finished; None if none);
-        ``max_deviation`` is over the recorded states (every sub-revolution), so it is
-        the sampled maximum of the continuous path.
+        ``max_deviation`` is over the states after every step (every sub-revolution), so
+        it is the sampled maximum of the continuous path.
         """
-        positions = np.asarray(result.positions)
-        start = positions[0]
-        distance = np.linalg.norm(positions - start, axis=-1)  # (steps + 1, n)
+        self._observe(result.steps, result.final.positions)  # the loop may stop before asking again
         completed = min(result.steps // self.steps_per_cycle, self.cycles)
-        drift = float(distance[completed * self.steps_per_cycle].max() / completed) if completed else None
-        max_deviation = float(distance.max())
+        drift = self._cycle_drift[completed] / completed if completed else None
+        max_deviation = self._deviation
         metrics = {
             "drift_per_cycle": drift,
             "max_deviation": max_deviation,

@@ -64,7 +64,7 @@ class OptimalPlan(PlanPlayback):
 
     def report(self, result) -> ControllerReport:
         solution = self.solution
-        executed = float(np.linalg.norm(self.goal.error(result.positions[-1])))
+        executed = float(np.linalg.norm(self.goal.error(result.final.positions)))
         metrics = {
             "solver_status": solution.status,
             "segments": self.plan.segments,

@@ -1,7 +1,8 @@
 """The commands every controller answers with, and how they change the swarm.
 
-A command is an instantaneous rotation, a translation with the orientation held, or a
-revolution at a constant rate; :func:`apply` integrates each exactly with
+A command is an instantaneous rotation, a translation with the orientation held, a
+turn to an absolute orientation held for a while (the step of every feedback controller),
+or a revolution at a constant rate; :func:`apply` integrates each exactly with
 :class:`swarmctl.core.swarm.SwarmState` (see ``docs/model.md``).
 """
 
@@ -32,6 +33,18 @@ class Translate:
 
 
 @dataclass(frozen=True)
+class Hold:
+    """Turn instantly to the absolute ``orientation`` and hold it for ``duration`` time units.
+
+    The same as ``Rotate(R.T @ orientation)`` then ``Translate(duration)``, in one pass
+    over the agents and without composing rotations.
+    """
+
+    orientation: np.ndarray
+    duration: float
+
+
+@dataclass(frozen=True)
 class Revolve:
     """Revolve through ``angle`` about ``axis`` at ``rate`` rad per unit time, translating."""
 
@@ -41,18 +54,20 @@ class Revolve:
     frame: Frame = "body"
 
 
-Command = Union[Rotate, Translate, Revolve]
+Command = Union[Rotate, Translate, Hold, Revolve]
 
 
 def apply(state: SwarmState, commands: Sequence[Command]) -> SwarmState:
     """Apply commands in order; each is integrated exactly by the model."""
     for command in commands:
-        if isinstance(command, Rotate):
+        if isinstance(command, Hold):
+            state = state.hold(command.orientation, command.duration)
+        elif isinstance(command, Rotate):
             state = state.rotate(command.matrix, command.frame)
         elif isinstance(command, Translate):
             state = state.translate(command.duration)
         elif isinstance(command, Revolve):
             state = state.revolve(command.axis, command.rate, command.angle, command.frame)
         else:
-            raise TypeError(f"Expected a Rotate, Translate or Revolve command, got {type(command).__name__}")
+            raise TypeError(f"Expected a Rotate, Translate, Hold or Revolve command, got {type(command).__name__}")
     return state

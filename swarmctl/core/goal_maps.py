@@ -39,6 +39,9 @@ class GoalMap(ABC):
     def dense(self) -> np.ndarray:
         """The matrix C, ``(rows, n_agents * dim)``. Quadratic in n: small swarms only."""
 
+    #: True when ``|C x| = |x|`` for every x (the identity).
+    isometry = False
+
     def rotation_invariant(self) -> bool:
         """True when ``|C (V R^T)|`` does not depend on the rotation R for any thrust V, i.e.
         ``C^T C = P kron I_dim``: so for every map that treats an agent's axes alike."""
@@ -51,6 +54,7 @@ class Identity(GoalMap):
 
     n_agents: int
     dim: int
+    isometry = True
 
     def apply(self, x):
         return x.reshape(-1)

@@ -36,6 +36,9 @@ class Goal:
     dim: int
     description: str
     markers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # static points to draw, (k, d)
+    # (positions, d - C x) of the last read-only positions seen: the loop's objective after a
+    # step and the controller's residual before the next one read the same state.
+    _last: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     # --- named constructors ---------------------------------------------------
 
@@ -124,8 +127,17 @@ class Goal:
         return array
 
     def error(self, positions: np.ndarray) -> np.ndarray:
-        """``d - C x``, shape ``(m,)``."""
-        return self.d - self.map.apply(self._agents("positions", positions))
+        """``d - C x``, shape ``(m,)`` (read-only when ``positions`` is: then it is cached)."""
+        last = self._last
+        if last is not None and last[0] is positions:
+            return last[1]
+        e = self.d - self.map.apply(self._agents("positions", positions))
+        # Only arrays nobody can write to (read-only, owning their memory) are cached by
+        # identity; every state the model produces holds such positions.
+        if isinstance(positions, np.ndarray) and not positions.flags.writeable and positions.base is None:
+            e.flags.writeable = False
+            object.__setattr__(self, "_last", (positions, e))
+        return e
 
     def objective(self, positions: np.ndarray) -> float:
         """``V = 1/2 |C x - d|^2``."""
@@ -149,7 +161,10 @@ class Goal:
         denominator = float(Cw @ Cw)
         # |C w| at round-off level relative to |w| means w does not move V (e.g. identical
         # thrusts under a meeting goal); dividing would give an absurd step.
-        if numerator <= 0.0 or denominator <= 1e-24 * float(np.vdot(w, w)):
+        if numerator <= 0.0:
+            return 0.0
+        norm = denominator if self.map.isometry else float(np.vdot(w, w))  # |C w| = |w| under C = I
+        if denominator <= 1e-24 * norm:
             return 0.0
         return numerator / denominator
 

@@ -33,6 +33,13 @@ def check_agents(name: str, array: np.ndarray, dim: int | None = None) -> np.nda
     return array
 
 
+def _frozen(array: np.ndarray) -> np.ndarray:
+    """Mark a new array read-only: states are snapshots, and goals cache by identity what
+    they computed from a state's positions (``Goal.error``)."""
+    array.flags.writeable = False
+    return array
+
+
 @dataclass(frozen=True)
 class SwarmState:
     """An immutable snapshot of the swarm.
@@ -85,13 +92,27 @@ class SwarmState:
             raise ValueError(f"Expected dR to be a rotation of shape ({self.dim}, {self.dim}), got {dR.tolist()}")
         return replace(self, orientation=rotations.compose(self.orientation, dR, frame))
 
+    def hold(self, orientation: np.ndarray, duration: float) -> SwarmState:
+        """Turn instantly to the absolute ``orientation`` and hold it for ``duration >= 0``:
+        ``R <- orientation``, ``x_i <- x_i + duration R v_i``. The step of every feedback
+        controller; one pass over the agents, and no re-orthonormalisation, since the
+        orientation is set rather than composed."""
+        R = np.asarray(orientation, dtype=float)
+        if R.shape != (self.dim, self.dim) or not rotations.is_rotation(R, atol=1e-8):
+            raise ValueError(f"Expected an orientation that is a rotation of shape ({self.dim}, {self.dim}), "
+                             f"got {R.tolist()}")
+        if not duration >= 0.0:
+            raise ValueError(f"Expected a hold duration >= 0, got {duration}")
+        positions = _frozen(self.positions + duration * (self.thrust @ R.T)) if duration > 0.0 else self.positions
+        return SwarmState(positions, self.thrust, R, self.time + duration)
+
     def translate(self, duration: float) -> SwarmState:
         """Hold the orientation for ``duration >= 0``: ``x_i <- x_i + duration R v_i`` (eq. 32)."""
         if not duration >= 0.0:
             raise ValueError(f"Expected a translation duration >= 0, got {duration}")
         return replace(
             self,
-            positions=self.positions + duration * self.world_thrust(),
+            positions=_frozen(self.positions + duration * self.world_thrust()),
             time=self.time + duration,
         )
 
@@ -126,7 +147,7 @@ class SwarmState:
             raise ValueError(f"Expected frame 'body' or 'world', got {frame!r}")
         return replace(
             self,
-            positions=self.positions + displacement,
+            positions=_frozen(self.positions + displacement),
             orientation=rotations.compose(R0, dR, frame),
             time=self.time + A / rate,
         )

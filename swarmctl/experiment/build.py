@@ -12,7 +12,7 @@ import time
 import traceback
 from dataclasses import dataclass
 from datetime import datetime, timezone
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
 from swarmctl.core.goals import Goal
 from swarmctl.core.sampling import VECTOR_SAMPLERS
 from swarmctl.core.swarm import SwarmState
+from swarmctl.sim.frames import FrameRecorder
 from swarmctl.sim.loop import Disturbance, RunResult, StopRule, simulate
 
 from .spec import AXIS_INDEX, ExperimentSpec
@@ -112,14 +113,20 @@ class RunOutcome:
 
 
 def execute(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0),
-            on_step: Callable[[int, float], None] | None = None) -> RunOutcome:
-    """Run one resolved spec. An exception inside the run is caught and reported as ``failed``."""
+            on_step: Callable[[int, float], None] | None = None,
+            recorders: Sequence[FrameRecorder] | None = None) -> RunOutcome:
+    """Run one resolved spec. An exception inside the run is caught and reported as ``failed``.
+
+    ``recorders`` receive the per-agent states (see :func:`swarmctl.sim.loop.simulate`).
+    """
     started_at = datetime.now(timezone.utc)
     start = time.perf_counter()
     try:
         problem = build(spec, spawn_key)
+        problem.controller.warm_up()
+        start = time.perf_counter()  # the simulation only: not the build, not a first import
         result = simulate(problem.state, problem.goal, problem.controller, problem.stop, problem.rng, on_step,
-                          problem.disturbances, problem.noise_rng)
+                          problem.disturbances, problem.noise_rng, recorders)
     except Exception as exc:  # a failed run is data; the others go on
         return RunOutcome(None, "failed", f"{type(exc).__name__}: {exc}", time.perf_counter() - start, started_at,
                           traceback.format_exc())

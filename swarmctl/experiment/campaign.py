@@ -23,7 +23,7 @@ from swarmctl.io.store import ResultsDir
 
 from .build import execute
 from .executors import InlineExecutor
-from .spec import ExperimentSpec
+from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
 from .sweep import RunPlan, RunTask
 
 
@@ -38,12 +38,29 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
             "spec": task.spec.model_dump(mode="json")}
 
 
+def _recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
+    """The run's frame recorders: a sample for its Rerun recording, then its streamed trajectories."""
+    from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
+
+    n, steps = spec.swarm.n, spec.controller.max_steps
+    shown = writer = None
+    if recording:
+        agents = sample_agents(n, RECORDING_AGENTS)
+        m = n if agents is None else len(agents)
+        shown = FrameRecorder(stride(m, steps, RECORDING_POINTS), agents)
+    if spec.record.trajectories:
+        writer = store.trajectory_writer(key, n, _every(spec))
+    return shown, writer
+
+
 def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> dict:
     """Run one task and write its outputs; return its record. Runs in any process."""
     store = ResultsDir(job["out"])
     spec = ExperimentSpec.model_validate(job["spec"])
     key = job["key"]
-    outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step)
+    shown, writer = _recorders(spec, store, key, bool(job["record"]))
+    outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step,
+                      [r for r in (shown, writer) if r is not None])
     result = outcome.result
     error = outcome.error
     status, message = outcome.status, outcome.message
@@ -51,9 +68,10 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
         try:
             store.write_part(key, "steps", tables.steps_table(key, result))
             store.write_part(key, "goals", tables.goals_table(key, result))
-            if spec.record.trajectories:
-                store.write_part(key, "trajectories", tables.trajectories_table(key, result))
-            if job["record"]:
+            if writer is not None:
+                writer.close()
+                writer = None
+            if shown is not None:
                 from swarmctl.io.recording import write_recording  # rerun-sdk loads slowly; only when recording
 
                 title = spec.experiment if job["variant"] is None else f"{spec.experiment} [{job['variant']}]"
@@ -61,6 +79,9 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
                                 description=spec.description)
         except Exception as exc:  # the run is fine, its files are not: record why
             status, message, error = "failed", f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
+    if writer is not None:
+        writer.abort()
+    written = result is not None and status != "failed"
     record = {
         "run_key": key, "experiment": spec.experiment, "variant": job["variant"], "spec_hash": job["spec_hash"],
         "seed": spec.seed,
@@ -73,10 +94,17 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
         "final_objective": result.final_objective if result is not None else None,
         "wall_seconds": outcome.wall_seconds, "started_at": outcome.started_at.isoformat(),
         "error": error, "metrics": dict(result.metrics) if result is not None else {},
-        "recorded": bool(job["record"] and result is not None and status != "failed"),
+        "recorded": bool(shown is not None and written),
+        "trajectory_every": _every(spec) if written else None,
+        "recording_agents": (spec.swarm.n if shown.agents is None else len(shown.agents))
+        if shown is not None and written else None,
     }
     store.write_record(key, record)
     return record
+
+
+def _every(spec: ExperimentSpec) -> int | None:
+    return spec.record.stride(spec.swarm.n, spec.controller.max_steps) if spec.record.trajectories else None
 
 
 def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:

@@ -201,13 +201,38 @@ class NoiseSpec(StrictModel):
 # --- records ----------------------------------------------------------------------
 
 
+#: ``record.every: auto`` keeps a run's trajectories table within this many rows (agent-steps,
+#: about 60 bytes each before compression): the smallest stride that fits ``max_steps``.
+TRAJECTORY_ROWS = 2_000_000
+#: A Rerun recording shows at most this many agents (evenly spaced indices) ...
+RECORDING_AGENTS = 1_000
+#: ... and at most this many agent-frames (the smallest stride that fits ``max_steps``).
+RECORDING_POINTS = 2_000_000
+
+
 class RecordSpec(StrictModel):
     """What is written besides the runs and steps tables."""
 
     trajectories: bool = Field(True, description="write the per-agent trajectories table")
+    every: Union[Literal["auto"], int] = Field(
+        "auto", description="trajectories of every k-th step (and the last); auto: every step unless "
+        f"(max_steps + 1) x n exceeds {TRAJECTORY_ROWS:,} rows, then the smallest stride that fits")
     rerun: Literal["first", "all", "none"] = Field(
         "first", description="Rerun .rrd recordings: of the first repetition of each grid point and variant, "
         "of every run, or none (true means first, false none)")
+
+    @field_validator("every")
+    @classmethod
+    def _stride(cls, value: Any) -> Any:
+        if value != "auto" and (isinstance(value, bool) or value < 1):
+            raise ValueError(f"expected an integer >= 1 or 'auto', got {value!r}")
+        return value
+
+    def stride(self, n_agents: int, max_steps: int) -> int:
+        """The trajectories' stride this run uses (``every``, or what ``auto`` resolves to)."""
+        from swarmctl.sim.frames import stride
+
+        return stride(n_agents, max_steps, TRAJECTORY_ROWS) if self.every == "auto" else int(self.every)
 
     @field_validator("rerun", mode="before")
     @classmethod

@@ -2,14 +2,19 @@
 
 Layout of a recording (application id ``swarmctl``, recording id = the run key):
 
-* ``world/agents``  -- ``Points3D``, every agent in one entity, one row per step;
+* ``world/agents``  -- ``Points3D``, every agent in one entity, one row per recorded step;
   agent ``i`` is labelled ``agent i`` and keeps the colour ``PALETTE[i % 10]``.
-* ``world/thrust``  -- ``Arrows3D`` from each agent along its world-frame thrust, per step.
+* ``world/thrust``  -- ``Arrows3D`` from each agent along its world-frame thrust, per recorded step.
 * ``world/goals``   -- static ``Points3D`` of the goal markers (absent when there are none).
 * ``world/trails``  -- static ``LineStrips3D``, one strip per agent over the whole run.
 * ``objective``     -- ``Scalars``, the objective after each step.
 * ``tau``           -- ``Scalars``, the actuation time each step used (0 at step 0).
 * ``run/summary``   -- static markdown ``TextDocument``: experiment, run key, status, message.
+
+A large swarm is shown by a sample: at most ``RECORDING_AGENTS`` (1,000) evenly spaced agents,
+every k-th step so that the recording holds at most ``RECORDING_POINTS`` (2,000,000)
+agent-frames (``swarmctl.experiment.spec``); the summary says which. The objective and
+tau are logged for every step.
 
 Timelines: ``step`` (sequence; row ``k`` is the state after ``k`` control steps) and
 ``t`` (duration, the accumulated actuation time in seconds). Planar runs are drawn in
@@ -57,6 +62,8 @@ def _as_3d(points: np.ndarray) -> np.ndarray:
 
 
 def _summary(result: RunResult, run_key: str, experiment: str, description: str) -> str:
+    frames = result.frames
+    shown = result.n_agents if frames.agents is None else len(frames.agents)
     lines = [
         f"# {experiment} / {run_key}",
         "",
@@ -67,6 +74,10 @@ def _summary(result: RunResult, run_key: str, experiment: str, description: str)
         f"* **objective:** {result.initial_objective:.6g} -> {result.final_objective:.6g}",
         f"* **agents:** {result.n_agents} in {result.dim}D",
     ]
+    if shown != result.n_agents or not frames.every_step:
+        stride = int(frames.steps[1] - frames.steps[0]) if len(frames.steps) > 1 else 1
+        lines.append(f"* **shown:** {shown} of {result.n_agents} agents (evenly spaced indices), every "
+                     f"{stride} steps and the last")
     if description:
         lines += ["", description]
     return "\n".join(lines) + "\n"
@@ -88,13 +99,19 @@ def _blueprint() -> rrb.Blueprint:
 
 
 def _log(rec: rr.RecordingStream, result: RunResult, summary: str) -> None:
-    positions = _as_3d(result.positions)  # (K+1, n, 3)
-    thrust = _as_3d(result.world_thrust)
+    frames = result.frames
+    positions = _as_3d(frames.positions)  # (frames, agents, 3)
+    thrust = _as_3d(frames.world_thrust)
     steps, n = positions.shape[:2]
-    colors = PALETTE[np.arange(n) % len(PALETTE)]
-    labels = [f"agent {i}" for i in range(n)]
+    agents = np.arange(n) if frames.agents is None else frames.agents
+    colors = PALETTE[agents % len(PALETTE)]
+    labels = [f"agent {i}" for i in agents]
     times = [
-        rr.TimeColumn("step", sequence=np.arange(steps)),
+        rr.TimeColumn("step", sequence=frames.steps),
+        rr.TimeColumn("t", duration=np.asarray(result.time, dtype=np.float64)[frames.steps]),
+    ]
+    every_step = [
+        rr.TimeColumn("step", sequence=np.arange(result.steps + 1)),
         rr.TimeColumn("t", duration=np.asarray(result.time, dtype=np.float64)),
     ]
     per_step = np.full(steps, n)
@@ -143,7 +160,7 @@ def _log(rec: rr.RecordingStream, result: RunResult, summary: str) -> None:
         rec.log(path, rr.SeriesLines(names=path), static=True, strict=True)
         rec.send_columns(
             path,
-            indexes=times,
+            indexes=every_step,
             columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)),
             strict=True,
         )

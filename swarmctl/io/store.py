@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Iterator
 
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from swarmctl.io.atomic import write_bytes, write_with
@@ -120,6 +119,12 @@ class ResultsDir:
     def write_part(self, key: str, name: str, table: pa.Table) -> None:
         write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
+    def trajectory_writer(self, key: str, n_agents: int, every: int):
+        """A frame recorder that streams the run's trajectories to its part file (``close()`` to finish)."""
+        from swarmctl.io.stream import TrajectoryWriter
+
+        return TrajectoryWriter(self.parts / key / "trajectories.parquet", key, n_agents, every)
+
     def write_record(self, key: str, record: dict) -> None:
         """The run's record, written last: from now on the run is done (or failed)."""
         write_bytes(self.parts / key / "record.json", (json.dumps(record, indent=1, sort_keys=True) + "\n").encode())
@@ -137,29 +142,38 @@ class ResultsDir:
         names = TABLES if trajectories else ("steps", "goals")
         for name in names:
             schema = SCHEMAS[name]
-            old = self._dataset(name, schema)
-            if old is not None:
-                # Runs of the directory that this plan leaves out (a smaller grid) go back to
-                # their part files first, so that no finished run's rows are ever lost.
-                for key in set(old["run_key"].to_pylist()) - set(keys):
-                    part = self.parts / key / f"{name}.parquet"
-                    if not part.is_file():
-                        self.write_part(key, name, old.filter(pc.equal(old["run_key"], key)))
-            pieces = []
-            for key in keys:
-                part = self.parts / key / f"{name}.parquet"
-                if part.is_file():
-                    pieces.append(pq.read_table(part))
-                elif old is not None:
-                    pieces.append(old.filter(pc.equal(old["run_key"], key)))
-            table = pa.concat_tables(pieces) if pieces else schema.empty_table()
-            self._write_dataset(name, table.cast(schema))
+            old = self.path / name / PART
+            old_keys = set(pq.read_table(old, columns=["run_key"])["run_key"].to_pylist()) if old.is_file() else set()
+            # Runs of the directory that this plan leaves out (a smaller grid) go back to
+            # their part files first, so that no finished run's rows are ever lost.
+            for key in old_keys - set(keys):
+                if not (self.parts / key / f"{name}.parquet").is_file():
+                    self.write_part(key, name, self._rows_of(old, key, schema))
+            write_with(old, lambda tmp: self._concatenate(tmp, name, schema, keys, old, old_keys))
         if not trajectories:
             shutil.rmtree(self.path / "trajectories", ignore_errors=True)
         self._write_dataset("runs", runs)
         for key in keys:
             for name in TABLES:
                 (self.parts / key / f"{name}.parquet").unlink(missing_ok=True)
+
+    def _concatenate(self, tmp: Path, name: str, schema: pa.Schema, keys: list[str], old: Path,
+                     old_keys: set[str]) -> None:
+        """Write the dataset ``name`` for ``keys`` to ``tmp``, one run's row groups at a time
+        (from its part, else from the current dataset), so memory stays at one chunk."""
+        with pq.ParquetWriter(tmp, schema, compression="zstd") as writer:
+            for key in keys:
+                part = self.parts / key / f"{name}.parquet"
+                if part.is_file():
+                    source = pq.ParquetFile(part)
+                    for group in range(source.num_row_groups):
+                        writer.write_table(source.read_row_group(group).cast(schema))
+                elif key in old_keys:
+                    writer.write_table(self._rows_of(old, key, schema))
+
+    @staticmethod
+    def _rows_of(path: Path, key: str, schema: pa.Schema) -> pa.Table:
+        return pq.read_table(path, schema=schema, filters=[("run_key", "==", key)]).cast(schema)
 
     def needs_compaction(self, keys: list[str]) -> bool:
         """True when the datasets do not hold exactly the runs ``keys``: a run's tables are
@@ -171,10 +185,6 @@ class ResultsDir:
         if any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES):
             return True
         return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)
-
-    def _dataset(self, name: str, schema: pa.Schema) -> pa.Table | None:
-        path = self.path / name / PART
-        return pq.read_table(path, schema=schema) if path.is_file() else None
 
     def _write_dataset(self, name: str, table: pa.Table) -> None:
         write_with(self.path / name / PART, lambda tmp: pq.write_table(table, tmp, compression="zstd"))

@@ -41,9 +41,14 @@ RUNS_SCHEMA = _schema(
     ("total_time", pa.float64(), "total actuation (translation) time"),
     ("initial_objective", pa.float64(), "V at step 0"),
     ("final_objective", pa.float64(), "V at the last step (the value it stalled at, if stalled)"),
-    ("wall_seconds", pa.float64(), "wall-clock seconds of the simulation (varies between runs)"),
+    ("wall_seconds", pa.float64(), "wall-clock seconds of the simulation, without building the problem or "
+                                    "a process's one-off imports (varies between runs)"),
     ("started_at", pa.timestamp("us", tz="UTC"), "wall-clock start of the run (varies between runs)"),
     ("error", pa.string(), "the exception and traceback of a failed run, else null"),
+    ("trajectory_every", pa.int64(), "the trajectories table holds every k-th step of this run and its last "
+                                     "(record.every); null when no trajectories were written"),
+    ("recording_agents", pa.int64(), "agents shown in the run's Rerun recording (all, or an evenly spaced "
+                                     "sample of a large swarm); null without a recording"),
 )
 
 GOALS_SCHEMA = _schema(
@@ -169,18 +174,34 @@ def steps_table(run_key: str, result: RunResult) -> pa.Table:
     return pa.Table.from_arrays(columns, schema=STEPS_SCHEMA)
 
 
-def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
-    k, n = result.positions.shape[:2]
-    positions = _pad3(result.positions).reshape(k * n, 3)
-    thrust = _pad3(result.world_thrust).reshape(k * n, 3)
-    columns = [
-        pa.array([run_key] * (k * n), pa.string()),
-        pa.array(np.repeat(np.arange(k, dtype=np.int64), n)),
-        pa.array(np.tile(np.arange(n, dtype=np.int64), k)),
+def _frame_columns(run_key: str, step: np.ndarray, agent: np.ndarray, positions: np.ndarray,
+                   thrust: np.ndarray) -> list[pa.Array]:
+    positions, thrust = _pad3(positions), _pad3(thrust)
+    return [
+        pa.array([run_key] * len(step), pa.string()),
+        pa.array(step),
+        pa.array(agent),
         *(pa.array(np.ascontiguousarray(positions[:, j])) for j in range(3)),
         *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
     ]
+
+
+def frames_table(run_key: str, steps: np.ndarray, agents: np.ndarray, positions: np.ndarray,
+                 thrust: np.ndarray) -> pa.Table:
+    """Trajectory rows of frames ``(k, m, d)`` taken after ``steps`` ``(k,)`` of the agents ``agents`` ``(m,)``."""
+    k, m = positions.shape[:2]
+    columns = _frame_columns(run_key, np.repeat(np.asarray(steps, dtype=np.int64), m),
+                             np.tile(np.asarray(agents, dtype=np.int64), k), positions.reshape(k * m, -1),
+                             thrust.reshape(k * m, -1))
     return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
+
+
+def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
+    """The recorded frames of ``result`` (every step and agent unless it was recorded with a
+    stride or a sample)."""
+    frames = result.frames
+    agents = np.arange(result.n_agents) if frames.agents is None else frames.agents
+    return frames_table(run_key, frames.steps, agents, frames.positions, frames.world_thrust)
 
 
 def goals_table(run_key: str, result: RunResult) -> pa.Table:

@@ -12,10 +12,12 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from swarmctl.control.base import Controller
-from swarmctl.core.commands import Command, Revolve, Translate, apply
+from swarmctl.core.commands import Command, Hold, Revolve, Translate, apply
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotations import as_quaternion
 from swarmctl.core.swarm import SwarmState
+
+from .frames import FrameRecorder, Frames
 
 #: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
 #: that raised, and planner statuses such as ``infeasible`` reported by controllers).
@@ -63,10 +65,14 @@ class StopRule:
 
 @dataclass(frozen=True)
 class RunResult:
-    """Everything one run produced; row ``k`` is the state after ``k`` control steps.
+    """Everything one run produced; entry ``k`` of a series is the state after ``k`` control steps.
 
-    Shapes: ``time, objective, duration`` are ``(steps + 1,)``; ``orientation`` is
-    ``(steps + 1, d, d)``; ``positions`` and ``world_thrust`` are ``(steps + 1, n, d)``.
+    Shapes: ``time, objective, duration`` are ``(steps + 1,)`` and ``orientation`` is
+    ``(steps + 1, d, d)``: every step. Per-agent states are in ``frames``: by default
+    every step and every agent, so ``positions`` and ``world_thrust`` are
+    ``(steps + 1, n, d)``; a run recorded with a stride or a sample of agents
+    (:class:`~swarmctl.sim.frames.FrameRecorder`) has fewer rows and says which in
+    ``frames.steps`` and ``frames.agents``. ``final`` is the whole final state.
     Row 0 is the initial state (duration 0).
     """
 
@@ -76,10 +82,20 @@ class RunResult:
     objective: np.ndarray
     duration: np.ndarray
     orientation: np.ndarray
-    positions: np.ndarray
-    world_thrust: np.ndarray
+    frames: Frames
+    final: SwarmState
     markers: np.ndarray  # static goal points to draw, (k, d)
     metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)  # from the controller
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Recorded positions ``(frames, agents, d)``; every step and agent by default."""
+        return self.frames.positions
+
+    @property
+    def world_thrust(self) -> np.ndarray:
+        """Recorded world-frame thrust ``R v_i``, shaped like ``positions``."""
+        return self.frames.world_thrust
 
     @property
     def steps(self) -> int:
@@ -99,11 +115,11 @@ class RunResult:
 
     @property
     def n_agents(self) -> int:
-        return self.positions.shape[1]
+        return self.final.n_agents
 
     @property
     def dim(self) -> int:
-        return self.positions.shape[2]
+        return self.final.dim
 
     def quaternions(self) -> np.ndarray:
         """Orientation after each step as scalar-last quaternions ``(steps + 1, 4)``."""
@@ -114,10 +130,10 @@ def _clip_to(commands: list[Command], time_left: float) -> list[Command]:
     """Shorten the translations of one step so that it uses at most ``time_left``."""
     clipped: list[Command] = []
     for command in commands:
-        if isinstance(command, Translate):
+        if isinstance(command, (Translate, Hold)):
             duration = min(command.duration, time_left)
             time_left -= duration
-            clipped.append(Translate(duration))
+            clipped.append(Translate(duration) if isinstance(command, Translate) else Hold(command.orientation, duration))
         else:
             clipped.append(command)
     return clipped
@@ -127,11 +143,25 @@ def _duration(commands: list[Command]) -> float:
     """Actuation time of one step: its translations and revolutions (rotations take none)."""
     total = 0.0
     for command in commands:
-        if isinstance(command, Translate):
+        if isinstance(command, (Translate, Hold)):
             total += command.duration
         elif isinstance(command, Revolve):
             total += abs(command.angle) / command.rate
     return total
+
+
+_BLAS = None
+
+
+def _single_threaded_blas():
+    """Pin BLAS to one thread for the run: the step's products are ``(n, d) @ (d, d)`` and
+    multi-threaded OpenBLAS makes them many times slower at large n (docs/performance.md)."""
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 def simulate(
@@ -143,6 +173,7 @@ def simulate(
     on_step: Callable[[int, float], None] | None = None,
     disturbances: Sequence[Disturbance] = (),
     noise_rng: np.random.Generator | None = None,
+    recorders: Sequence[FrameRecorder] | None = None,
 ) -> RunResult:
     """Run ``controller`` from ``state`` until ``stop`` says so.
 
@@ -150,7 +181,10 @@ def simulate(
     ``swarmctl.core.disturbances``) act after every step with ``noise_rng``, a separate stream,
     so a run is a pure function of its inputs and the generators' seeds.
     ``on_step(step, objective)``, when given, is called after every step (progress
-    display); it must not change anything.
+    display); it must not change anything. ``recorders`` receive the per-agent states
+    (default: one :class:`FrameRecorder` of every step and agent); the result's
+    ``frames`` are those of the first, and a run with ``recorders=()`` keeps none (only
+    its final state).
     """
     if (state.n_agents, state.dim) != (goal.n_agents, goal.dim):
         raise ValueError(
@@ -161,14 +195,43 @@ def simulate(
         raise ValueError("Expected a noise_rng for the disturbances, got None")
     if not isinstance(controller, Controller):
         raise TypeError(f"Expected a swarmctl.control.Controller, got {type(controller).__name__}")
+    recorders = (FrameRecorder(),) if recorders is None else tuple(recorders)
+    with _single_threaded_blas():
+        status, message, state, series = _run(state, goal, controller, stop, rng, on_step, disturbances,
+                                              noise_rng, recorders)
+    step = len(series[0]) - 1
+    for recorder in recorders:
+        recorder.add(step, state)  # the final state, whatever the stride
+    times, objectives, durations, orientations = series
+    result = RunResult(
+        status=status,
+        message=message,
+        time=np.array(times),
+        objective=np.array(objectives),
+        duration=np.array(durations),
+        orientation=np.stack(orientations),
+        frames=recorders[0].frames() if recorders else Frames.empty(state.dim),
+        final=state,
+        markers=goal.markers,
+    )
+    extra = controller.report(result)
+    if extra is None:
+        return result
+    return replace(result, status=extra.status or result.status, message=extra.message or result.message,
+                   metrics=dict(extra.metrics))
+
+
+def _run(state, goal, controller, stop, rng, on_step, disturbances, noise_rng, recorders):
+    """The loop itself: ``(status, message, final state, (times, objectives, durations, orientations))``."""
     open_loop = controller.open_loop
     controller.reset(state, goal, rng)
-    history = [state]
-    objectives = [goal.objective(state.positions)]
-    durations = [0.0]
+    times, objectives, durations, orientations = [state.time], [goal.objective(state.positions)], [0.0], \
+        [state.orientation]
+    for recorder in recorders:
+        recorder.add(0, state)
     status, message = "max_steps", ""
     while True:
-        step = len(history) - 1
+        step = len(objectives) - 1
         value = objectives[-1]
         if value <= stop.tol and not open_loop:
             status, message = "converged", f"objective {value:.6g} <= tol {stop.tol:g} after {step} steps"
@@ -202,24 +265,14 @@ def simulate(
         state = apply(state, commands)
         for disturb in disturbances:
             state = disturb(state, noise_rng)
+        step += 1
         durations.append(_duration(commands))
-        history.append(state)
+        times.append(state.time)
+        orientations.append(state.orientation)
         objectives.append(goal.objective(state.positions))
+        for recorder in recorders:
+            if recorder.wants(step):
+                recorder.add(step, state)
         if on_step is not None:
-            on_step(len(history) - 1, objectives[-1])
-    result = RunResult(
-        status=status,
-        message=message,
-        time=np.array([s.time for s in history]),
-        objective=np.array(objectives),
-        duration=np.array(durations),
-        orientation=np.stack([s.orientation for s in history]),
-        positions=np.stack([s.positions for s in history]),
-        world_thrust=np.stack([s.world_thrust() for s in history]),
-        markers=goal.markers,
-    )
-    extra = controller.report(result)
-    if extra is None:
-        return result
-    return replace(result, status=extra.status or result.status, message=extra.message or result.message,
-                   metrics=dict(extra.metrics))
+            on_step(step, objectives[-1])
+    return status, message, state, (times, objectives, durations, orientations)
