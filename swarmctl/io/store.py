@@ -35,7 +35,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swarmctl.io.atomic import write_bytes, write_with
-from swarmctl.io.tables import GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA
+from swarmctl.io.tables import GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA, parquet_options
 
 PART = "part-00000.parquet"
 TABLES = ("steps", "trajectories", "goals")
@@ -117,7 +117,7 @@ class ResultsDir:
     # --- writing one run (in any process) ----------------------------------------
 
     def write_part(self, key: str, name: str, table: pa.Table) -> None:
-        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **parquet_options(table.schema)))
 
     def trajectory_writer(self, key: str, n_agents: int, every: int):
         """A frame recorder that streams the run's trajectories to its part file (``close()`` to finish)."""
@@ -161,7 +161,7 @@ class ResultsDir:
                      old_keys: set[str]) -> None:
         """Write the dataset ``name`` for ``keys`` to ``tmp``, one run's row groups at a time
         (from its part, else from the current dataset), so memory stays at one chunk."""
-        with pq.ParquetWriter(tmp, schema, compression="zstd") as writer:
+        with pq.ParquetWriter(tmp, schema, **parquet_options(schema)) as writer:
             for key in keys:
                 part = self.parts / key / f"{name}.parquet"
                 if part.is_file():
@@ -187,4 +187,4 @@ class ResultsDir:
         return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)
 
     def _write_dataset(self, name: str, table: pa.Table) -> None:
-        write_with(self.path / name / PART, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+        write_with(self.path / name / PART, lambda tmp: pq.write_table(table, tmp, **parquet_options(table.schema)))

@@ -15,12 +15,11 @@ import os
 from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swarmctl.sim.frames import FrameRecorder
 
-from .tables import TRAJECTORIES_SCHEMA, frames_table
+from .tables import TRAJECTORIES_SCHEMA, frames_table, parquet_options
 
 #: Rows buffered before a row group is written (about 15 MB of frames).
 CHUNK_ROWS = 262_144
@@ -55,7 +54,8 @@ class TrajectoryWriter(FrameRecorder):
                              np.stack([p for _, p, _ in self._pending]), np.stack([w for _, _, w in self._pending]))
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer = pq.ParquetWriter(self._tmp, TRAJECTORIES_SCHEMA, compression="zstd")
+            self._writer = pq.ParquetWriter(self._tmp, TRAJECTORIES_SCHEMA,
+                                            **parquet_options(TRAJECTORIES_SCHEMA))
         self._writer.write_table(table, row_group_size=len(table))  # one row group per chunk
         self._pending, self._rows = [], 0
 
@@ -63,7 +63,7 @@ class TrajectoryWriter(FrameRecorder):
         """Write what is left and move the file into place."""
         self._flush()
         if self._writer is None:  # no frame at all: an empty, valid table
-            pq.write_table(pa.Table.from_pylist([], schema=TRAJECTORIES_SCHEMA), self._tmp)
+            pq.write_table(TRAJECTORIES_SCHEMA.empty_table(), self._tmp, **parquet_options(TRAJECTORIES_SCHEMA))
         else:
             self._writer.close()
             self._writer = None
