@@ -441,6 +441,47 @@ def _claims_summary(report) -> None:
         raise typer.Exit(1)
 
 
+@app.command("bench")
+def bench_command(
+    quick: Annotated[bool, typer.Option("--quick", help="Tiny sizes, one repeat: checks that every benchmark "
+                                        "runs (seconds); not numbers to quote.")] = False,
+    out_dir: Annotated[Path, typer.Option("--out", help="Output directory.")] = Path("results/bench"),
+    only: Annotated[Optional[list[str]], typer.Option("--only", metavar="NAME", help="Run only this benchmark "
+                                                      "(repeat the option for more): step, blas, batch, "
+                                                      "controllers, lp, startup.", show_default=False)] = None,
+) -> None:
+    """Benchmark the engine; write `OUT/bench.md` and `OUT/bench.csv` and print the table.
+
+    Each comparison is measured side by side in one run (interleaved, repeated, medians;
+    the ratio is the median of back-to-back pairs): a greedy step through `simulate`
+    against a bare numpy loop (n = 3 to 10^6) with its peak memory per agent, BLAS
+    threads, batched against one-run Monte Carlo, Nelder-Mead greedy and lp_select per
+    step and run, LP planning for N = 200 and 5000, and start-up time. The full run takes
+    minutes; see docs/performance.md.
+
+    Example: `swarmctl bench --quick --only step --only lp`
+    """
+    from swarmctl.bench.machine import describe
+    from swarmctl.bench.run import check_names, run_and_write
+    from swarmctl.bench.table import markdown_table
+
+    try:
+        names = check_names(only)
+    except ValueError as exc:
+        _bad_input([str(exc)])
+    if out_dir.exists() and not out_dir.is_dir():
+        _bad_input([f"--out: expected a directory, got the file {out_dir}"])
+    command = " ".join(["swarmctl bench", *(["--quick"] if quick else []), *(f"--only {n}" for n in only or []),
+                        f"--out {out_dir}"])
+    facts = describe()
+    for fact in facts:
+        out.print(fact, markup=False)
+    rows, md, csv = run_and_write(names, quick, out_dir, command, facts,
+                                  progress=lambda line: err.print(f"bench {line}", markup=False))
+    out.print(markdown_table(rows), markup=False)
+    out.print(f"wrote {md} and {csv}", markup=False)
+
+
 def main() -> None:
     app()
 

@@ -1,0 +1,80 @@
+"""Monte Carlo: B runs batched as one ``(B, n, 3)`` simulation against B one-run simulations.
+
+The runs are the paper's Fig. 7d perturbed variant (ten agents to the origin, greedy
+exact, thrust noise after every step; ``experiments/paper/fig7d.yaml``), repetition
+``rep`` built with ``build(spec, (0, rep))`` as the campaign does. The batched engine
+(``swarmctl.sim.batch.simulate_batch``) is being written; until it exists the batched
+column is ``n/a`` and only the one-run loop is measured.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import statistics
+from typing import Callable
+
+from swarmctl.experiment.build import RunInputs, build
+from swarmctl.sim.loop import simulate
+
+from . import machine
+from .paths import variant
+from .table import Row
+from .timing import clock, paired, repeated
+
+SIZES = (1, 10, 50, 200)
+QUICK_SIZES = (1, 2)
+SPEC, VARIANT = "paper/fig7d.yaml", "perturbed"
+
+
+def problems(count: int) -> list[RunInputs]:
+    """Fresh inputs of the first ``count`` repetitions (a run consumes its generators)."""
+    spec = variant(SPEC, VARIANT)
+    return [build(spec, (0, rep)) for rep in range(count)]
+
+
+def _one_by_one(inputs: list[RunInputs]) -> list:
+    return [simulate(p.state, p.goal, p.controller, p.stop, p.rng, None, p.disturbances, p.noise_rng)
+            for p in inputs]
+
+
+def _batched(inputs: list[RunInputs]):
+    """The batched engine on the same runs; None while ``swarmctl.sim.batch`` does not exist.
+
+    INTEGRATOR: fill in the call to ``swarmctl.sim.batch.simulate_batch`` with its real
+    signature (and, if its results are comparable run by run, check them against
+    ``_one_by_one`` once outside the timing, as the step benchmark does).
+    """
+    if importlib.util.find_spec("swarmctl.sim.batch") is None:
+        return None
+    from swarmctl.sim.batch import simulate_batch
+
+    return simulate_batch(inputs)
+
+
+def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
+    rows = []
+    available = _batched(problems(1)) is not None
+    with machine.single_thread():
+        for count in QUICK_SIZES if quick else SIZES:
+            repeats = 1 if quick else (3 if count <= 50 else 2)
+            progress(f"batch B={count}: {repeats} repeats")
+
+            def one_by_one() -> float:
+                inputs = problems(count)
+                return clock(lambda: _one_by_one(inputs))
+
+            def batched() -> float:
+                inputs = problems(count)
+                return clock(lambda: _batched(inputs))
+
+            case = f"B={count}"
+            if available:
+                timed = paired(batched, one_by_one, repeats)
+                rows.append(Row("batch", case, "s", timed.median(), timed.reference_median(), "B one-run simulations",
+                                timed.ratio(), timed.repeats, f"{SPEC} {VARIANT}"))
+            else:
+                seconds = statistics.median(repeated(one_by_one, repeats))
+                rows.append(Row("batch", case, "s", None, seconds, "B one-run simulations", None, repeats,
+                                f"{SPEC} {VARIANT}; {seconds / count * 1e3:.3g} ms per run one by one; "
+                                "swarmctl.sim.batch is not there yet"))
+    return rows

@@ -1,0 +1,83 @@
+"""Where the benchmarks ran: cores, versions, BLAS threads; and pinning BLAS to one thread.
+
+threadpoolctl is optional: without it BLAS keeps its default threads, the machine
+line says so, and the comparison of BLAS threads is reported ``n/a``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import os
+import platform
+import sys
+from typing import Iterator
+
+import numpy as np
+
+
+def threadpoolctl_available() -> bool:
+    return importlib.util.find_spec("threadpoolctl") is not None
+
+
+@contextlib.contextmanager
+def single_thread() -> Iterator[bool]:
+    """BLAS (and OpenMP) limited to one thread inside; yields whether the limit could be set."""
+    if not threadpoolctl_available():
+        yield False
+        return
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        yield True
+
+
+def blas_threads() -> str:
+    """The BLAS libraries numpy loaded and their default thread counts."""
+    if not threadpoolctl_available():
+        return "unknown (threadpoolctl not installed: pip install threadpoolctl)"
+    from threadpoolctl import threadpool_info
+
+    pools = [p for p in threadpool_info() if p.get("user_api") == "blas"]
+    if not pools:
+        return "no BLAS library found by threadpoolctl"
+    return ", ".join(f"{p.get('internal_api')} {p.get('version') or ''} {p.get('num_threads')} threads".replace("  ", " ")
+                     for p in pools)
+
+
+def default_blas_threads() -> int | None:
+    if not threadpoolctl_available():
+        return None
+    from threadpoolctl import threadpool_info
+
+    counts = [p["num_threads"] for p in threadpool_info() if p.get("user_api") == "blas"]
+    return max(counts) if counts else None
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
+
+
+def cores() -> tuple[int, int]:
+    """(logical cores of the machine, cores this process may run on)."""
+    total = os.cpu_count() or 1
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else total
+    return total, usable
+
+
+def describe() -> list[str]:
+    """One line per fact, for the console and the head of bench.md."""
+    total, usable = cores()
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "unknown"
+    return [
+        f"cores: {total} ({usable} usable by this process), {_cpu_model()}; load average at start {load}",
+        f"Python {platform.python_version()} ({sys.implementation.name}), numpy {np.__version__}",
+        f"BLAS: {blas_threads()}",
+    ]

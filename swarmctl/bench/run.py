@@ -1,0 +1,47 @@
+"""All benchmarks in one run: which exist, running a selection, and the files they write."""
+
+from __future__ import annotations
+
+import importlib
+from pathlib import Path
+from typing import Callable
+
+from .table import Row, write
+
+#: name -> (module, function, what it measures); the modules are imported when run.
+BENCHMARKS: dict[str, tuple[str, str, str]] = {
+    "step": ("step", "run", "exact greedy step: simulate against a bare numpy loop, n = 3 to 10^6; peak memory"),
+    "blas": ("step", "run_blas", "(n, 3) @ (3, 3) at n = 10^6: default BLAS threads against one"),
+    "batch": ("batch", "run", "Monte Carlo of Fig. 7d: B runs batched against B one-run simulations"),
+    "controllers": ("controllers", "run", "greedy nelder-mead and lp_select, per step and per run"),
+    "lp": ("lp", "run", "open-loop LP planning, N = 200 and 5000: first solve against repeated"),
+    "startup": ("startup", "run", "swarmctl --help, validate, import swarmctl.cli: subprocesses against python"),
+}
+
+
+def check_names(names: list[str] | None) -> list[str]:
+    """The benchmarks to run, in table order (all by default); ValueError naming the unknown ones."""
+    if not names:
+        return list(BENCHMARKS)
+    wanted = [n.strip() for name in names for n in name.split(",") if n.strip()]
+    unknown = [n for n in wanted if n not in BENCHMARKS]
+    if unknown:
+        raise ValueError(f"--only: expected one of {', '.join(BENCHMARKS)}, got {', '.join(map(repr, unknown))}")
+    return [n for n in BENCHMARKS if n in wanted]
+
+
+def run_benchmarks(names: list[str], quick: bool, progress: Callable[[str], None] = lambda line: None) -> list[Row]:
+    rows: list[Row] = []
+    for name in names:
+        module, function, _ = BENCHMARKS[name]
+        bench = getattr(importlib.import_module(f"{__package__}.{module}"), function)
+        rows += bench(quick, progress)
+    return rows
+
+
+def run_and_write(names: list[str], quick: bool, out_dir: Path, command: str, facts: list[str],
+                  progress: Callable[[str], None] = lambda line: None) -> tuple[list[Row], Path, Path]:
+    """Run the benchmarks and write bench.md (with ``command`` and the machine ``facts``) and bench.csv."""
+    rows = run_benchmarks(names, quick, progress)
+    md, csv = write(rows, facts, command, out_dir)
+    return rows, md, csv
