@@ -88,7 +88,7 @@ def test_numpy_loop_does_the_engines_work():
     engine = step._engine_run(p, 20)
     direct = step.numpy_loop(p.state.positions, p.state.thrust, 20)
     assert engine.steps == 20 and engine.status == "max_steps"
-    np.testing.assert_allclose(direct, engine.positions[-1], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(direct, engine.final.positions, rtol=0, atol=1e-10)
     assert p.goal.objective(direct) < p.goal.objective(p.state.positions)
     assert step.agreement(p, 5) <= step.AGREEMENT_RTOL
 

@@ -63,14 +63,10 @@ def numpy_loop(positions: np.ndarray, thrust: np.ndarray, steps: int) -> np.ndar
 
 
 def _engine_run(problem: RunInputs, steps: int) -> RunResult:
-    """The engine side: exactly ``steps`` greedy steps through ``simulate``.
-
-    INTEGRATOR: this is the one call to adapt when ``simulate`` gets its keyword to switch
-    off trajectory storage (pass it here); until then every state is kept, and the peak
-    memory per agent grows with ``steps``.
-    """
+    """The engine side: exactly ``steps`` greedy steps through ``simulate``, with trajectories
+    off (``recorders=()``: only the final state is kept, as the bare loop keeps it)."""
     stop = StopRule(tol=0.0, max_steps=steps, stall_steps=steps + 1)
-    return simulate(problem.state, problem.goal, problem.controller, stop, problem.rng)
+    return simulate(problem.state, problem.goal, problem.controller, stop, problem.rng, recorders=())
 
 
 def peak_bytes(work: Callable[[], object]) -> int:
@@ -89,7 +85,7 @@ def peak_bytes(work: Callable[[], object]) -> int:
 def agreement(problem: RunInputs, steps: int) -> float:
     """Largest difference of the final positions of the two sides, relative to the largest initial
     coordinate; raise when they do not do the same work."""
-    engine = _engine_run(problem, steps).positions[-1]
+    engine = _engine_run(problem, steps).final.positions
     direct = numpy_loop(problem.state.positions, problem.state.thrust, steps)
     scale = float(np.max(np.abs(problem.state.positions)))
     error = float(np.max(np.abs(engine - direct))) / scale
@@ -131,7 +127,7 @@ def _case(n: int, quick: bool, progress: Callable[[str], None]) -> list[Row]:
             f"{calls} x {steps} steps per measurement; same final positions to {error:.1e} (relative)"),
         Row("step", f"n={n} peak memory", "B/agent", mem_engine, mem_direct, "numpy loop",
             mem_engine / mem_direct, 1, f"tracemalloc peak over {MEMORY_STEPS} steps, inputs excluded; "
-            "the engine keeps every state (no switch for trajectories yet)"),
+            "trajectories off (recorders=())"),
     ]
 
 

@@ -68,8 +68,8 @@ def best_rotation(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
 
 def _hold(state: SwarmState, goal: Goal, target: np.ndarray) -> list[Command]:
     """Turn to the absolute orientation ``target`` and hold it for eq. (31)'s step."""
-    tau = goal.optimal_step(state.positions, state.world_thrust(target))
-    return [Hold(target, tau)]
+    w = state.world_thrust(target)
+    return [Hold(target, goal.optimal_step(state.positions, w), w)]
 
 
 def _increment(mode: int, step: int, angles: np.ndarray) -> np.ndarray:

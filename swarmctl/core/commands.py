@@ -42,6 +42,7 @@ class Hold:
 
     orientation: np.ndarray
     duration: float
+    world_thrust: np.ndarray | None = None  # R v_i if the controller computed it (saves a pass)
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ def apply(state: SwarmState, commands: Sequence[Command]) -> SwarmState:
     """Apply commands in order; each is integrated exactly by the model."""
     for command in commands:
         if isinstance(command, Hold):
-            state = state.hold(command.orientation, command.duration)
+            state = state.hold(command.orientation, command.duration, command.world_thrust)
         elif isinstance(command, Rotate):
             state = state.rotate(command.matrix, command.frame)
         elif isinstance(command, Translate):

@@ -40,6 +40,12 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """Two small vectors equal to round-off (a check on every step: plain floats are cheapest)."""
+    a, b = a.tolist(), b.tolist()
+    return max(abs(x - y) for x, y in zip(a, b)) <= 1e-12 * max(1.0, max(map(abs, b)))
+
+
 @dataclass(frozen=True)
 class SwarmState:
     """An immutable snapshot of the swarm.
@@ -92,19 +98,27 @@ class SwarmState:
             raise ValueError(f"Expected dR to be a rotation of shape ({self.dim}, {self.dim}), got {dR.tolist()}")
         return replace(self, orientation=rotations.compose(self.orientation, dR, frame))
 
-    def hold(self, orientation: np.ndarray, duration: float) -> SwarmState:
+    def hold(self, orientation: np.ndarray, duration: float, world_thrust: np.ndarray | None = None) -> SwarmState:
         """Turn instantly to the absolute ``orientation`` and hold it for ``duration >= 0``:
         ``R <- orientation``, ``x_i <- x_i + duration R v_i``. The step of every feedback
         controller; one pass over the agents, and no re-orthonormalisation, since the
-        orientation is set rather than composed."""
+        orientation is set rather than composed. ``world_thrust``, when given, is
+        ``R v_i`` as the caller already computed it (``world_thrust(orientation)``): it
+        saves a pass over the agents, and its first row is checked."""
         R = np.asarray(orientation, dtype=float)
         if R.shape != (self.dim, self.dim) or not rotations.is_rotation(R, atol=1e-8):
             raise ValueError(f"Expected an orientation that is a rotation of shape ({self.dim}, {self.dim}), "
                              f"got {R.tolist()}")
         if not duration >= 0.0:
             raise ValueError(f"Expected a hold duration >= 0, got {duration}")
-        positions = _frozen(self.positions + duration * (self.thrust @ R.T)) if duration > 0.0 else self.positions
-        return SwarmState(positions, self.thrust, R, self.time + duration)
+        if duration == 0.0:
+            return SwarmState(self.positions, self.thrust, R, self.time)
+        if world_thrust is None:
+            world_thrust = self.thrust @ R.T
+        elif world_thrust.shape != self.thrust.shape or not _same(world_thrust[0], R @ self.thrust[0]):
+            raise ValueError(f"Expected world_thrust = thrust @ orientation.T of shape {self.thrust.shape}, "
+                             f"got shape {world_thrust.shape} that does not match it")
+        return SwarmState(_frozen(self.positions + duration * world_thrust), self.thrust, R, self.time + duration)
 
     def translate(self, duration: float) -> SwarmState:
         """Hold the orientation for ``duration >= 0``: ``x_i <- x_i + duration R v_i`` (eq. 32)."""

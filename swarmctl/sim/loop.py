@@ -133,7 +133,7 @@ def _clip_to(commands: list[Command], time_left: float) -> list[Command]:
         if isinstance(command, (Translate, Hold)):
             duration = min(command.duration, time_left)
             time_left -= duration
-            clipped.append(Translate(duration) if isinstance(command, Translate) else Hold(command.orientation, duration))
+            clipped.append(Translate(duration) if isinstance(command, Translate) else Hold(command.orientation, duration, command.world_thrust))
         else:
             clipped.append(command)
     return clipped
