@@ -16,7 +16,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from swarmctl.paper.registry import CLAIMS, FIGURES, figure_names
+from swarmctl.paper.registry import CLAIMS, FIGURES, QUICK_CLAIMS, figure_names
+
+QUICK_FIGURES = [name for name, fig in FIGURES.items() if fig.in_quick]
 from swarmctl.paper.report import PaperReport
 from swarmctl.paper.reproduce import redraw, reproduce
 
@@ -47,6 +49,9 @@ SENSIBLE = {
     "fig7c.noise": (1, 3),  # slow-down factor of the mean time to converge
     "fig7d.stall": (0.5, 1e4),  # the objective it stalls at, above tol
     "fig7d.converge": (1, 1),  # fraction of perturbed runs that converge
+    "scaling.small": (1, 1),  # fraction converged at n = 10
+    "scaling.large": (0, 1),  # fraction converged at the largest n
+    "scaling.linear": (0.7, 1.3),  # log-log slope of the step's wall time
 }
 
 
@@ -68,7 +73,7 @@ def test_every_claim_has_a_sensible_range():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("claim_id", CLAIMS)
+@pytest.mark.parametrize("claim_id", QUICK_CLAIMS)
 def test_claim(quick, claim_id):
     claim = quick.claim(claim_id)
     assert claim.passed, f"{claim_id}: {claim.statement} -- measured: {claim.measured}"
@@ -78,7 +83,7 @@ def test_claim(quick, claim_id):
 
 @pytest.mark.slow
 def test_report_lists_every_claim_once_and_nothing_failed(quick):
-    assert [c.id for c in quick.claims] == CLAIMS
+    assert [c.id for c in quick.claims] == QUICK_CLAIMS
     assert quick.failed == []
     assert quick.ok
     assert quick.quick is True
@@ -99,11 +104,11 @@ def test_report_markdown_has_a_row_per_claim_with_working_links(quick):
     recorded = [c for c in quick.claims if c.recordings.endswith("recordings/")]
     assert recorded and all(any((quick.out_dir / c.recordings).glob("*.rrd")) for c in recorded)
     data = json.loads((quick.out_dir / "report.json").read_text())
-    assert data["failed"] == [] and len(data["claims"]) == len(CLAIMS)
+    assert data["failed"] == [] and len(data["claims"]) == len(QUICK_CLAIMS)
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(FIGURES))
+@pytest.mark.parametrize("name", QUICK_FIGURES)
 def test_figure_files_exist_and_are_not_trivial(quick, name):
     png, pdf = quick.out_dir / "figures" / f"{name}.png", quick.out_dir / "figures" / f"{name}.pdf"
     assert sorted(quick.figures[name]) == sorted([png, pdf])
@@ -117,7 +122,7 @@ def test_figure_files_exist_and_are_not_trivial(quick, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", list(FIGURES))
+@pytest.mark.parametrize("name", QUICK_FIGURES)
 def test_results_are_what_swarmctl_run_writes(quick, name):
     out = quick.out_dir / name
     manifest = json.loads((out / "manifest.json").read_text())
@@ -177,11 +182,14 @@ def test_redraw_of_a_directory_without_results(tmp_path):
 
 def test_figure_names_keep_registry_order():
     assert figure_names(None) == list(FIGURES)
+    assert figure_names(None, quick=True) == QUICK_FIGURES and "scaling" not in QUICK_FIGURES
+    assert figure_names(["scaling"], quick=True) == ["scaling"]
     assert figure_names(["fig7d", "fig2"]) == ["fig2", "fig7d"]
 
 
 def test_every_figure_has_a_spec_and_claims():
     for name, fig in FIGURES.items():
-        assert fig.spec == Path(__file__).resolve().parents[1] / "experiments" / "paper" / f"{name}.yaml"
+        folder = "paper" if fig.in_quick else ""  # studies beyond the paper sit beside its folder
+        assert fig.spec == (Path(__file__).resolve().parents[1] / "experiments" / folder / f"{name}.yaml")
         assert fig.spec.is_file() and fig.claims
         assert all(claim.startswith(f"{name}.") for claim in fig.claims)

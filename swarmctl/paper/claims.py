@@ -378,3 +378,31 @@ def check_fig7d(r: Results) -> dict[str, Measurement]:
             fraction == 1.0, fraction),
     }
 
+
+
+def check_scaling(r: Results) -> dict[str, Measurement]:
+    from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_slope
+
+    table = by_agents(r)
+    budget = int(table["max_steps"].max())
+    small = table[table["n_agents"] == table["n_agents"].min()].iloc[0]
+    fractions = table["fraction"].to_numpy()
+    per_n = ", ".join(f"n = {row.n_agents:,}: {row.converged}/{row.runs} (median V/V0 {_fmt(row.v_ratio, 3)})"
+                      for row in table.itertuples())
+    slope = step_slope(table)
+    costs = ", ".join(f"{_fmt(row.ms_per_step, 3)} ms at n = {row.n_agents:,}" for row in table.itertuples())
+    return {
+        # Pass: every run of the smallest swarm converges.
+        "scaling.small": Measurement(
+            f"{small.converged}/{small.runs} runs at n = {small.n_agents} converge within {budget} steps, median "
+            f"time {_fmt(small.t_median, 4)}", small.fraction == 1.0, float(small.fraction)),
+        # Pass: the fraction never rises with n.
+        "scaling.large": Measurement(
+            f"converged within {budget} steps: {per_n}", bool(np.all(np.diff(fractions) <= 0)),
+            float(fractions[-1])),
+        # Pass: the fitted slope above FIT_FROM agents is within [0.7, 1.3].
+        "scaling.linear": Measurement(
+            f"wall time per step: {costs}; log-log slope of the cost above n = {table['n_agents'].iloc[0]:,}'s "
+            f"for n >= {FIT_FROM:,}: {_fmt(slope, 3)}",
+            bool(0.7 <= slope <= 1.3), slope),
+    }

@@ -15,10 +15,11 @@ from pathlib import Path
 from swarmctl.paper import claims as C
 from swarmctl.paper import drawing_control as DC
 from swarmctl.paper import drawing_kinematics as DK
+from swarmctl.paper import drawing_scaling as DS
 from swarmctl.paper.claims import Measurement
 from swarmctl.paper.results import Results
 
-#: Where the paper's specs live (shipped with the source tree).
+#: Where the paper's specs live (shipped with the source tree); studies beyond the paper sit one up.
 SPECS = Path(__file__).resolve().parents[2] / "experiments" / "paper"
 
 
@@ -40,6 +41,7 @@ class FigureDef:
     check: Callable[[Results], dict[str, Measurement]]
     full: Mode = Mode()
     quick: Mode = Mode()
+    in_quick: bool = True  # False: ``reproduce --quick`` leaves it out unless it is named
 
 
 def _variants(variants: dict) -> str:
@@ -107,16 +109,32 @@ FIGURES: dict[str, FigureDef] = {f.name: f for f in [
         "fig7d.converge": "with thrust perturbations the shared control brings n > 4 agents (ten) to the origin: "
                           "all runs converge (50 runs, mean and std)",
     }, DC.draw_fig7d, C.check_fig7d, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
+    FigureDef("scaling", "beyond the paper: greedy with thrust perturbations for n = 10 to 100,000",
+              SPECS.parent / "scaling.yaml", {
+        "scaling.small": "thrust perturbations let greedy converge for n > 3 agents (section III-G): here every "
+                         "run at n = 10 within the step budget",
+        "scaling.large": "ours: within a fixed budget of steps the fraction of runs that converge falls as n "
+                         "grows (it never rises from one n to the next)",
+        "scaling.linear": "ours: a control step costs O(n): the log-log slope of its wall time above the "
+                          f"smallest swarm's, for n >= {DS.FIT_FROM:,}, is between 0.7 and 1.3",
+    }, DS.draw_scaling, C.check_scaling,
+        quick=Mode((_variants({"n10": {}, "n100": {"swarm": {"n": 100}, "controller": {"tol": 5.0}},
+                               "n1000": {"swarm": {"n": 1000}, "controller": {"tol": 50.0}},
+                               "n10000": {"swarm": {"n": 10000}, "controller": {"tol": 500.0}}}),),
+                   repetitions=3), in_quick=False),
 ]}
 
 #: Every claim id, in report order.
 CLAIMS: list[str] = [claim for f in FIGURES.values() for claim in f.claims]
+#: The claims ``reproduce --quick`` checks when no figure is named.
+QUICK_CLAIMS: list[str] = [claim for f in FIGURES.values() if f.in_quick for claim in f.claims]
 
 
-def figure_names(names: Sequence[str] | None) -> list[str]:
-    """The figures to work on, in registry order; ValueError naming unknown ones."""
+def figure_names(names: Sequence[str] | None, quick: bool = False) -> list[str]:
+    """The figures to work on, in registry order (every one, or with ``quick`` those in the
+    quick set, when none is named); ValueError naming unknown ones."""
     if not names:
-        return list(FIGURES)
+        return [name for name, fig in FIGURES.items() if fig.in_quick or not quick]
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
         raise ValueError(f"unknown figure{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "

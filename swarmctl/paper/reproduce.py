@@ -79,7 +79,7 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
     from swarmctl.experiment.sweep import load_plan
     from swarmctl.io.manifest import environment
 
-    selected = figure_names(names)
+    selected = figure_names(names, quick)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     say = progress or (lambda line: None)

@@ -1,0 +1,105 @@
+"""Beyond the paper: greedy with thrust perturbations against the number of agents (``experiments/scaling.yaml``).
+
+Three panels against n (log axes): the fraction of runs that converged within the step
+budget, the actuation time of those that did (median and the 10-90 % range), and the wall
+time per control step with its fitted log-log slope.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from swarmctl.paper.drawing import T_LABEL, save
+from swarmctl.paper.results import Results
+
+#: Below this many agents the per-step cost is Python's overhead, not the agents: the
+#: slope is fitted above it.
+FIT_FROM = 1_000
+
+
+def by_agents(results: Results) -> pd.DataFrame:
+    """One row per n: runs, converged fraction, time-to-converge quantiles, wall ms per step."""
+    runs = results.select().copy()
+    runs["ms_per_step"] = 1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1)
+    rows = []
+    for n, group in runs.groupby("n_agents"):
+        done = group[group["status"] == "converged"]
+        t = done["total_time"].to_numpy()
+        rows.append({
+            "n_agents": int(n), "runs": len(group), "converged": len(done),
+            "fraction": len(done) / len(group),
+            "t_median": float(np.median(t)) if len(t) else np.nan,
+            "t_low": float(np.quantile(t, 0.1)) if len(t) else np.nan,
+            "t_high": float(np.quantile(t, 0.9)) if len(t) else np.nan,
+            "v_ratio": float(np.median(group["final_objective"] / group["initial_objective"])),
+            "ms_per_step": float(group["ms_per_step"].median()),
+            "max_steps": int(group["steps"].max()),
+        })
+    return pd.DataFrame(rows).sort_values("n_agents").reset_index(drop=True)
+
+
+def marginal_cost(table: pd.DataFrame) -> np.ndarray:
+    """Wall ms per step above that of the smallest swarm: what the agents cost, without the
+    fixed per-step overhead of Python and the 3x3 SVD."""
+    return table["ms_per_step"].to_numpy() - float(table["ms_per_step"].iloc[0])
+
+
+def step_slope(table: pd.DataFrame) -> float:
+    """Least-squares log-log slope of :func:`marginal_cost` against n for n >= FIT_FROM (nan if < 2 points)."""
+    keep = (table["n_agents"].to_numpy() >= FIT_FROM) & (marginal_cost(table) > 0)
+    if keep.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log10(table["n_agents"].to_numpy()[keep]), np.log10(marginal_cost(table)[keep]), 1)[0])
+
+
+def draw_scaling(results: Results, stem: Path) -> list[Path]:
+    table = by_agents(results)
+    n = table["n_agents"].to_numpy()
+    fig = Figure(figsize=(12, 3.8), layout="constrained")
+    a, b, c = fig.subplots(1, 3, sharex=True)
+
+    a.semilogx(n, table["fraction"], "o-", color="tab:blue")
+    a.set_ylim(-0.05, 1.05)
+    a.set_xlabel("agents n")
+    a.set_ylabel(f"fraction converged within {table['max_steps'].max()} steps")
+    a.set_title("(a) runs that reach V <= 0.05 n")
+
+    done = table.dropna(subset=["t_median"])
+    if len(done):
+        b.errorbar(done["n_agents"], done["t_median"],
+                   yerr=[done["t_median"] - done["t_low"], done["t_high"] - done["t_median"]],
+                   fmt="o-", color="tab:blue", capsize=3, label="converged: median, 10-90 %")
+        b.legend(loc="upper left", fontsize="small")
+        b.set_ylim(0, 1.3 * float(done["t_high"].max()))
+    b.set_xscale("log")
+    b.set_xlabel("agents n")
+    b.set_ylabel(T_LABEL)
+    b.set_title("(b) time to converge; where runs end")
+    # Runs that did not converge still say how far they got: the objective's median fall.
+    ratio = b.twinx()
+    ratio.loglog(n, table["v_ratio"], "s--", mfc="none", color="tab:gray", label="all runs: median final V / V0")
+    ratio.set_ylabel("final V / initial V")
+    ratio.set_ylim(top=2.0)
+    ratio.legend(loc="lower right", fontsize="small")
+
+    c.loglog(n, table["ms_per_step"], "o", color="black", label="median over runs")
+    extra = marginal_cost(table)
+    c.loglog(n[extra > 0], extra[extra > 0], "s", mfc="none", color="tab:red",
+             label=f"minus the cost at n = {n[0]:,}")
+    slope = step_slope(table)
+    if np.isfinite(slope):
+        keep = (n >= FIT_FROM) & (extra > 0)
+        k = np.log10(extra[keep]).mean() - slope * np.log10(n[keep]).mean()
+        xs = np.array([n[keep].min(), n[keep].max()])
+        c.loglog(xs, 10 ** (k + slope * np.log10(xs)), "--", color="tab:red",
+                 label=f"fit for n >= {FIT_FROM:,}: slope {slope:.2f}")
+    c.set_xlabel("agents n")
+    c.set_ylabel("wall time per step (ms)")
+    c.set_title("(c) cost of a step")
+    c.legend(loc="upper left", fontsize="small")
+    fig.suptitle("Greedy with thrust perturbations (eq. 36, sigma = 0.1) to the origin, against n")
+    return save(fig, stem)
