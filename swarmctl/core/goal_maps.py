@@ -5,6 +5,10 @@ agent-major. C is one of a few structured maps, each applied (``C x``) and trans
 (``C^T e``) in one pass over the agents; :meth:`GoalMap.dense` builds the
 ``(m, n d)`` matrix for the theory code that needs it, which only ever does so for small
 swarms (ranks, the LP, the SDP). A dense C costs ``8 (n d)^2`` bytes: 7 GB at n = 10^4.
+
+``apply_batch`` and ``adjoint_batch`` apply one map to a batch of swarms ``(runs, n_agents,
+dim)`` (the Monte Carlo engine, ``docs/batching.md``); row ``b`` equals the one-swarm form of
+row ``b`` to the bit, so a batched run reproduces its one-run twin exactly.
 """
 
 from __future__ import annotations
@@ -44,6 +48,16 @@ class GoalMap(ABC):
         ``C^T C = P kron I_dim``: so for every map that treats an agent's axes alike."""
         return True
 
+    # A map without a vectorized form is applied run by run: exact, only slower.
+
+    def apply_batch(self, x: np.ndarray) -> np.ndarray:
+        """``C x_b`` for each swarm of ``x`` ``(runs, n_agents, dim)``; ``(runs, rows)``."""
+        return np.stack([self.apply(row) for row in x]).reshape(len(x), self.rows)
+
+    def adjoint_batch(self, e: np.ndarray) -> np.ndarray:
+        """``C^T e_b`` for each row of ``e`` ``(runs, rows)``; ``(runs, n_agents, dim)``."""
+        return np.stack([self.adjoint(row) for row in e]).reshape(len(e), self.n_agents, self.dim)
+
 
 @dataclass(frozen=True)
 class Identity(GoalMap):
@@ -57,6 +71,12 @@ class Identity(GoalMap):
 
     def adjoint(self, e):
         return e.reshape(self.n_agents, self.dim)
+
+    def apply_batch(self, x):
+        return x.reshape(len(x), -1)
+
+    def adjoint_batch(self, e):
+        return e.reshape(len(e), self.n_agents, self.dim)
 
     def dense(self):
         return np.eye(self.n_agents * self.dim)
@@ -82,6 +102,14 @@ class Mask(GoalMap):
         out[self.index] = e
         return out.reshape(self.n_agents, self.dim)
 
+    def apply_batch(self, x):
+        return x.reshape(len(x), -1)[:, self.index]
+
+    def adjoint_batch(self, e):
+        out = np.zeros((len(e), self.n_agents * self.dim))
+        out[:, self.index] = e
+        return out.reshape(len(e), self.n_agents, self.dim)
+
     def dense(self):
         return np.eye(self.n_agents * self.dim)[self.index]
 
@@ -104,6 +132,13 @@ class Centering(GoalMap):
     def adjoint(self, e):
         e = e.reshape(self.n_agents, self.dim)
         return e - e.mean(axis=0)
+
+    def apply_batch(self, x):
+        return (x - x.mean(axis=1, keepdims=True)).reshape(len(x), -1)
+
+    def adjoint_batch(self, e):
+        e = e.reshape(len(e), self.n_agents, self.dim)
+        return e - e.mean(axis=1, keepdims=True)
 
     def dense(self):
         n = self.n_agents
@@ -142,6 +177,18 @@ class Differences(GoalMap):
         else:
             np.add.at(out, self.first, e)
             np.subtract.at(out, self.second, e)
+        return out
+
+    def apply_batch(self, x):
+        return (x[:, self.first] - x[:, self.second]).reshape(len(x), -1)
+
+    def adjoint_batch(self, e):
+        if not self._simple:
+            return super().adjoint_batch(e)
+        e = e.reshape(len(e), len(self.first), self.dim)
+        out = np.zeros((len(e), self.n_agents, self.dim))
+        out[:, self.first] = e
+        out[:, self.second[0]] -= e.sum(axis=1)
         return out
 
     def dense(self):

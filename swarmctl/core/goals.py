@@ -13,12 +13,16 @@ with no per-agent code and in O(n) time and memory,
 * the rate of decrease along a world-velocity field ``w``: ``-dV/dt = r . w``;
 * the optimal hold time along ``w`` (eq. 31 generalised):
   ``tau = max(0, (d - C x) . C w / |C w|^2)``, exact because V is quadratic in tau.
+
+:class:`GoalBatch` holds the goals of many runs that share C and differ in d, and gives the
+same quantities for a batch of swarms ``(runs, n, d)`` (``docs/batching.md``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, is_dataclass
 from functools import cached_property
+from typing import Sequence
 
 import numpy as np
 
@@ -157,3 +161,79 @@ class Goal:
         """True when ``|C R V|`` changes with R (coordinate masks): the greedy step
         then maximizes the rate of decrease, not the decrease itself."""
         return not self.map.rotation_invariant()
+
+
+def rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a_b . b_b`` for each row of two ``(runs, m)`` arrays.
+
+    A stack of ``(1, m) @ (m, 1)`` products is BLAS's ddot on every row, the very call of
+    the one-run ``a @ b``, so the batch rounds as one run does (``einsum`` and ``sum`` add
+    in other orders, which the step counts of long runs would show)."""
+    return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
+
+
+def same_map(a: GoalMap, b: GoalMap) -> bool:
+    """True when two goal maps are the same C (equal fields, arrays compared by value)."""
+    if a is b:
+        return True
+    if type(a) is not type(b) or not is_dataclass(a):
+        return False
+    for f in fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not np.array_equal(x, y):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+@dataclass(frozen=True, eq=False)
+class GoalBatch:
+    """The goals of ``runs`` runs that share their map C and differ only in ``d`` ``(runs, m)``.
+
+    Each method takes a batch of swarms ``(runs, n, dim)``, row b for goal b, and returns per
+    run what the one-run :class:`Goal` method returns, rounded the same way.
+    """
+
+    kind: str
+    map: GoalMap
+    d: np.ndarray  # (runs, m)
+
+    @classmethod
+    def of(cls, goals: Sequence[Goal]) -> GoalBatch:
+        """Stack the targets of goals of one kind with one map; raise ValueError otherwise."""
+        if not goals:
+            raise ValueError("Expected at least one goal, got none")
+        first = goals[0]
+        for i, goal in enumerate(goals):
+            if goal.kind != first.kind or not same_map(goal.map, first.map):
+                raise ValueError(f"Expected goals that differ only in their targets d, got goal {i} "
+                                 f"({goal.description}) next to goal 0 ({first.description})")
+        return cls(first.kind, first.map, np.stack([goal.d for goal in goals]))
+
+    def take(self, rows: np.ndarray) -> GoalBatch:
+        """The goals ``rows`` (indices into this batch), in that order."""
+        return GoalBatch(self.kind, self.map, self.d[rows])
+
+    def error(self, positions: np.ndarray) -> np.ndarray:
+        """``d - C x`` per run, ``(runs, m)``."""
+        return self.d - self.map.apply_batch(positions)
+
+    def objective(self, positions: np.ndarray) -> np.ndarray:
+        """``V = 1/2 |C x - d|^2`` per run, ``(runs,)``."""
+        e = self.error(positions)
+        return 0.5 * rowdot(e, e)
+
+    def residual(self, positions: np.ndarray) -> np.ndarray:
+        """``r = C^T (d - C x)`` per run, ``(runs, n, dim)``."""
+        return self.map.adjoint_batch(self.error(positions))
+
+    def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """:meth:`Goal.optimal_step` per run, ``(runs,)``: 0 where ``w`` does not decrease V."""
+        Cw = self.map.apply_batch(velocities)
+        numerator = rowdot(self.error(positions), Cw)
+        denominator = rowdot(Cw, Cw)
+        flat = velocities.reshape(len(velocities), -1)
+        still = (numerator <= 0.0) | (denominator <= 1e-24 * rowdot(flat, flat))
+        return np.where(still, 0.0, numerator / np.where(still, 1.0, denominator))
