@@ -4,11 +4,17 @@ Each is a small callable ``(state, rng) -> state`` that the simulator applies af
 the step's commands, with its own generator stream, so a perturbed run is as
 reproducible as an unperturbed one. They wrap the plant, not the controller:
 controllers see the perturbed state and never know the noise model.
+
+``batch(positions, thrust, rngs)`` is the same disturbance on a batch of swarms
+``(runs, n, d)``, one generator per run: each run draws from its own generator exactly
+what the one-run form draws, so a batched run reproduces its one-run twin
+(``docs/batching.md``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
@@ -18,6 +24,34 @@ from swarmctl.core.swarm import SwarmState
 def _check_sigma(name: str, sigma: float) -> None:
     if not (np.isfinite(sigma) and sigma >= 0):
         raise ValueError(f"Expected {name} sigma >= 0, got {sigma}")
+
+
+def _normals(rngs: Sequence[np.random.Generator], shape: tuple[int, ...]) -> np.ndarray:
+    """One ``standard_normal(shape)`` draw per generator, stacked: the one-run draw of each run."""
+    out = np.empty((len(rngs), *shape))
+    for rng, row in zip(rngs, out):
+        rng.standard_normal(out=row)  # the numbers and the stream of standard_normal(shape)
+    return out
+
+
+def _lengths(v: np.ndarray) -> np.ndarray:
+    """``|v_i|`` of vectors ``(..., d)`` as ``(..., 1)``: the squares added axis by axis, in
+    np.linalg.norm's order (the same bits), at a third of its cost for a batch of swarms (numpy
+    reduces an axis of length 3 slowly)."""
+    square = v * v
+    total = square[..., :1]
+    for axis in range(1, v.shape[-1]):
+        total = total + square[..., axis:axis + 1]
+    return np.sqrt(total)
+
+
+def _perturb_thrust(v: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """Eq. (36) on thrusts ``(..., n, d)`` with the perturbations ``delta`` of the same shape."""
+    speed = _lengths(v)
+    moved = v + delta
+    norm = _lengths(moved)
+    # v + delta = 0 has probability zero; keep the old vector rather than divide by 0.
+    return np.where(norm > 0, moved / np.where(norm > 0, norm, 1.0) * speed, v)
 
 
 @dataclass(frozen=True)
@@ -36,13 +70,15 @@ class ThrustPerturbation:
     def __call__(self, state: SwarmState, rng: np.random.Generator) -> SwarmState:
         if self.sigma == 0:
             return state
-        v = state.thrust
-        speed = np.linalg.norm(v, axis=1, keepdims=True)
-        moved = v + self.sigma * rng.standard_normal(v.shape)
-        norm = np.linalg.norm(moved, axis=1, keepdims=True)
-        # v + delta = 0 has probability zero; keep the old vector rather than divide by 0.
-        moved = np.where(norm > 0, moved / np.where(norm > 0, norm, 1.0) * speed, v)
-        return replace(state, thrust=moved)
+        delta = self.sigma * rng.standard_normal(state.thrust.shape)
+        return replace(state, thrust=_perturb_thrust(state.thrust, delta))
+
+    def batch(self, positions: np.ndarray, thrust: np.ndarray,
+              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """The perturbation of each run ``(runs, n, d)``, run ``b`` drawing from ``rngs[b]``."""
+        if self.sigma == 0:
+            return positions, thrust
+        return positions, _perturb_thrust(thrust, self.sigma * _normals(rngs, thrust.shape[1:]))
 
 
 @dataclass(frozen=True)
@@ -58,3 +94,10 @@ class PositionNoise:
         if self.sigma == 0:
             return state
         return replace(state, positions=state.positions + self.sigma * rng.standard_normal(state.positions.shape))
+
+    def batch(self, positions: np.ndarray, thrust: np.ndarray,
+              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
+        """The noise of each run ``(runs, n, d)``, run ``b`` drawing from ``rngs[b]``."""
+        if self.sigma == 0:
+            return positions, thrust
+        return positions + self.sigma * _normals(rngs, positions.shape[1:]), thrust
