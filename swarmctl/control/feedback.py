@@ -19,19 +19,24 @@ All of them choose a rotation R and hold it for the step that minimizes V along
   paper's eq. (31), not the reference code's slips (``docs/errata.md``).
 
 ``LPSelect`` (the LP-selected rotations) lives in ``lp_select.py``.
+
+The exact greedy and the random rotations also choose for a batch of runs at once
+(``choose_batch``, used by ``swarmctl.sim.batch``; :func:`batch_choice` says which
+controllers can): one stacked SVD, or one conversion of the runs' own draws, with every
+run's numbers rounded as its one-run step rounds them (``docs/batching.md``).
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal, Mapping
+from typing import Any, Callable, Literal, Mapping, Sequence
 
 import numpy as np
 from pydantic import Field
 
 from swarmctl.core.commands import Command, Rotate, Translate
-from swarmctl.core.goals import Goal
-from swarmctl.core.rotation_sampling import sample_rotations
-from swarmctl.core.rotations import project_to_rotation, rx, ry
+from swarmctl.core.goals import Goal, GoalBatch
+from swarmctl.core.rotation_sampling import sample_rotations, xyx_matrices
+from swarmctl.core.rotations import project_to_rotation, renormalize, rotation_class, rx, ry
 from swarmctl.core.swarm import SwarmState
 
 from .base import Controller, SettingsProblem
@@ -64,6 +69,43 @@ class RandomSettings(ControllerSettings):
 def best_rotation(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
     """``argmax_R sum_i r_i . R v_i`` over SO(d) for residuals and body thrusts ``(n, d)``."""
     return project_to_rotation(residual.T @ thrust)
+
+
+def best_rotations(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
+    """:func:`best_rotation` of each run of residuals and body thrusts ``(k, n, d)``: ``(k, d, d)``.
+
+    One stacked SVD; the reflection fix is the one-matrix branch of ``project_to_rotation``
+    (flip U's last column, multiply again), not its batched ``U D W^T``, so each row has
+    the bits of :func:`best_rotation`. ``U W^T`` is orthogonal to round-off, so the sign of
+    its determinant (LAPACK's here, the formula's there) is never in doubt."""
+    U, _, Wt = np.linalg.svd(residual.transpose(0, 2, 1) @ thrust)
+    R = U @ Wt
+    flip = np.linalg.det(R) < 0
+    if flip.any():
+        U[flip, :, -1] = -U[flip, :, -1]
+        R[flip] = U[flip] @ Wt[flip]
+    return R
+
+
+def hold_batch(goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
+               target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_hold` for a batch ``(k, ...)``: the body increments ``(k, d, d)`` that turn to
+    ``target`` and eq. (31)'s hold times ``(k,)``."""
+    tau = goals.optimal_step(positions, thrust @ target.transpose(0, 2, 1))
+    return orientation.transpose(0, 2, 1) @ target, tau
+
+
+def random_increments(sampler: str, rngs: Sequence[np.random.Generator]) -> np.ndarray:
+    """``sample_rotations(sampler, 1, rng)[0]`` for each generator, ``(k, 3, 3)``: each run
+    draws its own numbers; their conversion to matrices is one call."""
+    if sampler == "euler-xyx":
+        R = xyx_matrices(np.concatenate([rng.uniform(0.0, 2.0 * np.pi, size=(1, 3)) for rng in rngs]))
+    else:
+        # scipy's Rotation.random(1, rng) is from_quat(rng.normal(size=(1, 4))); tests/test_batch.py
+        # checks that this still holds, draws and generator states alike.
+        quats = np.concatenate([rng.normal(size=(1, 4)) for rng in rngs])
+        R = rotation_class().from_quat(quats).as_matrix().reshape(len(rngs), 3, 3)
+    return renormalize(R)
 
 
 def _hold(state: SwarmState, goal: Goal, target: np.ndarray) -> list[Command]:
@@ -118,6 +160,13 @@ class Greedy(Controller):
         self.step += 1
         return _hold(state, goal, target)
 
+    def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
+                     rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """The exact solver's targets for a batch (:data:`BatchChoice`); it draws nothing."""
+        if self.solver != "exact":
+            raise ValueError(f"Expected solver 'exact' for a batched greedy step, got {self.solver!r}")
+        return best_rotations(goals.residual(positions), thrust)
+
     def _search(self, residual: np.ndarray, state: SwarmState) -> np.ndarray:
         """Nelder–Mead on the angles of this step's increment (minimizes V-dot, eq. 33)."""
         # sum_i r_i . R0 dR v_i = tr(dR^T (R0^T M)) with M = sum_i r_i v_i^T
@@ -148,6 +197,9 @@ class RandomRotation(Controller):
             raise ValueError(f"Expected sampler 'haar' or 'euler-xyx', got {sampler!r}")
         self.sampler = sampler
 
+    def settings(self) -> dict[str, Any]:
+        return {"sampler": self.sampler}
+
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.rng = rng
@@ -155,6 +207,27 @@ class RandomRotation(Controller):
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         increment = sample_rotations(self.sampler, 1, self.rng)[0]
         return _hold(state, goal, state.orientation @ increment)
+
+    def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
+                     rngs: Sequence[np.random.Generator]) -> np.ndarray:
+        """Each run's random increment from its own generator (:data:`BatchChoice`)."""
+        return orientation @ random_increments(self.sampler, rngs)
+
+
+#: A controller's rotation choice for a batch: ``(goals, positions, thrust, orientation, rngs)
+#: -> targets (k, d, d)``, the absolute orientations to hold (``rngs``: the runs' controller
+#: generators).
+BatchChoice = Callable[[GoalBatch, np.ndarray, np.ndarray, np.ndarray, Sequence[np.random.Generator]], np.ndarray]
+
+
+def batch_choice(controller: Controller) -> BatchChoice | None:
+    """The batched rotation choice of ``controller``, or None where it has none (the
+    Nelder–Mead search, every other kind, subclasses that may choose otherwise)."""
+    if type(controller) is Greedy and controller.solver == "exact":
+        return controller.choose_batch
+    if type(controller) is RandomRotation:
+        return controller.choose_batch
+    return None
 
 
 register(ControllerKind("greedy", Greedy, GreedySettings, lambda s: Greedy(solver=s.solver, mode=s.mode)))
