@@ -35,14 +35,16 @@ def _normals(rngs: Sequence[np.random.Generator], shape: tuple[int, ...]) -> np.
 
 
 def _lengths(v: np.ndarray) -> np.ndarray:
-    """``|v_i|`` of vectors ``(..., d)`` as ``(..., 1)``: the squares added axis by axis, in
-    np.linalg.norm's order (the same bits), at a third of its cost for a batch of swarms (numpy
-    reduces an axis of length 3 slowly)."""
+    """``|v_i|`` of vectors ``(..., d)``, repeated along the last axis, ``(..., d)``.
+
+    The squares are added axis by axis, in np.linalg.norm's order (the same bits), at a third
+    of its cost for a batch of swarms (numpy reduces an axis of length 3 slowly); full width,
+    because numpy broadcasts ``(..., 1)`` against ``(..., 3)`` three numbers at a time."""
     square = v * v
     total = square[..., :1]
     for axis in range(1, v.shape[-1]):
         total = total + square[..., axis:axis + 1]
-    return np.sqrt(total)
+    return np.repeat(np.sqrt(total), v.shape[-1], axis=-1)
 
 
 def _perturb_thrust(v: np.ndarray, delta: np.ndarray) -> np.ndarray:
@@ -50,8 +52,11 @@ def _perturb_thrust(v: np.ndarray, delta: np.ndarray) -> np.ndarray:
     speed = _lengths(v)
     moved = v + delta
     norm = _lengths(moved)
+    nonzero = norm > 0
+    if nonzero.all():
+        return moved / norm * speed
     # v + delta = 0 has probability zero; keep the old vector rather than divide by 0.
-    return np.where(norm > 0, moved / np.where(norm > 0, norm, 1.0) * speed, v)
+    return np.where(nonzero, moved / np.where(nonzero, norm, 1.0) * speed, v)
 
 
 @dataclass(frozen=True)
