@@ -18,7 +18,7 @@ from helpers import DATA, invoke
 from swarmctl.experiment.build import build
 from swarmctl.experiment.sweep import load_plan
 from swarmctl.io.store import ResultsDir
-from swarmctl.io.tables import WALL_CLOCK_COLUMNS
+from swarmctl.io.tables import EXECUTION_COLUMNS
 
 SPEC = DATA / "sweep.yaml"
 SWARMCTL = str(Path(sys.executable).with_name("swarmctl"))
@@ -27,7 +27,7 @@ GRID = ["noise.thrust_sigma=0.05,0.1", "controller.tol=0.5,1,2"]
 
 def dataset(out: Path, name: str) -> pd.DataFrame:
     frame = pd.read_parquet(out / name)
-    return frame.drop(columns=[c for c in WALL_CLOCK_COLUMNS if c in frame.columns])
+    return frame.drop(columns=[c for c in EXECUTION_COLUMNS if c in frame.columns])
 
 
 @pytest.mark.slow

@@ -21,8 +21,9 @@ from swarmctl.io import tables
 from swarmctl.io.manifest import write_manifest
 from swarmctl.io.store import ResultsDir
 
-from .build import execute
-from .executors import InlineExecutor
+from .build import RunOutcome, execute
+from .batching import batches, run_batch
+from .executors import InlineExecutor, worker_count
 from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
 from .sweep import RunPlan, RunTask
 
@@ -57,10 +58,20 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
     """Run one task and write its outputs; return its record. Runs in any process."""
     store = ResultsDir(job["out"])
     spec = ExperimentSpec.model_validate(job["spec"])
-    key = job["key"]
-    shown, writer = _recorders(spec, store, key, bool(job["record"]))
+    shown, writer = _recorders(spec, store, job["key"], bool(job["record"]))
     outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step,
                       [r for r in (shown, writer) if r is not None])
+    return finish(store, job, spec, outcome, shown, writer)
+
+
+def finish(store: ResultsDir, job: dict, spec: ExperimentSpec, outcome: RunOutcome, shown, writer,
+           engine: str = "single", batch_size: int = 1) -> dict:
+    """Write a run's outputs and, last, its record (which marks it done); return the record.
+
+    ``shown`` and ``writer`` are the run's recording sample and trajectory stream (or None);
+    ``engine`` and ``batch_size`` say how it was computed (``swarmctl.experiment.batching``).
+    """
+    key = job["key"]
     result = outcome.result
     error = outcome.error
     status, message = outcome.status, outcome.message
@@ -98,6 +109,7 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
         "trajectory_every": _every(spec) if written else None,
         "recording_agents": (spec.swarm.n if shown.agents is None else len(shown.agents))
         if shown is not None and written else None,
+        "engine": engine, "batch_size": batch_size,
     }
     store.write_record(key, record)
     return record
@@ -117,7 +129,7 @@ def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:
         "dim": task.spec.swarm.dim, "status": "failed", "message": f"worker: {type(exc).__name__}: {exc}",
         "steps": 0, "total_time": None, "initial_objective": None, "final_objective": None,
         "wall_seconds": 0.0, "started_at": datetime.now(timezone.utc).isoformat(),
-        "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False,
+        "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False, "engine": "single", "batch_size": 1,
     }
 
 
@@ -181,24 +193,27 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         if on_start is not None:
             on_start(len(todo), summary.skipped)
 
-        def finished(task: RunTask, future: Future) -> None:
+        def finished(group: list[RunTask], future: Future) -> None:
             try:
-                record = future.result()
+                done = future.result()
             except BaseException as exc:  # noqa: BLE001 - a dead worker is a failed run, not a dead sweep
-                record = _failure_record(task, spec_hash, exc)
-                store.write_record(task.key, record)
-            records[task.key] = record
-            summary.executed.append(record)
-            if on_done is not None:
-                on_done(record)
+                done = []
+                for task in group:
+                    done.append(_failure_record(task, spec_hash, exc))
+                    store.write_record(task.key, done[-1])
+            for record in done:
+                records[record["run_key"]] = record
+                summary.executed.append(record)
+                if on_done is not None:
+                    on_done(record)
 
         spec_hash = plan.spec.spec_hash()
         inline = on_step if isinstance(executor, InlineExecutor) else None
         futures = []
-        for task in todo:
-            job = payload(task, out_dir, spec_hash)
-            future = executor.submit(run_task, job, inline) if inline else executor.submit(run_task, job)
-            future.add_done_callback(lambda f, task=task: finished(task, f))
+        for group in batches(todo, worker_count(executor)):
+            jobs = [payload(task, out_dir, spec_hash) for task in group]
+            future = executor.submit(run_batch, jobs, inline) if inline else executor.submit(run_batch, jobs)
+            future.add_done_callback(lambda f, group=group: finished(group, f))
             futures.append(future)
         wait(futures)
         done = [k for k in keys if k in records]

@@ -34,6 +34,19 @@ class InlineExecutor(Executor):
         return future
 
 
+def worker_count(executor: Executor) -> int:
+    """How many runs ``executor`` works on at once (1 inline; the pool's or the cluster's workers)."""
+    if isinstance(executor, InlineExecutor):
+        return 1
+    if isinstance(executor, ProcessPoolExecutor):
+        return executor._max_workers
+    client = getattr(executor, "_client", None)  # distributed's ClientExecutor
+    if client is not None:
+        with contextlib.suppress(Exception):
+            return max(1, len(client.scheduler_info()["workers"]))
+    return 1
+
+
 @contextlib.contextmanager
 def _pinned_environment() -> Iterator[None]:
     """Set ONE_THREAD while worker processes start (they inherit it), then restore."""

@@ -49,6 +49,11 @@ RUNS_SCHEMA = _schema(
                                      "(record.every); null when no trajectories were written"),
     ("recording_agents", pa.int64(), "agents shown in the run's Rerun recording (all, or an evenly spaced "
                                      "sample of a large swarm); null without a recording"),
+    ("engine", pa.string(), "how the run was computed: single (one run), batched (advanced together with the "
+                            "other repetitions of its grid point; identical results) or shared (its batch's "
+                            "runs had identical inputs and no randomness: computed once, the same numbers)"),
+    ("batch_size", pa.int64(), "runs advanced together with this one, itself included (1 for single); a "
+                               "batched run's wall_seconds is its batch's time divided by this"),
 )
 
 GOALS_SCHEMA = _schema(
@@ -71,6 +76,9 @@ METRICS: dict[str, tuple[pa.DataType, str]] = {
 
 #: Columns that depend on the wall clock and so differ between identical runs.
 WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at")
+#: Columns that say how a run was executed (how the runner grouped it, which depends on the
+#: workers and on what was already done), never what it computed.
+EXECUTION_COLUMNS = WALL_CLOCK_COLUMNS + ("engine", "batch_size")
 
 STEPS_SCHEMA = _schema(
     ("run_key", pa.string(), "the run (see runs.run_key)"),

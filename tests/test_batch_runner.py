@@ -1,0 +1,51 @@
+"""The runner batches Monte Carlo repetitions by itself, and what it writes is what the one-run engine writes."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from helpers import EXPERIMENTS, run_spec
+
+from swarmctl.experiment import batching
+from swarmctl.experiment.sweep import load_plan
+from swarmctl.io.tables import EXECUTION_COLUMNS
+
+
+def _tables(out):
+    runs = pd.read_parquet(out / "runs").drop(columns=list(EXECUTION_COLUMNS)).sort_values("run_key")
+    steps = pd.read_parquet(out / "steps").sort_values(["run_key", "step"])
+    trajectories = pd.read_parquet(out / "trajectories").sort_values(["run_key", "step", "agent"])
+    return [t.reset_index(drop=True) for t in (runs, steps, trajectories)]
+
+
+@pytest.mark.slow
+def test_batched_runs_write_the_same_tables_as_single_runs(tmp_path, monkeypatch):
+    args = ("--repetitions", "4", "noise.position_sigma=0.01", "controller.max_steps=300")
+    batched = run_spec(EXPERIMENTS / "perturbation.yaml", tmp_path / "batched", *args)
+    monkeypatch.setattr(batching, "BATCH_AGENT_STEPS", 1)  # every group split down to single runs
+    single = run_spec(EXPERIMENTS / "perturbation.yaml", tmp_path / "single", *args)
+    engines = pd.read_parquet(batched / "runs")[["engine", "batch_size"]].drop_duplicates()
+    assert engines.values.tolist() == [["batched", 4]]
+    assert pd.read_parquet(single / "runs")["engine"].unique().tolist() == ["single"]
+    for a, b in zip(_tables(batched), _tables(single)):
+        pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+@pytest.mark.slow
+def test_identical_repetitions_are_computed_once_and_say_so(tmp_path):
+    out = run_spec(EXPERIMENTS / "paper" / "fig7d.yaml", tmp_path / "out", "--repetitions", "3",
+                   "controller.max_steps=300")
+    runs = pd.read_parquet(out / "runs").set_index(["variant", "repetition"]).sort_index()
+    assert runs.loc["unperturbed", "engine"].tolist() == ["shared"] * 3
+    assert runs.loc["perturbed", "engine"].tolist() == ["batched"] * 3
+    assert runs.loc["unperturbed", "final_objective"].nunique() == 1
+
+
+def test_groups_follow_workers_and_the_memory_budget():
+    plan = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", [], 10)
+    sizes = [len(g) for g in batching.batches(plan.tasks, workers=1)]
+    assert sizes == [10, 10]  # one group per variant: 10 x 20001 x 10 agent-steps fit
+    assert [len(g) for g in batching.batches(plan.tasks, workers=3)] == [4, 4, 2] * 2
+    assert all({t.variant for t in g} == {g[0].variant} for g in batching.batches(plan.tasks, workers=3))
+    big = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", ["swarm.n=1000"], 10)
+    assert {len(g) for g in batching.batches(big.tasks, workers=1)} == {1}  # 1000 x 20001 each: alone
