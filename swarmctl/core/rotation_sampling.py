@@ -47,14 +47,20 @@ def xyx_matrices(angles: np.ndarray) -> np.ndarray:
 
 
 def _chain(u: np.ndarray) -> np.ndarray:
-    out = np.empty((len(u) + 1, 3, 3))
-    R = np.eye(3)
-    out[0] = R
-    for j, angle in enumerate(u):
-        step = rotations.rx(angle) if j % 2 == 0 else rotations.ry(angle)
-        R = rotations.compose(R, step, "body")  # re-orthonormalized at every link
-        out[j + 1] = R
-    return out
+    # The running products R_{j+1} = Rx(u_0) Ry(u_1) ... by a prefix scan: log2(count)
+    # batched products instead of one small product per link (numpy spends microseconds
+    # on each 3x3 product). The LP-selected feedback draws a fresh chain at almost every
+    # step, so this runs per step.
+    c, s = np.cos(u), np.sin(u)
+    one, zero = np.ones_like(u), np.zeros_like(u)
+    about_x = np.stack([one, zero, zero, zero, c, -s, zero, s, c], axis=1)
+    about_y = np.stack([c, zero, s, zero, one, zero, -s, zero, c], axis=1)
+    steps = np.where((np.arange(len(u)) % 2 == 0)[:, None], about_x, about_y).reshape(len(u), 3, 3)
+    shift = 1
+    while shift < len(steps):  # Hillis-Steele: steps[i] becomes the product of links i - 2 shift + 1 .. i
+        steps[shift:] = steps[:-shift] @ steps[shift:]
+        shift *= 2
+    return np.concatenate([np.eye(3)[None], steps])
 
 
 def sample_rotations(kind: str, count: int, rng: np.random.Generator) -> np.ndarray:
