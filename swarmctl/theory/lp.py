@@ -7,8 +7,16 @@ the paper's ``R_v`` of eq. (14). For a goal ``V(x) = 1/2 |C x - d|^2`` the LP is
 
     minimize sum_j t_j   subject to   (C A) t = d - C x0,   t >= 0.
 
-:class:`TimeLP` builds the cvxpy problem once per shape, with ``cp.Parameter`` s for the
-constraint matrix and the right-hand side (DPP), so re-solves skip the compilation.
+:class:`TimeLP` solves it with one of two back ends:
+
+* ``solver="HIGHS"``: HiGHS' dual simplex called directly through ``highspy`` (the model
+  passed as arrays, no modelling layer). It returns a vertex, and a solve of the 9 x 51
+  LP of the LP-selected feedback costs about 0.2 ms, against 6-10 ms through cvxpy, whose
+  parameter stuffing, not the solver, is most of each solve (``docs/methods.md``).
+* any cvxpy solver name (default ``CLARABEL``): the cvxpy problem is built once per
+  shape, with ``cp.Parameter`` s for the constraint matrix and the right-hand side (DPP),
+  so re-solves skip the compilation.
+
 Solver outcomes are data (:class:`LPSolution`), never exceptions; an infeasible LP
 says why with a rank analysis (at most ``rank R_v <= 9`` position equations are
 controllable by one shared rotation, §III-C; ``docs/reachability.md``).
@@ -17,11 +25,13 @@ Interior-point solvers (Clarabel) return a point in the relative interior of the
 optimal face, with tiny, sometimes negative, durations where a vertex has zeros and
 equality residuals of about 1e-8 relative. :func:`polish` turns it into a basic
 solution (at most ``rank(C A)`` non-zero durations) that solves the equations to
-round-off, without increasing the total time.
+round-off, without increasing the total time; on a simplex vertex it only corrects the
+equations by least squares on the support.
 """
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -30,13 +40,14 @@ from typing import Callable
 import numpy as np
 
 from swarmctl.core.goals import Goal
+from swarmctl.core.swarm import check_agents
 
 from .linalg import SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import rv_matrix
 
 # cvxpy.settings status words -> ours. cvxpy takes seconds to import: it is loaded with
-# the first TimeLP, so that specs validate without it.
+# the first cvxpy TimeLP, so that specs validate without it.
 _STATUS = {
     "optimal": "optimal",
     "optimal_inaccurate": "optimal_inaccurate",
@@ -46,6 +57,17 @@ _STATUS = {
     "unbounded": "unbounded",
     "unbounded_inaccurate": "unbounded",
 }  # anything else (user_limit, solver_error, None) is "solver_error"
+
+#: A simplex vertex is accepted as it is when ``|M t - b| <= VERTEX_RTOL |b|``.
+VERTEX_RTOL = 1e-12
+
+#: HiGHS model statuses (``highspy.HighsModelStatus`` names) -> ours; the rest is "solver_error".
+_HIGHS_STATUS = {
+    "kOptimal": "optimal",
+    "kInfeasible": "infeasible",
+    "kUnboundedOrInfeasible": "infeasible",  # sum t >= 0 on t >= 0: never unbounded
+    "kUnbounded": "unbounded",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -206,36 +228,107 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     return polished
 
 
+def _simplex_durations(t: np.ndarray) -> np.ndarray:
+    """A simplex vertex as durations: exact zeros off its support (and for round-off negatives)."""
+    t = np.asarray(t, dtype=float)
+    return np.where(t > ZERO_FRACTION * max(float(t.max()), 0.0), t, 0.0)
+
+
+def _residual(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> float:
+    """``|M t - b|`` (a dot product: np.linalg.norm costs more than the product on this size)."""
+    r = M @ t - b
+    return math.sqrt(float(r @ r))
+
+
 # --- the LP -------------------------------------------------------------------------
+
+
+class _HighsLP:
+    """``minimize sum t  s.t.  M t = b, t >= 0`` by HiGHS' simplex through highspy.
+
+    One HiGHS instance per shape; each solve passes the dense model column-wise.
+    Presolve is off: on these small dense LPs it finds nothing to remove and costs a third
+    of the solve. ``highspy._Highs`` is the bare solver (in highspy's ``__all__``); the
+    ``highspy.Highs`` wrapper would print a banner to stdout and route callbacks through Python.
+    """
+
+    def __init__(self, rows: int, columns: int, options: dict):
+        import highspy
+
+        self.highspy = highspy
+        self.highs = getattr(highspy, "_Highs", highspy.Highs)()
+        for name, value in {"output_flag": False, "presolve": "off", **options}.items():
+            if self.highs.setOptionValue(name, value) != highspy.HighsStatus.kOk:
+                raise ValueError(f"Expected a HiGHS option and a valid value, got {name}={value!r}")
+        self.rows, self.columns = rows, columns
+        self.cost = np.ones(columns)
+        self.lower, self.upper = np.zeros(columns), np.full(columns, highspy.kHighsInf)
+        self.starts = np.arange(0, rows * columns, rows, dtype=np.int32)
+        self.index = np.tile(np.arange(rows, dtype=np.int32), columns)
+        self.integrality = np.zeros(columns, dtype=np.int32)  # all continuous
+        self.colwise, self.minimize = int(highspy.MatrixFormat.kColwise), int(highspy.ObjSense.kMinimize)
+        self.statuses = {getattr(highspy.HighsModelStatus, name): ours for name, ours in _HIGHS_STATUS.items()}
+
+    def run(self, M: np.ndarray, b: np.ndarray, scale: float) -> tuple[str, str, np.ndarray | None]:
+        """``(raw status word, our status, t)``; ``b`` is scaled by ``1 / scale = 1 / |b|`` for the
+        solve, so HiGHS' absolute tolerances act relative to it (near the goal ``|b|`` is tiny)."""
+        error = self.highspy.HighsStatus.kError
+        values, rhs = np.ascontiguousarray(M.T).reshape(-1), b / scale
+        passed = self.highs.passModel(self.columns, self.rows, values.size, self.colwise, self.minimize, 0.0,
+                                      self.cost, self.lower, self.upper, rhs, rhs, self.starts, self.index, values,
+                                      self.integrality)
+        if passed == error or self.highs.run() == error:
+            return "error", "solver_error", None
+        model_status = self.highs.getModelStatus()
+        status = self.statuses.get(model_status, "solver_error")
+        if status != "optimal":
+            return self.highs.modelStatusToString(model_status), status, None
+        return "optimal", status, np.asarray(self.highs.getSolution().col_value) * scale
 
 
 class TimeLP:
     """``minimize sum t  s.t.  M t = b, t >= 0`` for ``M`` of shape ``(rows, columns)``.
 
-    The cvxpy problem is built once (``self.problem``); :meth:`solve` only sets the
-    parameters' values. Rank-deficient ``M`` (e.g. the centering goal, or more than 9
-    equations) is handled by rotating the rows onto an orthonormal basis of its
-    range and zeroing the rest, which keeps the shape; a right-hand side outside
-    that range is reported infeasible without calling the solver (it is an exact
-    Farkas certificate).
+    ``solver="HIGHS"`` uses HiGHS' simplex directly (:class:`_HighsLP`); any other name
+    is a cvxpy solver, and the cvxpy problem is built once (``self.problem``) so that
+    :meth:`solve` only sets the parameters' values. Both give the same optimal total
+    time to solver tolerance (``tests/test_lp_solvers.py``). Rank-deficient ``M`` (e.g.
+    the centering goal, or more than 9 equations) is handled by rotating the rows onto
+    an orthonormal basis of its range and zeroing the rest, which keeps the shape; a
+    right-hand side outside that range is reported infeasible without calling the
+    solver (it is an exact Farkas certificate).
     """
 
     def __init__(self, rows: int, columns: int, solver: str = "CLARABEL", **options):
-        import cvxpy as cp
-
         if rows < 1 or columns < 1:
             raise ValueError(f"Expected rows >= 1 and columns >= 1, got rows={rows}, columns={columns}")
         self.rows, self.columns = int(rows), int(columns)
         self.solver, self.options = solver, options
+        self.solves = 0
+        self.problem = None  # the cvxpy problem; None for HIGHS
+        if solver == "HIGHS":
+            self._highs = _HighsLP(self.rows, self.columns, options)
+            return
+        import cvxpy as cp
+
         self.matrix = cp.Parameter((self.rows, self.columns), name="M")
         self.rhs = cp.Parameter(self.rows, name="b")
         self.t = cp.Variable(self.columns, nonneg=True, name="t")
         self.problem = cp.Problem(cp.Minimize(cp.sum(self.t)), [self.matrix @ self.t == self.rhs])
-        self.solves = 0
 
     def solve(self, M: np.ndarray, b: np.ndarray) -> LPSolution:
         """Solve for this ``M`` (rows, columns) and ``b`` (rows,); never raises for solver failures."""
         return self._solve(M, b, dict)
+
+    def _run_cvxpy(self, M: np.ndarray, b: np.ndarray) -> tuple[str, str, np.ndarray | None]:
+        self.matrix.value, self.rhs.value = M, b
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # "solution may be inaccurate": the status says so
+            # No warm start: a solve then depends on (M, b) alone, not on what this problem
+            # solved before, so a problem shared by many runs gives each the plan a fresh one would.
+            self.problem.solve(solver=self.solver, **{"warm_start": False, **self.options})
+        raw = self.problem.status
+        return raw, _STATUS.get(raw, "solver_error"), self.t.value
 
     def _solve(self, M: np.ndarray, b: np.ndarray, context: Callable[[], dict]) -> LPSolution:
         """:meth:`solve`; ``context()`` gives :func:`explain_infeasible`'s keywords when needed."""
@@ -244,13 +337,28 @@ class TimeLP:
         if M.shape != (self.rows, self.columns) or b.shape != (self.rows,):
             raise ValueError(f"Expected M of shape {(self.rows, self.columns)} and b of shape ({self.rows},), "
                              f"got {M.shape} and {b.shape}")
-        if not (np.all(np.isfinite(M)) and np.all(np.isfinite(b))):
+        if not (np.isfinite(M).all() and np.isfinite(b).all()):
             raise ValueError("Expected finite M and b, got NaN or inf")
         self.solves += 1
         started = time.perf_counter()
-        if not np.any(b):
+        scale = math.sqrt(float(b @ b))
+        if scale == 0.0:
             zero = np.zeros(self.columns)
             return LPSolution("optimal", zero, 0.0, "already at the goal: all durations zero", 0.0)
+        exact = VERTEX_RTOL * scale
+        if self.problem is None:
+            # HiGHS takes dependent rows as they are: when its vertex solves the equations to
+            # round-off, the rank analysis below (an SVD, as costly as the solve) has nothing
+            # to add. Any other outcome goes the careful way, which also explains failures.
+            try:
+                raw, status, t = self._highs.run(M, b, scale)
+            except Exception:  # reported by the careful way's own attempt
+                status = "solver_error"
+            if status == "optimal" and np.isfinite(t).all():
+                vertex = _simplex_durations(t)
+                residual = _residual(M, b, vertex)
+                if residual <= exact:
+                    return self._optimal(raw, status, vertex, residual, time.perf_counter() - started)
         U, _, r = range_basis(M)
         M_solve, b_solve = M, b
         if r < self.rows:
@@ -259,30 +367,27 @@ class TimeLP:
                 return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()),
                                   None, time.perf_counter() - started)
             M_solve[r:], b_solve[r:] = 0.0, 0.0
-        self.matrix.value, self.rhs.value = M_solve, b_solve
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # "solution may be inaccurate": the status says so
-                self.problem.solve(solver=self.solver, **self.options)
+            if self.problem is None:
+                raw, status, t = self._highs.run(M_solve, b_solve, scale)
+            else:
+                raw, status, t = self._run_cvxpy(M_solve, b_solve)
         except Exception as exc:  # cp.error.SolverError and anything a solver raises: data, not a crash
             return LPSolution("solver_error", None, float("nan"),
                               f"{self.solver} failed: {type(exc).__name__}: {exc}", None,
                               time.perf_counter() - started)
-        raw = self.problem.status
-        status = _STATUS.get(raw, "solver_error")
         seconds = time.perf_counter() - started
         if status in ("optimal", "optimal_inaccurate"):
-            if self.t.value is None or not np.all(np.isfinite(self.t.value)):
+            if t is None or not np.all(np.isfinite(t)):
                 return LPSolution("solver_error", None, float("nan"),
                                   f"{self.solver} reported {raw} but returned no durations", None, seconds)
-            durations = polish(M, b, self.t.value)
-            residual = float(np.linalg.norm(M @ durations - b))
-            k = int(np.count_nonzero(durations))
-            message = (f"{raw}: {k} of {self.columns} durations non-zero, total time "
-                       f"{durations.sum():.6g}, |M t - b| = {residual:.3g}")
-            return LPSolution(status, durations, float(durations.sum()), message, residual, seconds)
+            # A simplex vertex solves the equations already; polish an interior point, or a vertex that does not.
+            durations = _simplex_durations(t) if self.problem is None else None
+            if durations is None or _residual(M, b, durations) > exact:
+                durations = polish(M, b, t)
+            return self._optimal(raw, status, durations, _residual(M, b, durations), seconds)
         if status == "infeasible":
-            note = "" if raw == "infeasible" else f" ({self.solver} status {raw})"
+            note = "" if raw.lower() == "infeasible" else f" ({self.solver} status {raw})"
             return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()) + note,
                               None, seconds)
         if status == "unbounded":
@@ -292,16 +397,32 @@ class TimeLP:
         return LPSolution("solver_error", None, float("nan"), f"{self.solver} stopped with status {raw}",
                           None, seconds)
 
+    def _optimal(self, raw: str, status: str, durations: np.ndarray, residual: float, seconds: float) -> LPSolution:
+        total = float(durations.sum())
+        message = (f"{raw}: {int(np.count_nonzero(durations))} of {self.columns} durations non-zero, total time "
+                   f"{total:.6g}, |M t - b| = {residual:.3g}")
+        return LPSolution(status, durations, total, message, residual, seconds)
+
     def solve_goal(self, goal: Goal, positions: np.ndarray, thrust: np.ndarray,
-                   rotations: np.ndarray) -> LPSolution:
+                   rotations: np.ndarray, G: np.ndarray | None = None) -> LPSolution:
         """The LP from ``positions`` to ``goal`` over the candidate ``rotations``.
 
-        An infeasible answer explains itself with the goal's equation count
-        (``rank C``) and ``rank R_v``.
+        ``G`` is :func:`~swarmctl.theory.reachability.goal_map` of this goal and thrust, for a
+        caller that keeps it (it is built here otherwise). An infeasible answer explains
+        itself with the goal's equation count (``rank C``) and ``rank R_v``.
         """
-        A = rv_matrix(thrust, rotations)
-        # Column j of C R_v is C applied to the displacement field V R_j^T: no dense C.
-        columns = A.T.reshape(len(A.T), goal.n_agents, goal.dim)
-        M, b = np.stack([goal.map.apply(c) for c in columns], axis=1), goal.error(positions)
+        thrust = check_agents("thrust", thrust, goal.dim)
+        d = goal.dim
+        rotations = np.asarray(rotations, dtype=float)
+        if rotations.ndim != 3 or rotations.shape[1:] != (d, d) or len(rotations) < 1:
+            raise ValueError(f"Expected rotations to have shape (N, {d}, {d}) with N >= 1, got {rotations.shape}")
+        # Column j of C R_v is C (V R_j^T), linear in R_j: apply C (O(n), no dense C) to the
+        # d^2 fields V E_ab^T once, then one product serves all N candidates.
+        if G is None:
+            fields = np.einsum("kab,ib->kia", np.eye(d * d).reshape(d * d, d, d), thrust)
+            G = np.stack([goal.map.apply(field) for field in fields], axis=1)
+        elif G.shape != (goal.rows, d * d):
+            raise ValueError(f"Expected G of shape ({goal.rows}, {d * d}), got {G.shape}")
+        M, b = G @ rotations.reshape(len(rotations), d * d).T, goal.error(positions)
         return self._solve(M, b, lambda: dict(n_agents=goal.n_agents, equations=matrix_rank(goal.C),
-                                               controllable=matrix_rank(A)))
+                                               controllable=matrix_rank(rv_matrix(thrust, rotations))))

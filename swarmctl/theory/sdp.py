@@ -143,7 +143,9 @@ class TimeSDP:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")  # "solution may be inaccurate": the status says so
-                    problem.solve(solver=solver, **self._options(solver))
+                    # No warm start: the answer depends on (P, b) alone, not on earlier solves
+                    # of this problem, which the controllers share across runs.
+                    problem.solve(solver=solver, **{"warm_start": False, **self._options(solver)})
             except Exception as exc:  # cp.error.SolverError and anything a solver raises: data
                 notes.append(f"{solver} failed: {type(exc).__name__}: {exc}")
                 continue
