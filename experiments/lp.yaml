@@ -1,7 +1,8 @@
 # Paper section III-D and IV, Fig. 5 and 7a: open-loop minimum-time LP (eq. 27) over N
 # candidate rotations, three samplers. The plan is executed by the simulator and the
-# runs table reports the solver status, N_k (segments), the plan time and the residual,
-# and T* (optimal_time) with time_ratio = plan time / T*; variant optimal plans T* itself.
+# runs table reports the solver status, N_k (segments), the plan's actuation time
+# (plan_duration), its compute time (plan_seconds) and the residual, and T* (optimal_time)
+# with time_ratio = plan_duration / T*; variant optimal plans T* itself.
 experiment: lp
 description: Open-loop LP (eq. 27) for three agents over N candidate rotations, three samplers (paper Fig. 5)
 seed: 1

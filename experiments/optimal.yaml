@@ -3,7 +3,7 @@
 # segments (closed form, S = (Xhat - X) V^-1); any other linear goal is an SDP over
 # conv SO(3) with at most four segments; two agents meet fastest in |x1 - x2| / |v1 - v2|.
 # Every plan is executed by the simulator before it is accepted; the runs table reports
-# optimal_time (T*), segments, solver_status, plan_time and residual.
+# optimal_time (T*), segments, solver_status, plan_duration (actuation time of the plan), plan_seconds (compute time) and residual.
 experiment: optimal
 description: Time-optimal open loop (closed form, SDP, two-agent meeting, closest mode), beyond the paper
 seed: 1

@@ -103,7 +103,7 @@ def test_lp_plan_reaches_the_goals(seed, n, thrust):
     assert 1 <= solution.segments <= 3 * n
     assert solution.total_time == pytest.approx(t.sum(), rel=1e-12)
     # The interior-point optimum is no better than the polished vertex.
-    assert solution.total_time <= controller._lps[M.shape].problem.value * (1 + 1e-7)
+    assert solution.total_time <= controller.lp.problem.value * (1 + 1e-7)
     assert result.status == "converged", result.message
     assert result.steps == solution.segments
     final = result.positions[-1]
@@ -113,7 +113,7 @@ def test_lp_plan_reaches_the_goals(seed, n, thrust):
     assert set(metrics) <= set(METRICS)
     assert metrics["solver_status"] == "optimal"
     assert metrics["segments"] == solution.segments
-    assert metrics["plan_time"] == solution.total_time
+    assert metrics["plan_duration"] == solution.total_time
     assert metrics["lp_solves"] == 1
     assert metrics["controllable_dof"] == 3 * n
     assert metrics["residual"] <= 1e-8
@@ -139,7 +139,7 @@ def test_more_than_nine_equations_are_infeasible_data(n):
     assert result.metrics["solver_status"] == "infeasible"
     assert result.metrics["controllable_dof"] == 9
     assert result.metrics["segments"] == 0
-    assert result.metrics["plan_time"] is None
+    assert result.metrics["plan_duration"] is None
     assert result.metrics["residual"] == pytest.approx(np.linalg.norm(goal.error(state.positions)))
 
 
@@ -182,7 +182,7 @@ def test_already_at_the_goal_is_an_empty_plan():
     state, _ = problem(0, 3)
     result = run(state, Goal.points(state.positions), LPPlan())
     assert result.status == "converged" and result.steps == 0
-    assert result.metrics["segments"] == 0 and result.metrics["plan_time"] == 0.0
+    assert result.metrics["segments"] == 0 and result.metrics["plan_duration"] == 0.0
 
 
 def test_consistent_goal_outside_the_cone_is_infeasible_with_reason():

@@ -150,7 +150,7 @@ def test_closed_form_plan_reaches_the_goal_in_t_star(seed):
     assert set(metrics) <= set(METRICS)
     assert metrics["solver_status"] == "optimal"
     assert metrics["optimal_time"] == pytest.approx(T, rel=1e-12)
-    assert metrics["plan_time"] == pytest.approx(T, rel=1e-12)
+    assert metrics["plan_duration"] == pytest.approx(T, rel=1e-12)
     assert metrics["segments"] == plan.segments
     assert metrics["residual"] <= 1e-8
     assert metrics["time_ratio"] == pytest.approx(1.0, abs=1e-12)
@@ -198,7 +198,7 @@ def test_lp_reports_optimal_time_and_ratio():
     result = run(state, goal, LPPlan(rotations=200))
     T_star = theory.minimum_time(square_S(state, goal))
     assert result.metrics["optimal_time"] == pytest.approx(T_star, rel=1e-12)
-    assert result.metrics["time_ratio"] == pytest.approx(result.metrics["plan_time"] / T_star, rel=1e-12)
+    assert result.metrics["time_ratio"] == pytest.approx(result.metrics["plan_duration"] / T_star, rel=1e-12)
     assert result.metrics["time_ratio"] >= 1.0 - 1e-9
     four, _ = problem(6, 4)
     infeasible = run(four, Goal.points(np.zeros((4, 3))), LPPlan())
@@ -393,7 +393,7 @@ def test_goals_equal_to_starts_are_an_empty_plan():
     result = run(state, Goal.points(state.positions), OptimalPlan())
     assert result.status == "converged" and result.steps == 0
     assert result.metrics["optimal_time"] == 0.0 and result.metrics["segments"] == 0
-    assert result.metrics["plan_time"] == 0.0 and "time_ratio" not in result.metrics
+    assert result.metrics["plan_duration"] == 0.0 and "time_ratio" not in result.metrics
 
 
 def test_bad_arguments_are_clear_errors():

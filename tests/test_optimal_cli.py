@@ -19,13 +19,13 @@ def runs(tmp_path: Path, name: str, *overrides: str) -> pd.DataFrame:
 
 def test_optimal_scenario(tmp_path):
     table = runs(tmp_path, "optimal")
-    assert {"optimal_time", "segments", "solver_status", "plan_time", "residual"} <= set(table.columns)
+    assert {"optimal_time", "segments", "solver_status", "plan_duration", "residual"} <= set(table.columns)
     reached = table.drop(index=["four_points", "four_points_closest"])
     assert (reached["status"] == "converged").all(), reached["message"].to_dict()
     assert (reached["solver_status"] == "optimal").all()
     assert (reached["residual"] <= 1e-8).all()
     assert (reached["segments"] <= 4).all()
-    np.testing.assert_allclose(reached["plan_time"], reached["optimal_time"], rtol=1e-9)
+    np.testing.assert_allclose(reached["plan_duration"], reached["optimal_time"], rtol=1e-9)
     np.testing.assert_allclose(reached["total_time"], reached["optimal_time"], rtol=1e-9)
     assert table.loc["two_meet", "segments"] == 1 and table.loc["pair_of_five", "segments"] == 1
     assert (table.loc[["three_points", "four_meet", "four_chase"], "segments"] <= 3).all()

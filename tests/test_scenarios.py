@@ -41,7 +41,7 @@ def test_lp_scenario_reports_status_segments_and_residual(tmp_path):
     runs = run(tmp_path, "lp")
     assert (runs["solver_status"] == "optimal").all()
     assert (runs["segments"] <= 9).all() and (runs["residual"] < 1e-8).all()
-    np.testing.assert_allclose(runs["plan_time"], runs["total_time"], rtol=1e-12)
+    np.testing.assert_allclose(runs["plan_duration"], runs["total_time"], rtol=1e-12)
     assert runs.loc["euler_xyx", "total_time"] == pytest.approx(runs.loc["euler_xyx_sorted", "total_time"])
 
 

@@ -47,13 +47,13 @@ class ControllerReport:
     metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)
 
 
-def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_time: float | None,
+def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_duration: float | None,
                 optimal_time: float | None, describe: Callable[[], str]) -> ControllerReport:
     """The report of an open-loop planner: its failure (``infeasible`` ...) becomes the run's
     status and message; a plan adds ``time_ratio`` when the minimum time T* is known and
     ``describe()`` to the message."""
     if ok and optimal_time:
-        metrics = {**metrics, "time_ratio": plan_time / optimal_time}
+        metrics = {**metrics, "time_ratio": plan_duration / optimal_time}
     if not ok:
         return ControllerReport(status=status, message=failure, metrics=metrics)
     return ControllerReport(status=None, message=describe(), metrics=metrics)

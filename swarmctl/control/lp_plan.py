@@ -3,12 +3,16 @@
 ``LPPlan`` is the minimum-time LP (eq. 27, §IV) over a random candidate set,
 generalised to any goal ``C x = d`` (:mod:`swarmctl.theory.lp`). Final positions depend
 on the plan only through ``S = sum_j t_j R_j`` (``docs/reachability.md``), so the
-segment order changes the path but not where the agents end up.
+segment order changes the path but not where the agents end up. The cvxpy problems
+(the LP, and the SDP behind T*) come from :mod:`swarmctl.control.compiled`, so only the
+first run of a shape in a process pays their compilation.
 """
 
 from __future__ import annotations
 
 from typing import Literal
+
+import time
 
 import numpy as np
 from pydantic import Field
@@ -16,13 +20,12 @@ from pydantic import Field
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
 from swarmctl.core.swarm import SwarmState
-from swarmctl.theory.lp import TimeLP
 from swarmctl.theory.planner import optimal_time
 from swarmctl.theory.reachability import rv_rank
-from swarmctl.theory.sdp import TimeSDP
 
 from . import metrics as m
 from .base import ControllerReport, plan_report
+from .compiled import time_lp, time_sdp
 from .playback import PlanPlayback
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
@@ -49,7 +52,8 @@ class LPPlan(PlanPlayback):
     (infeasible, unbounded, solver error) is empty, and :meth:`report` gives the LP's
     status and its reason in words. The report also carries ``optimal_time``, T* of the same
     problem over all rotations (:func:`swarmctl.theory.planner.optimal_time`; null when the goal is
-    unreachable), and ``time_ratio`` = plan time / T* (>= 1: Fig. 7a with its limit).
+    unreachable), ``time_ratio`` = plan duration / T* (>= 1: Fig. 7a with its limit) and
+    ``plan_seconds``, the wall-clock time of drawing the candidates and solving the LP.
     """
 
     name = "lp"
@@ -64,21 +68,17 @@ class LPPlan(PlanPlayback):
         if order not in ORDERS:
             raise ValueError(f"Expected order to be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
         self.sampler, self.rotations, self.order = sampler, int(rotations), order
-        self._lps: dict[tuple[int, int], TimeLP] = {}  # one cvxpy problem per shape, reused across runs
-        self._sdp: TimeSDP | None = None  # for T*, where the closed form does not apply
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.goal = goal
+        started = time.perf_counter()
         self.candidates = sample_rotations(self.sampler, self.rotations, rng)
-        shape = (goal.rows, self.rotations)
-        if shape not in self._lps:
-            self._lps[shape] = TimeLP(*shape)
-        self.solution = self._lps[shape].solve_goal(goal, state.positions, state.thrust, self.candidates)
+        self.lp = time_lp(goal.rows, self.rotations)
+        self.solution = self.lp.solve_goal(goal, state.positions, state.thrust, self.candidates)
+        self.plan_seconds = time.perf_counter() - started
         self.controllable_dof = rv_rank(state.thrust, self.candidates)
-        if self._sdp is None:
-            self._sdp = TimeSDP()
-        self.optimal_time = optimal_time(state, goal, self._sdp)
+        self.optimal_time = optimal_time(state, goal, time_sdp())  # where the closed form does not apply
         plan = self.solution.plan(self.candidates)
         self.start(plan.longest_first() if self.order == "sorted" else plan)
 
@@ -88,7 +88,8 @@ class LPPlan(PlanPlayback):
         metrics = {
             "solver_status": solution.status,
             "segments": solution.segments,
-            "plan_time": solution.total_time if solution.ok else None,
+            "plan_duration": solution.total_time if solution.ok else None,
+            "plan_seconds": self.plan_seconds,
             "residual": residual,
             "lp_solves": 1,
             "controllable_dof": self.controllable_dof,
@@ -96,13 +97,13 @@ class LPPlan(PlanPlayback):
         }
         return plan_report(
             ok=solution.ok, status=solution.status, failure=f"LP {solution.status}: {solution.message}",
-            metrics=metrics, plan_time=solution.total_time, optimal_time=self.optimal_time,
+            metrics=metrics, plan_duration=solution.total_time, optimal_time=self.optimal_time,
             describe=lambda: (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
-                              f"from {self.rotations} {self.sampler} candidates, plan time "
+                              f"from {self.rotations} {self.sampler} candidates, plan duration "
                               f"{solution.total_time:.6g}, residual |C x - d| = {residual:.3g}"))
 
 
 register(ControllerKind(
     "lp", LPPlan, LPSettings, lambda s: LPPlan(sampler=s.sampler, rotations=s.rotations, order=s.order),
-    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.PLAN_TIME, m.RESIDUAL, m.LP_SOLVES, m.CONTROLLABLE_DOF, m.OPTIMAL_TIME,
-             m.TIME_RATIO)))
+    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL, m.LP_SOLVES, m.PLAN_SECONDS,
+             m.CONTROLLABLE_DOF, m.OPTIMAL_TIME, m.TIME_RATIO)))

@@ -23,7 +23,9 @@ class Metric:
 SOLVER_STATUS = Metric("solver_status", "string", "planner's solver status: optimal, optimal_inaccurate, "
                        "infeasible, unbounded or solver_error")
 SEGMENTS = Metric("segments", "int64", "segments of an open-loop plan with non-zero duration (the paper's N_k)")
-PLAN_TIME = Metric("plan_time", "float64", "total duration of the planned segments")
+PLAN_DURATION = Metric("plan_duration", "float64", "total actuation time of the planned segments")
+PLAN_SECONDS = Metric("plan_seconds", "float64", "wall-clock seconds spent planning: the open-loop planners' "
+                      "solve at reset, the LP-selected feedback's LP solves in total (machine dependent)")
 RESIDUAL = Metric("residual", "float64", "|C x - d| after the plan was executed by the simulator; for a goal no "
                   "command reaches (infeasible), the least-squares residual of the reachable set")
 LP_SOLVES = Metric("lp_solves", "int64", "linear programs solved during the run")
@@ -35,10 +37,15 @@ MAX_DEVIATION_X_RATE = Metric("max_deviation_x_rate", "float64", "orbit: max_dev
                               "(constant across w when the deviation scales as 1/w)")
 OPTIMAL_TIME = Metric("optimal_time", "float64", "T*: the least total actuation time that realizes the goal "
                       "(docs/minimum-time.md)")
-TIME_RATIO = Metric("time_ratio", "float64", "plan_time / optimal_time: how far a plan is from the minimum time")
+TIME_RATIO = Metric("time_ratio", "float64", "plan_duration / optimal_time: how far a plan is from the "
+                   "minimum time")
 CONTROLLABLE_DOF = Metric("controllable_dof", "int64", "position degrees of freedom the shared rotation can "
                           "control, rank of R_v in eq. (14)")
 
+#: Metrics that measure the computer, not the run: identical runs differ in them, so
+#: comparisons of runs tables leave them out (with ``io.tables.WALL_CLOCK_COLUMNS``).
+WALL_CLOCK = (PLAN_SECONDS.name,)
+
 #: The shared metrics, in the order of the runs table's columns.
-SHARED = (SOLVER_STATUS, SEGMENTS, PLAN_TIME, RESIDUAL, LP_SOLVES, DRIFT_PER_CYCLE, MAX_DEVIATION,
-          MAX_DEVIATION_X_RATE, OPTIMAL_TIME, TIME_RATIO, CONTROLLABLE_DOF)
+SHARED = (SOLVER_STATUS, SEGMENTS, PLAN_DURATION, RESIDUAL, LP_SOLVES, PLAN_SECONDS, DRIFT_PER_CYCLE,
+          MAX_DEVIATION, MAX_DEVIATION_X_RATE, OPTIMAL_TIME, TIME_RATIO, CONTROLLABLE_DOF)

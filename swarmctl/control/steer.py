@@ -74,10 +74,10 @@ class SteerOne(Controller):
         return list(self._plan)
 
     def report(self, result) -> ControllerReport:
-        plan_time = float(self._plan[1].duration) if self._plan else 0.0
-        return ControllerReport(metrics={"segments": 1 if plan_time > 0 else 0, "plan_time": plan_time,
+        duration = float(self._plan[1].duration) if self._plan else 0.0
+        return ControllerReport(metrics={"segments": 1 if duration > 0 else 0, "plan_duration": duration,
                                "residual": float(np.sqrt(2.0 * result.final_objective))})
 
 
 register(ControllerKind("steer", SteerOne, SteerSettings, lambda s: SteerOne(),
-                        metrics=(m.SEGMENTS, m.PLAN_TIME, m.RESIDUAL)))
+                        metrics=(m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL)))

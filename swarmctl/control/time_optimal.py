@@ -3,12 +3,15 @@
 ``OptimalPlan`` solves once at reset with :func:`swarmctl.theory.planner.solve` (closed
 form ``T* = s1 + s2 - sign(det S) s3`` where the goal fixes S, the two-agent meeting, the
 SDP otherwise), which executes the plan before accepting it, then plays it back one
-segment per step like :class:`swarmctl.control.lp_plan.LPPlan`.
+segment per step like :class:`swarmctl.control.lp_plan.LPPlan`. The SDP's cvxpy problem
+comes from :mod:`swarmctl.control.compiled`, so only the first run in a process compiles it.
 """
 
 from __future__ import annotations
 
 from typing import Literal
+
+import time
 
 import numpy as np
 from pydantic import Field
@@ -17,10 +20,10 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.theory.plan import EMPTY_PLAN
 from swarmctl.theory.planner import MODES, solve
-from swarmctl.theory.sdp import TimeSDP
 
 from . import metrics as m
 from .base import ControllerReport, plan_report
+from .compiled import time_sdp
 from .playback import PlanPlayback
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
@@ -54,12 +57,14 @@ class OptimalPlan(PlanPlayback):
         if mode not in MODES:
             raise ValueError(f"Expected mode to be one of {', '.join(map(repr, MODES))}, got {mode!r}")
         self.mode = mode
-        self.sdp = TimeSDP(solver)  # checks the solver; one cvxpy problem per shape, reused
+        self.sdp = time_sdp(solver)  # checks the solver; one cvxpy problem per shape, shared by every run
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.goal = goal
+        started = time.perf_counter()
         self.solution = solve(state, goal, self.mode, self.sdp)
+        self.plan_seconds = time.perf_counter() - started
         self.start(self.solution.plan if self.solution.ok else EMPTY_PLAN)
 
     def report(self, result) -> ControllerReport:
@@ -69,19 +74,21 @@ class OptimalPlan(PlanPlayback):
             "solver_status": solution.status,
             "segments": self.plan.segments,
             "optimal_time": solution.optimal_time,
-            "plan_time": self.plan.total_time if solution.ok else None,
+            "plan_duration": self.plan.total_time if solution.ok else None,
+            "plan_seconds": self.plan_seconds,
             # The least reachable |C x - d| when there is no plan (infeasible), else the end state's.
             "residual": executed if solution.ok else solution.floor,
         }
         return plan_report(
             ok=solution.ok, status=solution.status, failure=f"optimal {solution.status}: {solution.message}",
-            metrics=metrics, plan_time=self.plan.total_time, optimal_time=solution.optimal_time,
+            metrics=metrics, plan_duration=self.plan.total_time, optimal_time=solution.optimal_time,
             describe=lambda: (f"{result.message}; optimal plan ({solution.method}, {solution.status}) of "
-                              f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan time "
+                              f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan duration "
                               f"{self.plan.total_time:.9g}, residual |C x - d| = {executed:.3g}: "
                               f"{solution.message}"))
 
 
 register(ControllerKind(
     "optimal", OptimalPlan, OptimalSettings, lambda s: OptimalPlan(mode=s.mode, solver=s.solver),
-    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.OPTIMAL_TIME, m.PLAN_TIME, m.RESIDUAL, m.TIME_RATIO)))
+    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.OPTIMAL_TIME, m.PLAN_DURATION, m.RESIDUAL, m.PLAN_SECONDS,
+             m.TIME_RATIO)))

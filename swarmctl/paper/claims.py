@@ -301,7 +301,7 @@ def check_fig7a(r: Results) -> dict[str, Measurement]:
     opt_words = ""
     if len(opt):
         opt_words = (f"; the optimal planner realizes T* on {int((opt['status'] == 'converged').sum())}/{len(opt)} "
-                     f"problems (plan time / T* = {_fmt(float(opt['time_ratio'].max()), 6)})")
+                     f"problems (plan duration / T* = {_fmt(float(opt['time_ratio'].max()), 6)})")
     # Pass: no LP plan is shorter than T* (1e-6 relative slack for the solver's tolerance).
     out["fig7a.above_tstar"] = Measurement(
         f"smallest LP(N)/T* over {len(ok)} feasible LP runs: {_fmt(lowest, 7)}" + opt_words,

@@ -58,7 +58,7 @@ def draw_fig5(results: Results, stem: Path) -> list[Path]:
         label_3d(ax)
         auto_view(ax, np.vstack([pos.reshape(-1, 3), goals]))
         ax.set_title(f"({'ab'[col]}) {run.n_agents} agents: LP plan of N_k = {int(run.segments)} segments, "
-                     f"T = {run.plan_time:.4g}", fontsize=10)
+                     f"T = {run.plan_duration:.4g}", fontsize=10)
         ax.legend(handles=agent_handles(pos.shape[1]) + marker_handles(extra=[
             Line2D([], [], color="black", lw=1, label="thrust of the next segment")]), fontsize=7, loc="upper left")
         bottom = fig.add_subplot(2, len(variants), len(variants) + col + 1)
@@ -157,10 +157,10 @@ def draw_fig7a(results: Results, stem: Path) -> list[Path]:
     left, right = fig.subplots(1, 2)
     first = lp[lp["repetition"] == lp["repetition"].min()]
     feasible = first[first["feasible"]]
-    left.semilogx(feasible["N"], feasible["plan_time"], "o-", color="black", label="LP(N), total path length")
+    left.semilogx(feasible["N"], feasible["plan_duration"], "o-", color="black", label="LP(N), total path length")
     bad = first[~first["feasible"]]
     if len(bad):
-        left.semilogx(bad["N"], np.full(len(bad), feasible["plan_time"].max()), "x", color="tab:red", ms=9,
+        left.semilogx(bad["N"], np.full(len(bad), feasible["plan_duration"].max()), "x", color="tab:red", ms=9,
                       label="LP infeasible")
     t_star = float(first["optimal_time"].iloc[0])
     left.axhline(t_star, color="tab:red", ls="--", label=f"T* = {t_star:.4g} (minimum time, all rotations)")

@@ -235,10 +235,10 @@ def meeting_point(results: Results, key: str) -> np.ndarray:
 
 
 def lp_table(results: Results) -> pd.DataFrame:
-    """Fig. 7a's runs: one row per (problem, N) with plan time, T* and their ratio."""
+    """Fig. 7a's runs: one row per (problem, N) with plan duration, T* and their ratio."""
     lp = results.runs[results.runs["controller"] == "lp"].copy()
     lp["N"] = [int(results.task(k).spec.controller.rotations) for k in lp["run_key"]]
-    lp["feasible"] = lp["solver_status"].isin(["optimal", "optimal_inaccurate"]) & lp["plan_time"].notna()
+    lp["feasible"] = lp["solver_status"].isin(["optimal", "optimal_inaccurate"]) & lp["plan_duration"].notna()
     return lp.sort_values(["repetition", "N"], kind="stable")
 
 
