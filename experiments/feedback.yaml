@@ -18,5 +18,5 @@ controller:
   stall_steps: 200
 variants:
   random: {controller: {kind: random, sampler: haar}}     # tol, max_steps, stall_steps as above
-  lp_select: {controller: {kind: lp_select, candidates: 51, min_step: 0.02}}
+  lp_select: {controller: {kind: lp_select, sampler: chain, first_candidates: 201, candidates: 51, min_step: 0.02}}
   greedy: {}

@@ -8,11 +8,14 @@ import pytest
 from helpers import reference_problem as problem  # (seed, n=3): sphere thrusts, starts randn * 5, goals randn * 2
 from helpers import run_controller
 
+from swarmctl.control import compiled
 from swarmctl.control.lp_select import LPSelect
 from swarmctl.core.goals import Goal
+from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
 from swarmctl.sim.loop import StopRule
+from swarmctl.theory.lp import TimeLP
 
 
 def run(seed, controller=None, n=3, max_steps=300):
@@ -34,9 +37,32 @@ def test_three_agents_converge_with_non_increasing_objective():
         assert result.steps <= 300
         assert result.final_objective <= 1e-6
         assert non_increasing(result.objective)
-        assert set(result.metrics) == {"lp_solves"} <= set(METRICS)
+        assert set(result.metrics) == {"lp_solves", "plan_seconds"} <= set(METRICS)
+        assert result.metrics["plan_seconds"] > 0.0
         solves.append(result.metrics["lp_solves"])
     assert max(solves) > 1  # the set was refreshed when its best step fell below min_step
+
+
+def test_the_first_lp_is_the_open_loop_one_over_201_chain_rotations():
+    state, goal = problem(1)
+    controller = LPSelect()
+    controller.reset(state, goal, np.random.default_rng(0))
+    assert controller.lp_solves == 1 and controller.lp.columns == 201
+    candidates = sample_rotations("chain", 201, np.random.default_rng(0))  # the same draw
+    open_loop = TimeLP(goal.rows, 201).solve_goal(goal, state.positions, state.thrust, candidates)
+    np.testing.assert_array_equal(controller.selected, candidates[open_loop.support])
+
+
+def test_a_short_best_step_resolves_over_51_fresh_chain_rotations():
+    state, goal = problem(1)
+    controller = LPSelect(min_step=np.inf)  # every step is short: re-solve at every step
+    controller.reset(state, goal, np.random.default_rng(0))
+    controller(state, goal)
+    assert controller.lp_solves == 2 and controller.lp.columns == 51
+    # Each step re-solves at most max_resolves times, and stops once the LP's whole plan
+    # is shorter than min_step.
+    result = run(0, LPSelect(min_step=0.5, max_resolves=3), max_steps=100)
+    assert 1 < result.metrics["lp_solves"] <= 1 + 3 * result.steps
 
 
 def test_each_step_holds_the_selected_rotation_with_the_largest_step():
@@ -52,7 +78,8 @@ def test_each_step_holds_the_selected_rotation_with_the_largest_step():
     assert min(np.abs(R - S).max() for S in controller.selected) <= 1e-12
 
 
-def test_one_cvxpy_problem_serves_every_resolve(monkeypatch):
+def test_highs_and_cvxpy_select_the_same_rotations(monkeypatch):
+    compiled.clear()
     built = []
 
     class Counting(cp.Problem):
@@ -61,27 +88,33 @@ def test_one_cvxpy_problem_serves_every_resolve(monkeypatch):
             super().__init__(*args, **kwargs)
 
     monkeypatch.setattr(cp, "Problem", Counting)
-    controller = LPSelect()
-    result = run(0, controller, max_steps=60)
-    assert result.metrics["lp_solves"] > 1
-    assert len(built) == 1 and controller.lp.problem is built[0]
-    assert controller.lp.solves == result.metrics["lp_solves"]
+    fast = run(0, LPSelect(), max_steps=60)
+    assert fast.metrics["lp_solves"] > 1 and not built  # HiGHS directly, no cvxpy problem
+    reference = run(0, LPSelect(lp_solver="CLARABEL"), max_steps=60)
+    again = run(0, LPSelect(lp_solver="CLARABEL"), max_steps=60)
+    assert len(built) == 2  # one cvxpy problem per shape (201 and 51 columns) for every run and re-solve
+    assert fast.steps == reference.steps and fast.metrics["lp_solves"] == reference.metrics["lp_solves"]
+    np.testing.assert_allclose(fast.positions, reference.positions, rtol=0, atol=1e-9)
+    assert np.array_equal(reference.positions, again.positions)
 
 
 def test_same_seed_gives_identical_runs():
     first, second = run(2, max_steps=80), run(2, max_steps=80)
     for name in ("time", "objective", "duration", "orientation", "positions", "world_thrust"):
         assert np.array_equal(getattr(first, name), getattr(second, name)), name
-    assert first.metrics == second.metrics and first.status == second.status
-    other = run(2, max_steps=80, controller=LPSelect(sampler="haar"))
+    wall_clock = {"plan_seconds"}  # compute time, not a result
+    assert {k: v for k, v in first.metrics.items() if k not in wall_clock} == \
+        {k: v for k, v in second.metrics.items() if k not in wall_clock}
+    assert first.status == second.status
+    other = run(2, max_steps=80, controller=LPSelect(sampler="euler-xyx"))
     assert not np.array_equal(first.positions, other.positions)
 
 
 def test_infeasible_lp_falls_back_to_all_candidates_and_still_moves():
     controller = LPSelect()
     result = run(3, controller, n=5, max_steps=40)  # 15 equations > 9 DOF: every LP is infeasible
-    assert controller.fallbacks == controller.lp_solves >= 1
-    assert len(controller.selected) == controller.candidates
+    assert controller.fallbacks == controller.lp_solves > 1
+    assert len(controller.selected) == controller.candidates  # the last re-solve's whole chain
     assert non_increasing(result.objective)
     assert result.final_objective < 0.9 * result.initial_objective
 
@@ -91,6 +124,10 @@ def test_rejects_bad_arguments_and_planar_swarms():
         LPSelect(sampler="grid")
     with pytest.raises(ValueError, match="candidates"):
         LPSelect(candidates=0)
+    with pytest.raises(ValueError, match="first_candidates"):
+        LPSelect(first_candidates=2.5)
+    with pytest.raises(ValueError, match=r"lp_solver.*'HIGHS', 'CLARABEL'.*'GUROBI'"):
+        LPSelect(lp_solver="GUROBI")
     with pytest.raises(ValueError, match="min_step"):
         LPSelect(min_step=-1.0)
     with pytest.raises(ValueError, match="max_resolves"):

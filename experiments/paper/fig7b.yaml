@@ -1,7 +1,7 @@
 # Paper Fig. 7b (sections III-E, IV): feedback with eq. (31)'s step and three ways to
 # choose the held rotation: (i) random (Haar), (ii) the LP-selected rotations (reference
-# ClosedloopLP: 51 candidates, re-solved when the best step falls below 0.02), (iii)
-# greedy (exact). Variants share seeds, so the three methods meet the same problems.
+# ClosedloopLP: the open-loop LP over 201 chain rotations first, then a fresh chain of 51
+# whenever the best step falls below 0.02), (iii) greedy (exact). Variants share seeds, so the three methods meet the same problems.
 # Thrust directions are uniform on the sphere: the reference code's positive-octant
 # thrusts are nearly parallel, and on most such problems random rotations do not
 # converge within max_steps, which leaves too few problems to compare on.
@@ -27,5 +27,5 @@ record:
   rerun: first
 variants:
   random: {controller: {kind: random, sampler: haar}}     # tol, max_steps, stall_steps as above
-  lp_select: {controller: {kind: lp_select, candidates: 51, min_step: 0.02}}
+  lp_select: {controller: {kind: lp_select, sampler: chain, first_candidates: 201, candidates: 51, min_step: 0.02}}
   greedy: {}

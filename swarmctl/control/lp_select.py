@@ -1,16 +1,19 @@
 """Feedback over LP-selected rotations: the reference ``ClosedloopLP.m`` (paper §IV, Fig. 7b (ii)).
 
 The controller keeps a current set of rotations: those with non-zero duration in the
-minimum-time LP (``swarmctl.theory.lp``) solved from the current state over a fresh set of
-``candidates`` random rotations. Each step it holds the rotation of that set with the
-largest eq.-(31) step. When the best step falls below ``min_step`` it re-solves the
-LP from the current state with a fresh candidate set (at most ``max_resolves`` times
-in one step) and picks again. One :class:`~swarmctl.theory.lp.TimeLP` (cvxpy Parameters)
-serves every re-solve of a run.
+minimum-time LP (``swarmctl.theory.lp``). The first set is the open-loop LP's, solved at
+reset from the start over ``first_candidates`` rotations (201 chain rotations in the
+reference). Each step holds the rotation of the set with the largest eq.-(31) step.
+When that step falls below ``min_step`` the LP is re-solved from the current state over
+``candidates`` fresh rotations (a chain of 51 in the reference), and the step takes the
+best rotation of the new set. Near the goal every step is short, so it re-solves at
+almost every step: the LPs are solved by HiGHS' simplex directly (about 0.2-0.5 ms for
+9 x 51, where cvxpy takes 6-10 ms), ``docs/methods.md``.
 """
 
 from __future__ import annotations
 
+import time
 from typing import Literal
 
 import numpy as np
@@ -20,22 +23,36 @@ from swarmctl.core.commands import Command, Rotate, Translate
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
 from swarmctl.core.swarm import SwarmState
-from swarmctl.theory.lp import TimeLP
+from swarmctl.theory.reachability import goal_map
 
 from . import metrics as m
 from .base import Controller, ControllerReport
+from .compiled import time_lp
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
+
+LP_SOLVERS = ("HIGHS", "CLARABEL")
+
+
+def _count(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"Expected {name} to be an integer >= 1, got {value!r}")
+    return int(value)
 
 
 class LPSelectSettings(ControllerSettings):
     """Feedback over LP-selected rotations (reference ClosedloopLP, paper Fig. 7b, method ii)."""
 
     kind: Literal["lp_select"]
-    sampler: RotationSampler = "euler-xyx"
-    candidates: int = Field(51, ge=1, description="candidate rotations per LP solve")
+    sampler: RotationSampler = Field("chain", description="candidate rotations: chain (the reference's alternating "
+                                     "Rx/Ry chain from I), euler-xyx (paper section IV) or haar")
+    first_candidates: int = Field(201, ge=1, description="candidates of the first LP, the open-loop one from the start")
+    candidates: int = Field(51, ge=1, description="candidate rotations of each re-solve")
     min_step: float = Field(0.02, ge=0, description="re-solve the LP when the best step falls below this")
-    max_resolves: int = Field(20, ge=1, description="at most this many LP re-solves per control step")
+    max_resolves: int = Field(1, ge=1, description="at most this many LP re-solves per control step")
+    # Not ``solver``: a variant over a greedy base (``solver: exact``) keeps the keys its kind accepts.
+    lp_solver: Literal["HIGHS", "CLARABEL"] = Field("HIGHS", description="HIGHS: HiGHS' simplex directly (fast); "
+                                                    "CLARABEL: through cvxpy (the same optimal time, 5-20x slower)")
 
 
 class LPSelect(Controller):
@@ -46,64 +63,71 @@ class LPSelect(Controller):
     dims = (3,)
     dims_reason = "it samples 3D rotations"
 
-    def __init__(self, sampler: str = "euler-xyx", candidates: int = 51, min_step: float = 0.02,
-                 max_resolves: int = 20):
+    def __init__(self, sampler: str = "chain", candidates: int = 51, min_step: float = 0.02,
+                 max_resolves: int = 1, first_candidates: int = 201, lp_solver: str = "HIGHS"):
         check_kind(sampler)
-        if isinstance(candidates, bool) or not isinstance(candidates, (int, np.integer)) or candidates < 1:
-            raise ValueError(f"Expected candidates to be an integer >= 1, got {candidates!r}")
         if not min_step >= 0:  # inf re-solves every step (the reference's LP_mode = 1)
             raise ValueError(f"Expected min_step >= 0 (inf: re-solve every step), got {min_step}")
-        if isinstance(max_resolves, bool) or not isinstance(max_resolves, (int, np.integer)) or max_resolves < 1:
-            raise ValueError(f"Expected max_resolves to be an integer >= 1, got {max_resolves!r}")
-        self.sampler, self.candidates = sampler, int(candidates)
-        self.min_step, self.max_resolves = float(min_step), int(max_resolves)
-        self._lps: dict[tuple[int, int], TimeLP] = {}
+        if lp_solver not in LP_SOLVERS:
+            raise ValueError(f"Expected lp_solver to be one of {', '.join(map(repr, LP_SOLVERS))}, got {lp_solver!r}")
+        self.sampler, self.lp_solver = sampler, lp_solver
+        self.candidates, self.first_candidates = _count("candidates", candidates), _count("first_candidates",
+                                                                                          first_candidates)
+        self.min_step, self.max_resolves = float(min_step), _count("max_resolves", max_resolves)
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.rng = rng
-        shape = (goal.rows, self.candidates)
-        if shape not in self._lps:
-            self._lps[shape] = TimeLP(*shape)
-        self.lp = self._lps[shape]
-        self.selected = np.zeros((0, 3, 3))  # empty: the first step solves the LP
-        self.lp_solves = 0
-        self.fallbacks = 0
+        self.lp_solves = self.fallbacks = 0
+        self.plan_seconds = 0.0
+        self._thrust = None
+        self._resolve(state, goal, self.first_candidates)  # the open-loop LP from the start
 
-    def _resolve(self, state: SwarmState, goal: Goal) -> float:
-        """Re-solve from ``state`` over fresh candidates; return the LP's total time (inf if none)."""
-        candidates = sample_rotations(self.sampler, self.candidates, self.rng)
-        solution = self.lp.solve_goal(goal, state.positions, state.thrust, candidates)
+    def _resolve(self, state: SwarmState, goal: Goal, count: int) -> float:
+        """Solve from ``state`` over ``count`` fresh candidates; return the LP's total time (inf if none)."""
+        started = time.perf_counter()
+        candidates = sample_rotations(self.sampler, count, self.rng)
+        self.lp = time_lp(goal.rows, count, self.lp_solver)
+        solution = self.lp.solve_goal(goal, state.positions, state.thrust, candidates, G=self._goal_map(state, goal))
         self.lp_solves += 1
         if solution.ok and solution.segments > 0:
-            self.selected = candidates[solution.support]
-            return solution.total_time
+            self.selected, total = candidates[solution.support], solution.total_time
         else:
             # The LP is infeasible (e.g. more than 9 position equations, §III-C), failed, or
             # selects nothing: fall back to the whole candidate set so the controller still
-            # moves, like random-rotation feedback with the best of `candidates` rotations.
-            self.selected = candidates
+            # moves, like random-rotation feedback with the best of `count` rotations.
+            self.selected, total = candidates, float("inf")
             self.fallbacks += 1
-            return float("inf")
+        self.plan_seconds += time.perf_counter() - started
+        return total
 
-    def _best(self, state: SwarmState, goal: Goal) -> tuple[np.ndarray | None, float]:
-        best, best_tau = None, -1.0
-        for R in self.selected:
-            tau = goal.optimal_step(state.positions, state.world_thrust(R))
-            if tau > best_tau:
-                best, best_tau = R, tau
-        return best, best_tau
+    def _goal_map(self, state: SwarmState, goal: Goal) -> np.ndarray:
+        """G with C (V R^T) = G vec(R) (O(n), no dense C): the LP's columns and every
+        candidate's C w from one (m, 9) map, rebuilt only when the thrust changes (noise)."""
+        if self._thrust is None or not np.array_equal(self._thrust, state.thrust):
+            self._thrust, self._G = state.thrust.copy(), goal_map(goal, state.thrust)
+            self._w2 = float(np.vdot(state.thrust, state.thrust))  # |V R^T|^2, the same for every R
+        return self._G
+
+    def _best(self, state: SwarmState, goal: Goal) -> tuple[np.ndarray, float]:
+        """The selected rotation with the largest eq.-(31) step, and that step (as
+        :meth:`Goal.optimal_step`, for every selected rotation at once)."""
+        Cw = self._goal_map(state, goal) @ self.selected.reshape(len(self.selected), 9).T
+        numerator = goal.error(state.positions) @ Cw
+        denominator = np.einsum("mk,mk->k", Cw, Cw)
+        useful = (numerator > 0.0) & (denominator > 1e-24 * self._w2)
+        taus = np.where(useful, numerator, 0.0) / np.where(useful, denominator, 1.0)
+        k = int(np.argmax(taus))
+        return self.selected[k], float(taus[k])
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         best, tau = self._best(state, goal)
         for _ in range(self.max_resolves):
             if tau >= self.min_step:
                 break
-            plan_time = self._resolve(state, goal)
-            R, step = self._best(state, goal)
-            if step > tau:  # keep the best rotation seen this step, old set or new
-                best, tau = R, step
-            if plan_time < self.min_step:
+            total = self._resolve(state, goal, self.candidates)
+            best, tau = self._best(state, goal)
+            if total < self.min_step:
                 # The whole minimum-time plan from here is shorter than min_step, so no hold
                 # can be expected to reach it (for goals with |C R V| independent of R, as
                 # for fixed points with equal speeds, tau <= |e| / |C w| <= minimum time):
@@ -113,10 +137,11 @@ class LPSelect(Controller):
         return [Rotate(state.orientation.T @ best), Translate(max(tau, 0.0))]
 
     def report(self, result) -> ControllerReport:
-        return ControllerReport(metrics={"lp_solves": self.lp_solves})
+        return ControllerReport(metrics={"lp_solves": self.lp_solves, "plan_seconds": self.plan_seconds})
 
 
 register(ControllerKind(
     "lp_select", LPSelect, LPSelectSettings,
-    lambda s: LPSelect(sampler=s.sampler, candidates=s.candidates, min_step=s.min_step, max_resolves=s.max_resolves),
-    metrics=(m.LP_SOLVES,)))
+    lambda s: LPSelect(sampler=s.sampler, candidates=s.candidates, min_step=s.min_step, max_resolves=s.max_resolves,
+                       first_candidates=s.first_candidates, lp_solver=s.lp_solver),
+    metrics=(m.LP_SOLVES, m.PLAN_SECONDS)))
