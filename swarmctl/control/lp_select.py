@@ -7,8 +7,8 @@ reference). Each step holds the rotation of the set with the largest eq.-(31) st
 When that step falls below ``min_step`` the LP is re-solved from the current state over
 ``candidates`` fresh rotations (a chain of 51 in the reference), and the step takes the
 best rotation of the new set. Near the goal every step is short, so it re-solves at
-almost every step: the LPs are solved by HiGHS' simplex directly (about 0.2-0.5 ms for
-9 x 51, where cvxpy takes 6-10 ms), ``docs/methods.md``.
+almost every step: the LPs are solved by HiGHS' simplex directly (1.4 ms for 9 x 51 on
+the development machine, 7x less than through cvxpy; ``docs/methods.md``).
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class LPSelectSettings(ControllerSettings):
     max_resolves: int = Field(1, ge=1, description="at most this many LP re-solves per control step")
     # Not ``solver``: a variant over a greedy base (``solver: exact``) keeps the keys its kind accepts.
     lp_solver: Literal["HIGHS", "CLARABEL"] = Field("HIGHS", description="HIGHS: HiGHS' simplex directly (fast); "
-                                                    "CLARABEL: through cvxpy (the same optimal time, 5-20x slower)")
+                                                    "CLARABEL: through cvxpy (the same optimal time, about 7x slower)")
 
 
 class LPSelect(Controller):

@@ -11,8 +11,9 @@ the paper's ``R_v`` of eq. (14). For a goal ``V(x) = 1/2 |C x - d|^2`` the LP is
 
 * ``solver="HIGHS"``: HiGHS' dual simplex called directly through ``highspy`` (the model
   passed as arrays, no modelling layer). It returns a vertex, and a solve of the 9 x 51
-  LP of the LP-selected feedback costs about 0.2 ms, against 6-10 ms through cvxpy, whose
-  parameter stuffing, not the solver, is most of each solve (``docs/methods.md``).
+  LP of the LP-selected feedback costs 1.4 ms on the development machine, against 10 ms
+  through cvxpy, whose parameter stuffing, not the solver, is most of each solve
+  (``docs/methods.md``).
 * any cvxpy solver name (default ``CLARABEL``): the cvxpy problem is built once per
   shape, with ``cp.Parameter`` s for the constraint matrix and the right-hand side (DPP),
   so re-solves skip the compilation.
