@@ -12,7 +12,7 @@ from swarmctl.io.tables import EXECUTION_COLUMNS
 
 
 def _tables(out):
-    runs = pd.read_parquet(out / "runs").drop(columns=list(EXECUTION_COLUMNS)).sort_values("run_key")
+    runs = pd.read_parquet(out / "runs").drop(columns=list(EXECUTION_COLUMNS), errors="ignore").sort_values("run_key")
     steps = pd.read_parquet(out / "steps").sort_values(["run_key", "step"])
     trajectories = pd.read_parquet(out / "trajectories").sort_values(["run_key", "step", "agent"])
     return [t.reset_index(drop=True) for t in (runs, steps, trajectories)]

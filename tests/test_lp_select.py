@@ -69,12 +69,12 @@ def test_each_step_holds_the_selected_rotation_with_the_largest_step():
     state, goal = problem(1)
     controller = LPSelect()
     controller.reset(state, goal, np.random.default_rng(0))
-    rotate, translate = controller(state, goal)
-    R = state.orientation @ rotate.matrix
+    (hold,) = controller(state, goal)
+    R = hold.orientation
     assert 1 <= len(controller.selected) <= 9  # the LP's non-zero durations
     taus = [goal.optimal_step(state.positions, state.world_thrust(S)) for S in controller.selected]
-    assert translate.duration == pytest.approx(max(taus), rel=1e-12)
-    assert translate.duration >= controller.min_step
+    assert hold.duration == pytest.approx(max(taus), rel=1e-12)
+    assert hold.duration >= controller.min_step
     assert min(np.abs(R - S).max() for S in controller.selected) <= 1e-12
 
 

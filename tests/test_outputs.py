@@ -126,8 +126,8 @@ def test_same_spec_and_seed_give_the_same_bytes(tmp_path):
     second = _run(tmp_path / "b")
     for name in ("steps/part-00000.parquet", "trajectories/part-00000.parquet"):
         assert (first / name).read_bytes() == (second / name).read_bytes(), name
-    runs_a = pd.read_parquet(first / "runs").drop(columns=list(tables.EXECUTION_COLUMNS))
-    runs_b = pd.read_parquet(second / "runs").drop(columns=list(tables.EXECUTION_COLUMNS))
+    runs_a = pd.read_parquet(first / "runs").drop(columns=list(tables.EXECUTION_COLUMNS), errors="ignore")
+    runs_b = pd.read_parquet(second / "runs").drop(columns=list(tables.EXECUTION_COLUMNS), errors="ignore")
     pd.testing.assert_frame_equal(runs_a, runs_b)
     # ... and a different seed gives a different run
     third = _run(tmp_path / "c", "seed=7")

@@ -69,6 +69,9 @@ class LPPlan(PlanPlayback):
             raise ValueError(f"Expected order to be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
         self.sampler, self.rotations, self.order = sampler, int(rotations), order
 
+    def warm_up(self) -> None:
+        import cvxpy  # noqa: F401 - seconds, once per process
+
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.goal = goal

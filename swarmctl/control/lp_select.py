@@ -19,7 +19,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from swarmctl.core.commands import Command, Rotate, Translate
+from swarmctl.core.commands import Command, Hold
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
 from swarmctl.core.swarm import SwarmState
@@ -74,6 +74,12 @@ class LPSelect(Controller):
         self.candidates, self.first_candidates = _count("candidates", candidates), _count("first_candidates",
                                                                                           first_candidates)
         self.min_step, self.max_resolves = float(min_step), _count("max_resolves", max_resolves)
+
+    def warm_up(self) -> None:
+        if self.lp_solver == "HIGHS":
+            import highspy  # noqa: F401
+        else:
+            import cvxpy  # noqa: F401 - seconds, once per process
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
@@ -133,8 +139,7 @@ class LPSelect(Controller):
                 # for fixed points with equal speeds, tau <= |e| / |C w| <= minimum time):
                 # stop re-solving in this step. Near the goal this is every step.
                 break
-        # Body-frame increment that lands on the absolute orientation: R_now (R_now^T R) = R.
-        return [Rotate(state.orientation.T @ best), Translate(max(tau, 0.0))]
+        return [Hold(best, max(tau, 0.0))]
 
     def report(self, result) -> ControllerReport:
         return ControllerReport(metrics={"lp_solves": self.lp_solves, "plan_seconds": self.plan_seconds})

@@ -59,6 +59,9 @@ class OptimalPlan(PlanPlayback):
         self.mode = mode
         self.sdp = time_sdp(solver)  # checks the solver; one cvxpy problem per shape, shared by every run
 
+    def warm_up(self) -> None:
+        import cvxpy  # noqa: F401 - seconds, once per process
+
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.goal = goal

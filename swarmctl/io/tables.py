@@ -14,6 +14,7 @@ import numpy as np
 import pyarrow as pa
 
 from swarmctl.control import registry
+from swarmctl.control.metrics import WALL_CLOCK
 from swarmctl.sim.loop import RunResult
 
 
@@ -75,7 +76,7 @@ METRICS: dict[str, tuple[pa.DataType, str]] = {
 }
 
 #: Columns that depend on the wall clock and so differ between identical runs.
-WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at")
+WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at") + WALL_CLOCK
 #: Columns that say how a run was executed (how the runner grouped it, which depends on the
 #: workers and on what was already done), never what it computed.
 EXECUTION_COLUMNS = WALL_CLOCK_COLUMNS + ("engine", "batch_size")
