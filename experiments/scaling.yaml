@@ -4,7 +4,7 @@
 # each. The tolerance is Fig. 7d's per agent (V <= 0.05 n: a mean squared distance to the
 # origin of 0.1) and every run has the same budget of 2,000 control steps. `swarmctl
 # reproduce scaling` draws the fraction converged, the time to converge and the wall time
-# per step against n; docs/performance.md discusses what it shows.
+# per step against n; docs/validation.md says what it shows.
 experiment: scaling
 description: Greedy feedback with thrust perturbations to the origin for n = 10 to 100,000 agents
 seed: 7

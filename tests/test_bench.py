@@ -5,7 +5,6 @@ shared and noisy): only that the numbers exist, are positive and finite."""
 from __future__ import annotations
 
 import functools
-import importlib.util
 from dataclasses import fields
 
 import helpers
@@ -59,14 +58,10 @@ def test_the_step_rows_compare_the_same_work(quick):
     assert timed["note"].str.contains("same final positions").all()
 
 
-def test_batched_column_is_na_until_the_batched_engine_exists(quick):
+def test_batch_rows_time_both_engines(quick):
     _, _, csv = quick
     rows = csv[csv["benchmark"] == "batch"]
-    assert (rows["reference"] > 0).all()  # the one-run loop is always measured
-    if importlib.util.find_spec("swarmctl.sim.batch") is None:
-        assert rows["value"].isna().all() and rows["ratio"].isna().all()
-    else:
-        assert (rows["value"] > 0).all()
+    assert len(rows) and (rows["reference"] > 0).all() and (rows["value"] > 0).all() and (rows["ratio"] > 0).all()
 
 
 def test_markdown_file_and_output_hold_the_machine_and_every_row(quick):

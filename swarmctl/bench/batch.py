@@ -9,8 +9,6 @@ column is ``n/a`` and only the one-run loop is measured.
 
 from __future__ import annotations
 
-import importlib.util
-import statistics
 from typing import Callable
 
 from swarmctl.experiment.build import RunInputs, build
@@ -19,7 +17,7 @@ from swarmctl.sim.loop import simulate
 from . import machine
 from .paths import variant
 from .table import Row
-from .timing import clock, paired, repeated
+from .timing import clock, paired
 
 SIZES = (1, 10, 50, 200)
 QUICK_SIZES = (1, 2)
@@ -38,14 +36,7 @@ def _one_by_one(inputs: list[RunInputs]) -> list:
 
 
 def _batched(inputs: list[RunInputs]):
-    """The batched engine on the same runs; None while ``swarmctl.sim.batch`` does not exist.
-
-    INTEGRATOR: fill in the call to ``swarmctl.sim.batch.simulate_batch`` with its real
-    signature (and, if its results are comparable run by run, check them against
-    ``_one_by_one`` once outside the timing, as the step benchmark does).
-    """
-    if importlib.util.find_spec("swarmctl.sim.batch") is None:
-        return None
+    """The batched engine on the same runs (the same results to the bit, tests/test_batch.py)."""
     from swarmctl.sim.batch import simulate_batch
 
     return simulate_batch(inputs)
@@ -53,7 +44,6 @@ def _batched(inputs: list[RunInputs]):
 
 def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
     rows = []
-    available = _batched(problems(1)) is not None
     with machine.single_thread():
         for count in QUICK_SIZES if quick else SIZES:
             repeats = 1 if quick else (3 if count <= 50 else 2)
@@ -67,14 +57,7 @@ def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
                 inputs = problems(count)
                 return clock(lambda: _batched(inputs))
 
-            case = f"B={count}"
-            if available:
-                timed = paired(batched, one_by_one, repeats)
-                rows.append(Row("batch", case, "s", timed.median(), timed.reference_median(), "B one-run simulations",
-                                timed.ratio(), timed.repeats, f"{SPEC} {VARIANT}"))
-            else:
-                seconds = statistics.median(repeated(one_by_one, repeats))
-                rows.append(Row("batch", case, "s", None, seconds, "B one-run simulations", None, repeats,
-                                f"{SPEC} {VARIANT}; {seconds / count * 1e3:.3g} ms per run one by one; "
-                                "swarmctl.sim.batch is not there yet"))
+            timed = paired(batched, one_by_one, repeats)
+            rows.append(Row("batch", f"B={count}", "s", timed.median(), timed.reference_median(),
+                            "B one-run simulations", timed.ratio(), timed.repeats, f"{SPEC} {VARIANT}"))
     return rows

@@ -56,7 +56,7 @@ def numpy_loop(positions: np.ndarray, thrust: np.ndarray, steps: int) -> np.ndar
         r = -x
         U, _, Wt = np.linalg.svd(r.T @ thrust)
         U[:, 2] *= np.sign(np.linalg.det(U @ Wt))
-        W = thrust @ (U @ Wt).T
+        W = thrust @ np.ascontiguousarray((U @ Wt).T)
         tau = max(0.0, float(np.sum(r * W)) / float(np.sum(W * W)))
         x += tau * W
     return x

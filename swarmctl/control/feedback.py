@@ -91,7 +91,7 @@ def hold_batch(goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray,
                target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`_hold` for a batch ``(k, ...)``: the world thrusts ``(k, n, d)`` under the target
     orientations and eq. (31)'s hold times ``(k,)``."""
-    w = thrust @ target.transpose(0, 2, 1)
+    w = thrust @ np.ascontiguousarray(target.transpose(0, 2, 1))  # as SwarmState.world_thrust
     return w, goals.optimal_step(positions, w)
 
 

@@ -10,9 +10,8 @@ first run of a shape in a process pays their compilation.
 
 from __future__ import annotations
 
-from typing import Literal
-
 import time
+from typing import Literal
 
 import numpy as np
 from pydantic import Field

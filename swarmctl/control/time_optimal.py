@@ -9,9 +9,8 @@ comes from :mod:`swarmctl.control.compiled`, so only the first run in a process 
 
 from __future__ import annotations
 
-from typing import Literal
-
 import time
+from typing import Literal
 
 import numpy as np
 from pydantic import Field

@@ -87,7 +87,7 @@ class SwarmState:
     def world_thrust(self, orientation: np.ndarray | None = None) -> np.ndarray:
         """Velocities ``R v_i`` in the world frame, ``(n, d)``."""
         R = self.orientation if orientation is None else orientation
-        return self.thrust @ R.T
+        return self.thrust @ np.ascontiguousarray(R.T)  # a transposed view is 6x slower in BLAS
 
     # --- commands -------------------------------------------------------------
 
@@ -114,7 +114,7 @@ class SwarmState:
         if duration == 0.0:
             return SwarmState(self.positions, self.thrust, R, self.time)
         if world_thrust is None:
-            world_thrust = self.thrust @ R.T
+            world_thrust = self.thrust @ np.ascontiguousarray(R.T)
         elif world_thrust.shape != self.thrust.shape or not _same(world_thrust[0], R @ self.thrust[0]):
             raise ValueError(f"Expected world_thrust = thrust @ orientation.T of shape {self.thrust.shape}, "
                              f"got shape {world_thrust.shape} that does not match it")

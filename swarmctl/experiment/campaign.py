@@ -21,8 +21,8 @@ from swarmctl.io import tables
 from swarmctl.io.manifest import write_manifest
 from swarmctl.io.store import ResultsDir
 
-from .build import RunOutcome, execute
 from .batching import batches, run_batch
+from .build import RunOutcome, execute
 from .executors import InlineExecutor, worker_count
 from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
 from .sweep import RunPlan, RunTask

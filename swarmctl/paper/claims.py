@@ -394,7 +394,8 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
     return {
         # Pass: every run of the smallest swarm converges.
         "scaling.small": Measurement(
-            f"{small.converged}/{small.runs} runs at n = {small.n_agents} converge within {budget} steps, median "
+            f"{int(small.converged)}/{int(small.runs)} runs at n = {int(small.n_agents)} converge within {budget} "
+            "steps, median "
             f"time {_fmt(small.t_median, 4)}", small.fraction == 1.0, float(small.fraction)),
         # Pass: the fraction never rises with n.
         "scaling.large": Measurement(

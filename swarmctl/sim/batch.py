@@ -261,5 +261,5 @@ def simulate_batch(problems: Sequence[BatchRun], on_step: Callable[[int, float],
         results.append(_run_result(
             p.controller, status=status, message=message, time=arrays["time"], objective=arrays["objective"],
             duration=arrays["duration"], orientation=arrays["orientation"], positions=arrays["positions"],
-            thrust=arrays["thrust"], world_thrust=arrays["thrust"] @ arrays["orientation"].transpose(0, 2, 1), markers=p.goal.markers))
+            thrust=arrays["thrust"], world_thrust=arrays["thrust"] @ np.ascontiguousarray(arrays["orientation"].transpose(0, 2, 1)), markers=p.goal.markers))
     return results

@@ -87,7 +87,7 @@ class FrameRecorder:
             positions, thrust = state.positions, state.thrust
         else:
             positions, thrust = state.positions[self.agents], state.thrust[self.agents]
-        self.emit(step, positions, thrust @ state.orientation.T)
+        self.emit(step, positions, thrust @ np.ascontiguousarray(state.orientation.T))
 
     def emit(self, step: int, positions: np.ndarray, world_thrust: np.ndarray) -> None:
         """Keep one frame; override to stream frames elsewhere instead."""
