@@ -137,3 +137,22 @@ def test_failed_write_leaves_nothing(tmp_path, spatial, monkeypatch):
         write_recording(path, spatial, run_key="exp-0002", experiment="exp")
     assert [p.name for p in tmp_path.iterdir()] == ["run.rrd"]
     assert path.read_bytes() == before
+
+
+def test_a_sampled_large_run_shows_its_sample_and_its_targets_only(tmp_path):
+    from swarmctl.sim.frames import FrameRecorder, sample_agents
+    from swarmctl.sim.loop import simulate
+
+    rng = np.random.default_rng(4)
+    goal = Goal.points(rng.normal(size=(60, 3)))
+    state = octant_state(rng, 60, 3)
+    agents = sample_agents(60, 7)
+    result = simulate(state, goal, Greedy(), StopRule(tol=0.0, max_steps=5, stall_steps=6), rng,
+                      recorders=[FrameRecorder(agents=agents)])
+    path = _write(tmp_path, result)
+    subprocess.run([str(RERUN), "rrd", "verify", str(path)], check=True, capture_output=True)
+    steps, positions = _temporal(path, "/world/agents", "Points3D:positions")
+    assert steps.tolist() == list(range(6)) and all(len(p) == 7 for p in positions.to_pylist())
+    static = RrdReader(path).stream().filter(content="/world/goals", is_static=True).to_chunks()
+    goals = pa.concat_arrays([c.to_record_batch().column("Points3D:positions") for c in static])
+    np.testing.assert_allclose(_vec3(goals), goal.markers[agents], rtol=1e-6)  # float32 in the recording

@@ -144,13 +144,16 @@ def _log(rec: rr.RecordingStream, result: RunResult, summary: str) -> None:
     )
     if len(result.markers):
         markers = _as_3d(result.markers)
+        names = np.arange(len(markers))
+        if frames.agents is not None and len(markers) == result.n_agents:  # one target per agent: the sample's
+            markers, names = markers[frames.agents], frames.agents
         rec.log(
             "world/goals",
             rr.Points3D(
                 markers,
                 colors=GOAL_COLOR,
                 radii=rr.Radius.ui_points(6.0),
-                labels=[f"goal {i}" for i in range(len(markers))],
+                labels=[f"goal {i}" for i in names],
             ),
             static=True,
             strict=True,
