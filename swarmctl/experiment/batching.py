@@ -52,7 +52,7 @@ def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = N
     """Run tasks of one spec together and write each run's outputs; their records. Any process."""
     from swarmctl.sim.batch import identical_inputs, simulate_batch, supports_batch
 
-    from .campaign import _recorders, finish, run_task
+    from .campaign import finish, run_recorders, run_task
 
     if len(jobs) == 1:
         return [run_task(jobs[0], on_step)]
@@ -74,7 +74,7 @@ def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = N
     engine = "shared" if shared else "batched"
     records = []
     for spec, job, result in zip(specs, jobs, results):
-        shown, writer = _recorders(spec, store, job["key"], bool(job["record"]))
+        shown, writer = run_recorders(spec, store, job["key"], bool(job["record"]))
         _replay(result, [r for r in (shown, writer) if r is not None])
         if shown is not None:  # the recording shows what its recorder kept, as after a single run
             result = replace(result, frames=shown.frames())

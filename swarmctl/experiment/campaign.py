@@ -39,7 +39,7 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
             "spec": task.spec.model_dump(mode="json")}
 
 
-def _recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
+def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
     """The run's frame recorders: a sample for its Rerun recording, then its streamed trajectories."""
     from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
 
@@ -58,7 +58,7 @@ def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> 
     """Run one task and write its outputs; return its record. Runs in any process."""
     store = ResultsDir(job["out"])
     spec = ExperimentSpec.model_validate(job["spec"])
-    shown, writer = _recorders(spec, store, job["key"], bool(job["record"]))
+    shown, writer = run_recorders(spec, store, job["key"], bool(job["record"]))
     outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step,
                       [r for r in (shown, writer) if r is not None])
     return finish(store, job, spec, outcome, shown, writer)
