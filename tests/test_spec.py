@@ -232,7 +232,7 @@ def test_unknown_kind_is_rejected_with_a_suggestion(write, old, new, needle, key
     pytest.param([(POSITIONS, "  positions: {sample: uniform, low: 1, high: 0}")], "positions:", "swarm.positions",
                  "expected high > low", "got low = 1.0, high = 0.0", id="uniform-high-low"),
     pytest.param([("experiment: greedy", "experiment: ../escape")], "experiment:", "experiment",
-                 "expected a name of letters", "got '../escape'", id="unsafe-name"),
+                 "expected a name of at most 100 letters", "got '../escape'", id="unsafe-name"),
     pytest.param([(GOAL, "  kind: agent\n  agent: 3")], "agent: 3", "goal.agent",
                  "expected an agent index in [0, 2] (swarm.n = 3)", "got 3", id="goal-agent-out-of-range"),
     pytest.param([(GOAL, "  kind: coordinates\n  targets:\n    - {agent: 0, axis: x}\n    - {agent: 5, axis: y}")],

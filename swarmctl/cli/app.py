@@ -103,7 +103,7 @@ def run(
     from swarmctl.experiment.campaign import OutputConflict, run_plan
     from swarmctl.experiment.executors import make_executor, parse_scheduler
     from swarmctl.io.manifest import environment
-    from swarmctl.io.store import Busy
+    from swarmctl.io.store import Refused
 
     plan = _load_plan(spec_path, overrides, repetitions)
     try:
@@ -139,7 +139,7 @@ def run(
             summary = run_plan(plan, target, executor, manifest=base, force=force, retry_failed=retry_failed,
                                on_start=sweep_progress.start, on_done=done,
                                on_step=step_progress if few else None)
-    except (OutputConflict, Busy) as exc:
+    except (OutputConflict, Refused) as exc:
         _bad_input([str(exc)])
     finally:
         sweep_progress.close()
@@ -220,11 +220,11 @@ def compact(
     Example: `swarmctl compact results/perturbation`
     """
     from swarmctl.experiment.campaign import NotResults, compact_results
-    from swarmctl.io.store import Busy
+    from swarmctl.io.store import Refused
 
     try:
         done, planned = compact_results(results_dir)
-    except (NotResults, Busy) as exc:
+    except (NotResults, Refused) as exc:
         _bad_input([str(exc)])
     out.print(f"compacted {done} of {planned} runs in {results_dir}", markup=False)
 

@@ -307,7 +307,8 @@ def axis_values(axis: Any) -> list:
 
 # --- the whole spec ---------------------------------------------------------------
 
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+#: Names that become folder and file names: no separators, no leading dot, no newline, short.
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
 
 
 class ExperimentSpec(StrictModel):
@@ -349,9 +350,10 @@ class ExperimentSpec(StrictModel):
     @field_validator("experiment")
     @classmethod
     def _safe_name(cls, value: str) -> str:
-        if not _NAME.match(value):
+        if not _NAME.fullmatch(value):
             raise ValueError(
-                f"expected a name of letters, digits, '_', '-' or '.' that starts with a letter or digit, got {value!r}"
+                "expected a name of at most 100 letters, digits, '_', '-' or '.' that starts with a letter or digit, "
+                f"got {value if len(value) <= 40 else value[:40] + '...'!r}"
             )
         return value
 
@@ -359,8 +361,9 @@ class ExperimentSpec(StrictModel):
     @classmethod
     def _variant_names(cls, value: dict) -> dict:
         for name in value:
-            if not _NAME.match(name):
-                raise ValueError(f"expected variant names of letters, digits, '_', '-' or '.', got {name!r}")
+            if not _NAME.fullmatch(name):
+                raise ValueError(f"expected variant names of at most 100 letters, digits, '_', '-' or '.', got "
+                                 f"{name if len(name) <= 40 else name[:40] + '...'!r}")
         return value
 
     @model_validator(mode="after")

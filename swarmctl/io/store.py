@@ -11,22 +11,26 @@ Layout of ``results/<experiment>/``::
     parts/<run_key>/record.json      a run's record; written last, so it marks the run done
     parts/<run_key>/steps.parquet    a run's tables until they are compacted into the datasets
     parts/<run_key>/trajectories.parquet
-    .lock                            held while a swarmctl process works here
+    .lock                            held while a swarmctl process works here (never opened
+                                       through a symbolic link)
 
 Every file is written under a dot-name in its own directory and renamed into place
 (dot-files are ignored by Parquet dataset readers), so a reader never sees half a
 file, and ``kill -9`` at any moment leaves only complete runs and stray temporaries,
-which the next run removes. A run is done when its ``record.json`` exists and says
-so; the datasets are rebuilt from the records and parts (``swarmctl compact``), with
-steps and trajectories first and the runs table last.
+which the next run removes (only the names it writes, where it writes them). A run
+is done when its ``record.json`` exists and says so; the datasets are rebuilt from
+the records and parts (``swarmctl compact``), with steps and trajectories first and
+the runs table last.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
+import re
 import shutil
 from pathlib import Path
 from typing import Iterator
@@ -42,8 +46,22 @@ TABLES = ("steps", "trajectories", "goals")
 SCHEMAS = {"steps": STEPS_SCHEMA, "trajectories": TRAJECTORIES_SCHEMA, "goals": GOALS_SCHEMA}
 
 
-class Busy(Exception):
+class Refused(Exception):
+    """The directory cannot be used as it is (the message says why and what to do)."""
+
+
+class Busy(Refused):
     """Another swarmctl process holds the directory."""
+
+
+#: The temporaries this program writes (``.NAME.tmp-PID`` beside NAME, ``swarmctl.io.atomic``),
+#: by folder below the results directory: only these are removed after a crash.
+_TEMPORARIES = {
+    ".": re.compile(r"\.manifest\.json\.tmp-\d+"),
+    "dataset": re.compile(r"\.part-00000\.parquet\.tmp-\d+"),
+    "parts": re.compile(r"\.(record\.json|steps\.parquet|goals\.parquet|trajectories\.parquet)\.tmp-\d+"),
+    "recordings": re.compile(r"\.[0-9a-f]{16}\.rrd\.tmp-\d+"),
+}
 
 
 class ResultsDir:
@@ -60,7 +78,14 @@ class ResultsDir:
     def lock(self) -> Iterator[None]:
         """Hold the directory exclusively (an advisory ``flock``; released when the process dies)."""
         self.path.mkdir(parents=True, exist_ok=True)
-        handle = open(self.path / ".lock", "a+")
+        try:  # never through a link: the lock file is truncated and written below
+            fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as exc:
+            if exc.errno != errno.ELOOP:
+                raise
+            raise Refused(f"--out: {self.path / '.lock'} is a symbolic link; expected swarmctl's own lock file, "
+                          "remove the link or choose another --out") from None
+        handle = os.fdopen(fd, "r+")
         try:
             try:
                 fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -79,10 +104,19 @@ class ResultsDir:
             handle.close()
 
     def _remove_temporaries(self) -> None:
-        """Temporaries of a process that was killed mid-write (``.NAME.tmp-PID``)."""
-        for tmp in self.path.rglob(".*.tmp-*"):
-            with contextlib.suppress(FileNotFoundError):
-                tmp.unlink()
+        """Temporaries of a process that was killed mid-write: only the names this program
+        writes, where it writes them (``_TEMPORARIES``); a user's own dot-files stay."""
+        folders = [(self.path, _TEMPORARIES["."]), (self.recordings, _TEMPORARIES["recordings"])]
+        folders += [(self.path / name, _TEMPORARIES["dataset"]) for name in ("runs", *TABLES)]
+        if self.parts.is_dir():
+            folders += [(part, _TEMPORARIES["parts"]) for part in self.parts.iterdir() if part.is_dir()]
+        for folder, pattern in folders:
+            if not folder.is_dir():
+                continue
+            for tmp in folder.iterdir():
+                if pattern.fullmatch(tmp.name) and not tmp.is_symlink():
+                    with contextlib.suppress(FileNotFoundError):
+                        tmp.unlink()
 
     # --- what is done -----------------------------------------------------------
 

@@ -1,0 +1,54 @@
+"""Nothing outside swarmctl's own files is touched: the lock through a link, others' temporaries, unsafe names."""
+
+from __future__ import annotations
+
+import os
+
+from helpers import EXPERIMENTS, invoke, run_spec
+
+from swarmctl.io.store import ResultsDir
+
+
+def test_a_lock_that_is_a_link_is_refused_and_its_target_kept(tmp_path):
+    out = tmp_path / "d"
+    out.mkdir()
+    precious = tmp_path / "notes.txt"
+    precious.write_text("mine\n")
+    os.symlink(precious, out / ".lock")
+    result = invoke("run", EXPERIMENTS / "steer.yaml", "--out", out, "--quiet")
+    assert result.exit_code == 2, result.output
+    assert ".lock is a symbolic link" in result.output and "Traceback" not in result.output
+    assert precious.read_text() == "mine\n"
+    assert not (out / "runs").exists()
+
+
+def test_start_up_removes_only_its_own_temporaries(tmp_path):
+    out = tmp_path / "d"
+    (out / "x").mkdir(parents=True)
+    (out / "parts" / "0123456789abcdef").mkdir(parents=True)
+    (out / "steps").mkdir()
+    theirs = [out / "x" / ".notes.tmp-1", out / ".todo.tmp-2", out / "steps" / ".mine.parquet.tmp-3"]
+    ours = [out / ".manifest.json.tmp-77", out / "steps" / ".part-00000.parquet.tmp-78",
+            out / "parts" / "0123456789abcdef" / ".record.json.tmp-79"]
+    for path in theirs + ours:
+        path.write_text("x")
+    with ResultsDir(out).lock():
+        pass
+    assert all(p.exists() for p in theirs)
+    assert not any(p.exists() for p in ours)
+
+
+def test_names_with_a_newline_or_too_long_are_refused(tmp_path):
+    text = (EXPERIMENTS / "steer.yaml").read_text()
+    for name, shown in (('"x\\n"', "'x\\n'"), ("a" * 300, "'" + "a" * 40 + "...'")):
+        spec = tmp_path / "spec.yaml"
+        spec.write_text(text.replace("experiment: steer", f"experiment: {name}", 1))
+        result = invoke("run", spec, "--out", tmp_path / "o", "--quiet")
+        assert result.exit_code == 2, result.output
+        assert "experiment" in result.output and shown in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_normal_run_still_takes_and_leaves_its_lock(tmp_path):
+    out = run_spec(EXPERIMENTS / "steer.yaml", tmp_path / "d")
+    assert (out / ".lock").is_file() and not (out / ".lock").is_symlink()
