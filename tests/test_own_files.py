@@ -52,3 +52,14 @@ def test_names_with_a_newline_or_too_long_are_refused(tmp_path):
 def test_a_normal_run_still_takes_and_leaves_its_lock(tmp_path):
     out = run_spec(EXPERIMENTS / "steer.yaml", tmp_path / "d")
     assert (out / ".lock").is_file() and not (out / ".lock").is_symlink()
+
+
+def test_the_run_summary_names_only_what_it_wrote(tmp_path):
+    result = invoke("run", EXPERIMENTS / "steer.yaml", "record.trajectories=false", "record.rerun=none",
+                    "--out", tmp_path / "d")
+    assert result.exit_code == 0, result.output
+    line = next(line for line in result.output.splitlines() if "wrote" in line)
+    assert "(runs/, steps/, goals/, manifest.json)" in line
+    assert not (tmp_path / "d" / "trajectories").exists() and not (tmp_path / "d" / "recordings").exists()
+    full = invoke("run", EXPERIMENTS / "steer.yaml", "--out", tmp_path / "e")
+    assert "(runs/, steps/, trajectories/, goals/, manifest.json, recordings/)" in full.output

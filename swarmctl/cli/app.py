@@ -149,10 +149,11 @@ def run(
             out.print(f"nothing to do: all {summary.planned} runs of {target} are done "
                       f"(--retry-failed reruns failed ones, --force starts over)", markup=False)
         else:
-            out.print(f"{len(summary.executed)} runs executed ({len(summary.failed)} failed), {summary.skipped} "
-                      f"already done; wrote {target}/ (runs/, steps/, trajectories/, goals/, manifest.json, recordings/)",
-                      markup=False)
             recorded = [r for r in summary.executed if r.get("recorded")]
+            wrote = ["runs/", "steps/"] + (["trajectories/"] if (target / "trajectories").is_dir() else []) + \
+                ["goals/", "manifest.json"] + (["recordings/"] if recorded else [])
+            out.print(f"{len(summary.executed)} runs executed ({len(summary.failed)} failed), {summary.skipped} "
+                      f"already done; wrote {target}/ ({', '.join(wrote)})", markup=False)
             if len(recorded) == 1:
                 out.print(f"view: rerun {target / 'recordings' / (recorded[0]['run_key'] + '.rrd')}", markup=False)
             elif recorded:
