@@ -1,9 +1,11 @@
-"""Nothing outside swarmctl's own files is touched: the lock through a link, others' temporaries, unsafe names."""
+"""Nothing outside swarmctl's own files is touched, and what it reports is what it did (issue 11, first items):
+the lock through a link, others' temporaries, unsafe names, the summary's outputs, n from explicit positions."""
 
 from __future__ import annotations
 
 import os
 
+import pandas as pd
 from helpers import EXPERIMENTS, invoke, run_spec
 
 from swarmctl.io.store import ResultsDir
@@ -63,3 +65,12 @@ def test_the_run_summary_names_only_what_it_wrote(tmp_path):
     assert not (tmp_path / "d" / "trajectories").exists() and not (tmp_path / "d" / "recordings").exists()
     full = invoke("run", EXPERIMENTS / "steer.yaml", "--out", tmp_path / "e")
     assert "(runs/, steps/, trajectories/, goals/, manifest.json, recordings/)" in full.output
+
+
+def test_explicit_positions_set_n_when_it_is_not_given(tmp_path):
+    spec = tmp_path / "four.yaml"
+    spec.write_text("experiment: four\nswarm:\n  positions: [[0, 0, 1], [1, 0, 0], [0, 2, 0], [3, 1, 1]]\n"
+                    "goal: {kind: origin}\ncontroller: {kind: greedy, max_steps: 5}\n"
+                    "record: {trajectories: false, rerun: none}\n")
+    out = run_spec(spec, tmp_path / "d")
+    assert pd.read_parquet(out / "runs")["n_agents"].tolist() == [4]

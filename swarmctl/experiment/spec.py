@@ -110,6 +110,17 @@ class SwarmSpec(StrictModel):
     )
     speed: float = Field(1.0, gt=0, description="speed |v_i| of sampled thrust vectors")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _n_from_rows(cls, data: Any) -> Any:
+        """Without ``n``, explicit positions (or thrust vectors) say how many agents there are."""
+        if isinstance(data, dict) and "n" not in data:
+            for key in ("positions", "thrust"):
+                rows = data.get(key)
+                if isinstance(rows, list) and rows:
+                    return {**data, "n": len(rows)}
+        return data
+
 
 # --- goals ------------------------------------------------------------------------
 
