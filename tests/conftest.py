@@ -11,6 +11,27 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import pytest
+
 TESTS = str(Path(__file__).resolve().parent)
 if TESTS not in sys.path:
     sys.path.insert(0, TESTS)
+
+
+@pytest.fixture
+def built_cvxpy_problems(monkeypatch):
+    """Every ``cvxpy.Problem`` built while the test runs, in order (with the compiled-problem cache cleared)."""
+    import cvxpy as cp
+
+    from swarmctl.control import compiled
+
+    compiled.clear()
+    built = []
+
+    class Counting(cp.Problem):
+        def __init__(self, *args, **kwargs):
+            built.append(self)
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(cp, "Problem", Counting)
+    return built

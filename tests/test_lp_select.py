@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import cvxpy as cp
 import numpy as np
 import pytest
 from helpers import reference_problem as problem  # (seed, n=3): sphere thrusts, starts randn * 5, goals randn * 2
 from helpers import run_controller
 
-from swarmctl.control import compiled
 from swarmctl.control.lp_select import LPSelect
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import sample_rotations
@@ -78,16 +76,8 @@ def test_each_step_holds_the_selected_rotation_with_the_largest_step():
     assert min(np.abs(R - S).max() for S in controller.selected) <= 1e-12
 
 
-def test_highs_and_cvxpy_select_the_same_rotations(monkeypatch):
-    compiled.clear()
-    built = []
-
-    class Counting(cp.Problem):
-        def __init__(self, *args, **kwargs):
-            built.append(self)
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(cp, "Problem", Counting)
+def test_highs_and_cvxpy_select_the_same_rotations(built_cvxpy_problems):
+    built = built_cvxpy_problems
     fast = run(0, LPSelect(), max_steps=60)
     assert fast.metrics["lp_solves"] > 1 and not built  # HiGHS directly, no cvxpy problem
     reference = run(0, LPSelect(lp_solver="CLARABEL"), max_steps=60)

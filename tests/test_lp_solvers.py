@@ -129,17 +129,9 @@ def test_highs_builds_no_cvxpy_problem(monkeypatch):
 # --- the process-wide cache ----------------------------------------------------------
 
 
-def test_runs_share_one_compiled_lp_and_get_the_same_plans(monkeypatch):
+def test_runs_share_one_compiled_lp_and_get_the_same_plans(built_cvxpy_problems, monkeypatch):
     state, goal = problem(2, 3)
-    compiled.clear()
-    built = []
-
-    class Counting(cp.Problem):
-        def __init__(self, *args, **kwargs):
-            built.append(self)
-            super().__init__(*args, **kwargs)
-
-    monkeypatch.setattr(cp, "Problem", Counting)
+    built = built_cvxpy_problems
     first = LPPlan(rotations=120)
     a = run(state, goal, first, rng=5)
     second = LPPlan(rotations=120)  # a new controller per run, as the experiment builds them
