@@ -18,7 +18,8 @@ from swarmctl.control.feedback import Greedy, RandomRotation
 from swarmctl.control.lp_select import LPSelect
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 
 def problem(seed: int):

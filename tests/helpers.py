@@ -21,7 +21,8 @@ from swarmctl.cli import app
 from swarmctl.core import sampling
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import RunResult, StopRule, simulate
+from swarmctl.sim.loop import RunResult, simulate
+from swarmctl.sim.stop import StopRule
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = ROOT / "experiments"

@@ -10,7 +10,8 @@ from swarmctl.control import Greedy
 from swarmctl.core import rotations, sampling
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 from swarmctl.theory.meeting import SingularMeetingError
 
 # --- rank of R_v ------------------------------------------------------------------

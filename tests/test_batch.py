@@ -21,7 +21,8 @@ from swarmctl.core.swarm import SwarmState
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load, load_experiment
 from swarmctl.sim.batch import draws_randomness, identical_inputs, simulate_batch, supports_batch
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 ARRAYS = ("time", "objective", "duration", "orientation", "positions", "world_thrust", "markers")
 

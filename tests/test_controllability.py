@@ -11,7 +11,7 @@ from helpers import EXPERIMENTS, invoke, run_controller
 from swarmctl.control.feedback import Greedy
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule
+from swarmctl.sim.stop import StopRule
 from swarmctl.theory.assessment import analyze
 from swarmctl.theory.reachability import objective_floor
 

@@ -9,7 +9,8 @@ from helpers import octant_state, run_controller
 from swarmctl.control.feedback import Greedy, RandomRotation, best_rotation
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotations import is_rotation
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 
 def problem(seed: int, n: int = 3):

@@ -21,7 +21,8 @@ from swarmctl.core.swarm import SwarmState
 from swarmctl.io.stream import TrajectoryWriter
 from swarmctl.io.tables import trajectories_table
 from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 
 def _problem(n: int = 12, seed: int = 3) -> tuple[SwarmState, Goal]:

@@ -13,7 +13,8 @@ from swarmctl.control import Greedy, best_rotation
 from swarmctl.core import rotations
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 SETTINGS = settings(max_examples=20, deadline=None, derandomize=True, database=None)
 seeds = st.integers(min_value=0, max_value=2**32 - 1)

@@ -33,7 +33,8 @@ from swarmctl.core.swarm import SwarmState
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load
 from swarmctl.sim.batch import simulate_batch
-from swarmctl.sim.loop import RUN_STATUSES, StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import STATUSES, StopRule
 from swarmctl.theory.linalg import matrix_rank
 from swarmctl.theory.planner import minimum_time, special_svd
 
@@ -95,7 +96,7 @@ def assert_same(expected, got, batch_problems, one_problems):
 
 
 def test_numerical_error_is_a_run_status():
-    assert "numerical_error" in RUN_STATUSES
+    assert "numerical_error" in STATUSES
 
 
 # --- huge thrust: the run that used to spin forever in LAPACK ----------------------------------------

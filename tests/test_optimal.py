@@ -17,7 +17,7 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
-from swarmctl.sim.loop import StopRule
+from swarmctl.sim.stop import StopRule
 from swarmctl.theory import planner
 from swarmctl.theory.lp import TimeLP
 from swarmctl.theory.meeting import fastest_meeting_time, four_agent_meeting_point

@@ -11,7 +11,8 @@ from swarmctl.core import rotations, sampling
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.tables import METRICS
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 PI = np.pi
 X, Y = np.eye(3)[0], np.eye(3)[1]

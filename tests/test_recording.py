@@ -18,7 +18,8 @@ from rerun.chunk import RrdReader  # noqa: E402
 from swarmctl.control import Greedy  # noqa: E402
 from swarmctl.core.goals import Goal  # noqa: E402
 from swarmctl.io.recording import write_recording  # noqa: E402
-from swarmctl.sim.loop import RunResult, StopRule  # noqa: E402
+from swarmctl.sim.loop import RunResult  # noqa: E402
+from swarmctl.sim.stop import StopRule  # noqa: E402
 
 RERUN = Path(sys.executable).with_name("rerun")
 

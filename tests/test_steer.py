@@ -11,7 +11,8 @@ from swarmctl.core import rotations, sampling
 from swarmctl.core.commands import Rotate, Translate
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.loop import StopRule, simulate
+from swarmctl.sim.loop import simulate
+from swarmctl.sim.stop import StopRule
 
 
 def steer(state, target):

@@ -20,7 +20,8 @@ import numpy as np
 
 from swarmctl.experiment.build import RunInputs, build
 from swarmctl.experiment.spec import ExperimentSpec
-from swarmctl.sim.loop import RunResult, StopRule, simulate
+from swarmctl.sim.loop import RunResult, simulate
+from swarmctl.sim.stop import StopRule
 
 from . import machine
 from .table import Row

@@ -23,7 +23,8 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.sampling import VECTOR_SAMPLERS
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.frames import FrameRecorder
-from swarmctl.sim.loop import Disturbance, RunResult, StopRule, simulate
+from swarmctl.sim.loop import Disturbance, RunResult, simulate
+from swarmctl.sim.stop import StopRule
 
 from .spec import AXIS_INDEX, ExperimentSpec
 

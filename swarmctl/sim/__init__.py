@@ -3,6 +3,7 @@
 No I/O happens here (``docs/architecture.md``).
 """
 
-from swarmctl.sim.loop import RunResult, StopRule, simulate
+from swarmctl.sim.loop import RunResult, simulate
+from swarmctl.sim.stop import StopRule
 
 __all__ = ["RunResult", "StopRule", "simulate"]

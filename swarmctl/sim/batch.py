@@ -26,16 +26,8 @@ from swarmctl.core.goals import Goal, GoalBatch, same_map
 from swarmctl.core.numerics import NumericalError
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.frames import Frames
-from swarmctl.sim.loop import (
-    NUMERICAL_ERROR,
-    Disturbance,
-    RunResult,
-    StopRule,
-    duration_fault,
-    numerical_message,
-    state_fault,
-    with_report,
-)
+from swarmctl.sim.loop import Disturbance, RunResult, with_report
+from swarmctl.sim.stop import NUMERICAL_ERROR, StopRule, duration_fault, numerical_message, state_fault
 
 #: The disturbances with a batched form (``batch(positions, thrust, rngs)``).
 BATCH_DISTURBANCES = (ThrustPerturbation, PositionNoise)
@@ -144,16 +136,15 @@ def _stops(stop: StopRule, step: int, value: np.ndarray, time: np.ndarray,
             found.append((int(i), status, say(float(value[i]))))
         ended[mask] = True
 
-    take(value <= stop.tol, "converged", lambda v: f"objective {v:.6g} <= tol {stop.tol:g} after {step} steps")
+    take(value <= stop.tol, "converged", lambda v: stop.converged_message(v, step))
     if before is not None:
         take(before - value <= stop.stall_rtol * before, "stalled",
-             lambda v: f"stalled at objective {v:.6g}: it fell by less than {stop.stall_rtol:g} "
-                       f"(relative) over the last {stop.stall_steps} steps")
+             stop.stalled_message)
     if step >= stop.max_steps:
         take(np.ones(len(value), dtype=bool), "max_steps",
-             lambda v: f"reached max_steps {stop.max_steps} at objective {v:.6g}")
+             stop.max_steps_message)
     if stop.max_time is not None:
-        take(time >= stop.max_time, "max_time", lambda v: f"reached max_time {stop.max_time:g} at objective {v:.6g}")
+        take(time >= stop.max_time, "max_time", stop.max_time_message)
     return found
 
 

@@ -20,55 +20,10 @@ from swarmctl.core.rotations import as_quaternion
 from swarmctl.core.swarm import SwarmState
 
 from .frames import FrameRecorder, Frames
-
-#: Words used in ``RunResult.status`` and in the runs table (plus ``failed`` for a run
-#: that raised, and planner statuses such as ``infeasible`` reported by controllers).
-RUN_STATUSES = ("converged", "stalled", "max_steps", "max_time", "done", "numerical_error")
-
-#: The status of a run stopped because a quantity overflowed to inf or became NaN.
-NUMERICAL_ERROR = "numerical_error"
+from .stop import NUMERICAL_ERROR, StopRule, duration_fault, numerical_message, state_fault
 
 #: A disturbance acts on the state after every control step: ``(state, rng) -> state``.
 Disturbance = Callable[[SwarmState, np.random.Generator], SwarmState]
-
-
-@dataclass(frozen=True)
-class StopRule:
-    """When a run ends.
-
-    * ``converged``: the objective is ``<= tol``;
-    * ``stalled``: over the last ``stall_steps`` steps the objective fell by less than
-      ``stall_rtol`` times its value (a local minimum, or a controller that gave up);
-    * ``max_steps``: ``max_steps`` control steps were taken;
-    * ``max_time``: the actuation time reached ``max_time`` (the last step is cut short
-      so that the run ends exactly there);
-    * ``done``: the controller had no commands left (an open-loop plan that ended
-      with the objective above ``tol``; one that ends at or below it is ``converged``);
-    * ``numerical_error`` (checked first, whatever the controller): the objective or the
-      actuation time of the state, the duration of the next step or a matrix the
-      controller decomposes (a ``NumericalError``) is not finite (:func:`state_fault`).
-
-    Open-loop controllers (``open_loop = True``) are never stopped early by the
-    convergence or stall rules: their plan runs to its end.
-    """
-
-    tol: float = 1e-6
-    max_steps: int = 1000
-    max_time: float | None = None
-    stall_steps: int = 50
-    stall_rtol: float = 1e-9
-
-    def __post_init__(self):
-        for name in ("tol", "stall_rtol"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"Expected {name} >= 0, got {value}")
-        if self.max_steps < 1:
-            raise ValueError(f"Expected max_steps >= 1, got {self.max_steps}")
-        if self.stall_steps < 1:
-            raise ValueError(f"Expected stall_steps >= 1, got {self.stall_steps}")
-        if self.max_time is not None and not self.max_time > 0:
-            raise ValueError(f"Expected max_time > 0, got {self.max_time}")
 
 
 @dataclass(frozen=True)
@@ -132,28 +87,6 @@ class RunResult:
     def quaternions(self) -> np.ndarray:
         """Orientation after each step as scalar-last quaternions ``(steps + 1, 4)``."""
         return as_quaternion(self.orientation)
-
-
-def state_fault(objective: float, time: float) -> str | None:
-    """What is not finite among a state's objective and actuation time, or None.
-
-    Called when ``objective + time`` is not finite (one add and one test per step), so it
-    also answers None for two finite numbers whose sum overflowed."""
-    if not math.isfinite(objective):
-        return f"objective is {objective:g} (the positions overflowed)"
-    if not math.isfinite(time):
-        return f"actuation time is {time:g} (the step durations overflowed)"
-    return None
-
-
-def duration_fault(duration: float) -> str:
-    """The message of a step whose actuation time is not finite (after the ``max_time`` cut)."""
-    return f"step duration is {duration:g} (the thrust or the positions overflowed)"
-
-
-def numerical_message(step: int, fault: str) -> str:
-    """The ``numerical_error`` message: the step (the state after ``step`` control steps) and what."""
-    return f"{NUMERICAL_ERROR} at step {step}: {fault}"
 
 
 def with_report(result: RunResult, extra) -> RunResult:
@@ -282,22 +215,18 @@ def _run(state, goal, controller, stop, rng, on_step, disturbances, noise_rng, r
                 status, message = NUMERICAL_ERROR, numerical_message(step, fault)
                 break
         if value <= stop.tol and not open_loop:
-            status, message = "converged", f"objective {value:.6g} <= tol {stop.tol:g} after {step} steps"
+            status, message = "converged", stop.converged_message(value, step)
             break
         if step >= stop.stall_steps and not open_loop:
             before = objectives[-1 - stop.stall_steps]
             if before - value <= stop.stall_rtol * before:
-                status = "stalled"
-                message = (
-                    f"stalled at objective {value:.6g}: it fell by less than {stop.stall_rtol:g} "
-                    f"(relative) over the last {stop.stall_steps} steps"
-                )
+                status, message = "stalled", stop.stalled_message(value)
                 break
         if step >= stop.max_steps:
-            status, message = "max_steps", f"reached max_steps {stop.max_steps} at objective {value:.6g}"
+            status, message = "max_steps", stop.max_steps_message(value)
             break
         if stop.max_time is not None and state.time >= stop.max_time:
-            status, message = "max_time", f"reached max_time {stop.max_time:g} at objective {value:.6g}"
+            status, message = "max_time", stop.max_time_message(value)
             break
         try:
             commands = controller(state, goal)
@@ -305,12 +234,7 @@ def _run(state, goal, controller, stop, rng, on_step, disturbances, noise_rng, r
             status, message = NUMERICAL_ERROR, numerical_message(step, str(exc))
             break
         if not commands:
-            if value <= stop.tol:
-                status, message = "converged", f"plan complete after {step} steps at objective {value:.6g} " \
-                                               f"<= tol {stop.tol:g}"
-            else:
-                status, message = "done", f"plan complete after {step} steps at objective {value:.6g} " \
-                                          f"(> tol {stop.tol:g})"
+            status, message = stop.plan_complete(value, step)
             break
         if stop.max_time is not None:
             commands = _clip_to(commands, stop.max_time - state.time)

@@ -21,6 +21,8 @@ ZERO_FRACTION = 1e-9
 #: Words for a solver's outcome, used by the LP and the SDP planners alike (the runs
 #: table's ``solver_status``). Only the LP can report ``unbounded`` (a numerical failure).
 SOLVER_STATUSES = ("optimal", "optimal_inaccurate", "infeasible", "unbounded", "solver_error")
+#: The outcomes that give a usable plan; the others become the run's status (``swarmctl.sim.stop``).
+SOLVER_SUCCESS = ("optimal", "optimal_inaccurate")
 
 
 def rank_from_singular_values(s: np.ndarray, rtol: float = RANK_RTOL) -> int:
