@@ -6,6 +6,8 @@ import importlib
 from pathlib import Path
 from typing import Callable
 
+from swarmctl.core.errors import BadInput
+
 from .table import Row, write
 
 #: name -> (module, function, what it measures); the modules are imported when run.
@@ -20,13 +22,13 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
 
 
 def check_names(names: list[str] | None) -> list[str]:
-    """The benchmarks to run, in table order (all by default); ValueError naming the unknown ones."""
+    """The benchmarks to run, in table order (all by default); BadInput naming the unknown ones."""
     if not names:
         return list(BENCHMARKS)
     wanted = [n.strip() for name in names for n in name.split(",") if n.strip()]
     unknown = [n for n in wanted if n not in BENCHMARKS]
     if unknown:
-        raise ValueError(f"--only: expected one of {', '.join(BENCHMARKS)}, got {', '.join(map(repr, unknown))}")
+        raise BadInput(f"--only: expected one of {', '.join(BENCHMARKS)}, got {', '.join(map(repr, unknown))}")
     return [n for n in BENCHMARKS if n in wanted]
 
 

@@ -1,7 +1,8 @@
 """The ``swarmctl`` command line: one small function per command, no logic of its own.
 
-Exit codes: 0 everything ran, 1 a run failed (recorded as ``failed``), 2 bad input, 130 interrupted
-(Ctrl-C or SIGTERM).
+Exit codes: 0 everything ran, 1 a run failed (recorded as ``failed``) or results are damaged, 2 bad
+input, 130 interrupted (Ctrl-C or SIGTERM). A command raises a ``SwarmctlError`` for the errors; the
+app (``cli/common.py``) prints it. Importing this module registers the commands of the modules beside it.
 """
 
 from __future__ import annotations
@@ -12,44 +13,13 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-from rich.console import Console
 
-from swarmctl.experiment.source import SpecError
+from swarmctl.core.errors import SwarmctlError
 
+from .common import JsonOption, app, err, out
 from .outcome import plural
+from .paths import create_output_dir, output_dir
 from .progress import StepProgress, SweepProgress
-
-
-def _no_type_for_flags() -> None:
-    """Help lists an on/off flag as ``--force``, not ``--force <bool>``: Typer 0.29 prints a
-    type for every option, flags (and its own ``--help``) included."""
-    option = getattr(typer.core, "TyperOption", None)
-    shown = getattr(option, "display_type_rich", None)
-    if shown is None or getattr(shown, "_swarmctl", False):
-        return
-
-    def display_type_rich(self, ctx):
-        return None if getattr(self, "is_bool_flag", False) and self.is_flag else shown(self, ctx)
-
-    display_type_rich._swarmctl = True
-    option.display_type_rich = display_type_rich
-
-
-_no_type_for_flags()
-
-app = typer.Typer(
-    name="swarmctl",
-    help="Experiments in broadcast control of self-propelled micro-robot swarms.\n\n"
-    "Example: `swarmctl run experiments/greedy.yaml controller.tol=0.01`, then "
-    "`swarmctl show results/greedy` and `rerun results/greedy/recordings/*.rrd`.",
-    no_args_is_help=True,
-    add_completion=True,  # --install-completion / --show-completion, Typer's own
-    context_settings={"help_option_names": ["-h", "--help"]},
-    pretty_exceptions_enable=False,
-    rich_markup_mode="markdown",
-)
-out = Console(highlight=False, soft_wrap=True)
-err = Console(stderr=True, highlight=False, soft_wrap=True)
 
 Overrides = Annotated[
     Optional[list[str]],
@@ -65,9 +35,6 @@ OutOption = Annotated[Optional[str], typer.Option("--out", metavar="DIR", help="
 RepetitionsOption = Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
                                                           "point and variant (overrides the spec's repetitions).",
                                                           show_default=False)]
-ResultsArg = Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.", show_default=False)]
-JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout instead (its shape: "
-                                          "docs/json-output.md).")]
 
 
 def _version(value: bool) -> None:
@@ -86,43 +53,14 @@ def _options(
     """Experiments in broadcast control of self-propelled micro-robot swarms."""
 
 
-def _bad_input(lines: list[str], code: int = 2) -> None:
-    for line in lines:
-        err.print(f"error: {line}", markup=False, soft_wrap=True)
-    raise typer.Exit(code)
-
-
-def _damaged(lines: list[str]) -> None:
-    """Files of a results directory that are not what swarmctl wrote: exit 1, a line per problem."""
-    _bad_input(lines, 1)
-
-
-def _output(text: str | None, default: Path) -> Path:
-    from .paths import BadPath, output_dir
-
-    try:
-        return output_dir(text, default)
-    except BadPath as exc:
-        _bad_input([str(exc)])
-
-
-def _create(path: Path) -> None:
-    from .paths import BadPath, create_output_dir
-
-    try:
-        create_output_dir(path)
-    except BadPath as exc:
-        _bad_input([str(exc)])
-
-
 def _spec_file(spec_path: Path) -> Path:
     """SPEC: a file, or the name of a shipped spec (``greedy``, ``paper/fig3``)."""
     from swarmctl.experiment import shipped
 
     path = shipped.resolve(spec_path)
     if not path.exists():
-        _bad_input([f"{spec_path}: spec file not found, and no shipped spec has that name (swarmctl list shows "
-                    "them)"])
+        raise SwarmctlError(f"{spec_path}: spec file not found, and no shipped spec has that name (swarmctl list "
+                            "shows them)")
     return path
 
 
@@ -130,11 +68,8 @@ def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | 
     from swarmctl.experiment.sweep import load_plan
 
     if repetitions is not None and repetitions < 1:
-        _bad_input([f"--repetitions: expected an integer >= 1, got {repetitions}"])
-    try:
-        return load_plan(_spec_file(spec_path), overrides, repetitions)
-    except SpecError as exc:
-        _bad_input(exc.lines)
+        raise SwarmctlError(f"--repetitions: expected an integer >= 1, got {repetitions}")
+    return load_plan(_spec_file(spec_path), overrides, repetitions)
 
 
 @app.command()
@@ -178,21 +113,18 @@ def run(
     `rerun FILE.rrd`).
     """
     from swarmctl.cli.signals import command_words, interrupted_line, terminate_as_interrupt
-    from swarmctl.experiment.campaign import OutputConflict, run_plan
-    from swarmctl.experiment.executors import SchedulerUnreachable, make_executor, parse_scheduler
+    from swarmctl.experiment.campaign import run_plan
+    from swarmctl.experiment.executors import make_executor, parse_scheduler
     from swarmctl.io.manifest import environment
-    from swarmctl.io.store import Damaged, Refused
 
     from .outcome import report_run
 
     plan = _load_plan(spec_path, overrides, repetitions)
-    try:
-        scheduler = parse_scheduler(scheduler)
-    except ValueError as exc:
-        _bad_input([str(exc)])
+    scheduler = parse_scheduler(scheduler)
     if scheduler is not None and jobs > 1:
-        _bad_input([f"--jobs: expected 1 together with --scheduler (the scheduler's workers run the runs), got {jobs}"])
-    target = _output(out_dir, Path("results") / plan.spec.experiment)
+        raise SwarmctlError(f"--jobs: expected 1 together with --scheduler (the scheduler's workers run the runs), "
+                            f"got {jobs}")
+    target = output_dir(out_dir, Path("results") / plan.spec.experiment)
     if dry_run:
         _print_plan(plan, target)
         return
@@ -219,14 +151,10 @@ def run(
         with terminate_as_interrupt(), make_executor(jobs, scheduler) as (executor, dashboard):
             if dashboard and not quiet:
                 out.print(f"Dask dashboard: {dashboard}", markup=False)
-            _create(target)  # once the executor is up: a refused --scheduler leaves nothing behind
+            create_output_dir(target)  # once the executor is up: a refused --scheduler leaves nothing behind
             summary = run_plan(plan, target, executor, manifest=base, force=force, retry_failed=retry_failed,
                                on_start=sweep_progress.start, on_done=done,
                                on_step=step_progress if few else None)
-    except (OutputConflict, Refused, SchedulerUnreachable) as exc:
-        _bad_input([str(exc)])
-    except Damaged as exc:
-        _damaged(exc.lines)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the finished runs are compacted (docs/signals.md)
         sweep_progress.close()
         step_progress.close()
@@ -255,19 +183,15 @@ def _summarize(record: dict) -> None:
 
 
 def _print_plan(plan, target: Path, as_json: bool = False) -> None:
-    from swarmctl.experiment.campaign import status_of
-    from swarmctl.io.store import Damaged
+    from swarmctl.experiment.campaign import PLAN_STATES, status_of
 
-    try:
-        states = status_of(plan, target)
-    except Damaged as exc:
-        _damaged(exc.lines)
+    states = status_of(plan, target)
     if as_json:
         from .json_output import emit, plan_document
 
         emit(plan_document(plan, states, target))
         return
-    counts = {state: sum(1 for s in states.values() if s == state) for state in ("done", "failed", "todo")}
+    counts = {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES}
     out.print(f"{plan.spec.experiment}: {plural(len(plan.tasks), 'run')} = {plural(plan.grid_points, 'grid point')} x "
               f"{plural(max(1, len(plan.spec.variants)), 'variant')} x {plural(plan.spec.repetitions, 'repetition')}",
               markup=False)
@@ -295,7 +219,7 @@ def plan_command(
     Example: `swarmctl plan experiments/perturbation.yaml noise.thrust_sigma=0,0.1 -r 50`
     """
     plan = _load_plan(spec_path, overrides, repetitions)
-    _print_plan(plan, _output(out_dir, Path("results") / plan.spec.experiment), as_json)
+    _print_plan(plan, output_dir(out_dir, Path("results") / plan.spec.experiment), as_json)
 
 
 @app.command("validate")
@@ -342,10 +266,7 @@ def analyze_command(
     from swarmctl.experiment.loader import load_experiment
     from swarmctl.theory.assessment import analyze
 
-    try:
-        experiment = load_experiment(_spec_file(spec_path), overrides)
-    except SpecError as exc:
-        _bad_input(exc.lines)
+    experiment = load_experiment(_spec_file(spec_path), overrides)
     reports = {}
     for variant, run_spec in experiment.runs:
         problem = build(run_spec)
@@ -386,7 +307,7 @@ def schema(
     from swarmctl.experiment.spec import ExperimentSpec
 
     if output is not None and output.is_dir():
-        _bad_input([f"--out: expected a file to write the schema to, got the directory {output}"])
+        raise SwarmctlError(f"--out: expected a file to write the schema to, got the directory {output}")
     text = json.dumps(ExperimentSpec.model_json_schema(), indent=2) + "\n"
     if output is None:
         sys.stdout.write(text)
@@ -396,7 +317,8 @@ def schema(
         try:
             write_bytes(output, text.encode())
         except OSError as exc:  # a missing or read-only folder
-            _bad_input([f"--out: expected a writable file path, got {output} ({exc.strerror or exc})"])
+            raise SwarmctlError(f"--out: expected a writable file path, got {output} ({exc.strerror or exc})") \
+                from None
 
 
 from . import paper_commands, results_commands, spec_commands, view_command  # noqa: E402,F401

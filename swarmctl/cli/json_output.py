@@ -54,7 +54,9 @@ def emit(document: dict) -> None:
 
 def plan_document(plan, states: dict[str, str], target: Path) -> dict:
     """``swarmctl plan --json``: the counts, the grid, the notes and each run's state."""
-    counts = {state: sum(1 for s in states.values() if s == state) for state in ("done", "failed", "todo")}
+    from swarmctl.experiment.campaign import PLAN_STATES
+
+    counts = {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES}
     return {
         "experiment": plan.spec.experiment,
         "spec_hash": plan.spec.spec_hash(),

@@ -16,8 +16,11 @@ def plural(count: int, noun: str) -> str:
 
 def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -> int:
     """Print the end of ``swarmctl run``; the exit code: 1 when a run of the plan is failed or
-    ended with status numerical_error (a result of its inputs: done, not retried, but reported)."""
-    faulty = [r for r in summary.executed if r["status"] == "numerical_error"]
+    ended with status numerical_error (a result of its inputs: done, not retried, but reported at
+    every rerun, as a failed run is)."""
+    from swarmctl.sim.stop import NUMERICAL_ERROR
+
+    faulty = [r for r in summary.executed if r["status"] == NUMERICAL_ERROR]
     for line in summary.recomputed[:10]:
         err.print(f"warning: {line}", markup=False)
     if len(summary.recomputed) > 10:
@@ -29,15 +32,15 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
                       f"{target} {'are' if summary.planned > 1 else 'is'} done "
                       f"(--retry-failed reruns failed ones, --force starts over)", markup=False)
         elif not summary.executed:
-            out.print(f"nothing to run: {summary.planned - len(before)} of {plural(summary.planned, 'run')} of {target} are "
-                      f"done and {len(before)} failed (--retry-failed reruns failed ones, --force starts over)",
-                      markup=False)
+            out.print(f"nothing to run: {summary.planned - len(before)} of {plural(summary.planned, 'run')} of "
+                      f"{target} are done and {len(before)} failed (--retry-failed reruns failed ones, --force "
+                      "starts over)", markup=False)
         else:
             recorded = [r for r in summary.executed if r.get("recorded")]
             wrote = ["runs/", "steps/"] + (["trajectories/"] if (target / "trajectories").is_dir() else []) + \
                 ["goals/", "agents/", "manifest.json"] + (["recordings/"] if recorded else [])
             earlier = f" ({len(before)} of them failed: --retry-failed reruns them)" if before else ""
-            faults = f", {len(faulty)} numerical_error" if faulty else ""
+            faults = f", {len(faulty)} {NUMERICAL_ERROR}" if faulty else ""
             out.print(f"{plural(len(summary.executed), 'run')} executed ({len(summary.failed)} failed{faults}), "
                       f"{summary.skipped} already done{earlier}; wrote {target}/ ({', '.join(wrote)})", markup=False)
             if len(recorded) == 1:
@@ -51,8 +54,9 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
                   f"{target}/parts/{record['run_key']}/record.json)", markup=False)
     if len(failed) > 10:
         err.print(f"error: ... and {plural(len(failed) - 10, 'more failed run')}", markup=False)
+    faulty += summary.faulty_before
     for record in faulty[:10]:
         err.print(f"error: run {record['run_key']} stopped on a numerical error: {record['message']}", markup=False)
     if len(faulty) > 10:
-        err.print(f"error: ... and {len(faulty) - 10} more runs with status numerical_error", markup=False)
+        err.print(f"error: ... and {len(faulty) - 10} more runs with status {NUMERICAL_ERROR}", markup=False)
     return 1 if failed or faulty else 0

@@ -1,5 +1,5 @@
 """The commands about the paper and the engine: ``reproduce``, ``figures`` and ``bench``
-(registered on :data:`swarmctl.cli.app.app` when that module is imported)."""
+(registered on :data:`swarmctl.cli.common.app` when :mod:`swarmctl.cli.app` imports this module)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,10 @@ from typing import Annotated, Optional
 
 import typer
 
-from .app import ResultsArg, _bad_input, _create, _output, app, err, out
+from swarmctl.core.errors import SwarmctlError
+
+from .common import ResultsArg, app, err, out
+from .paths import create_output_dir, output_dir
 
 
 @app.command()
@@ -33,13 +36,10 @@ def reproduce(
     """
     from swarmctl.paper.reproduce import reproduce as run_figures
 
-    out_dir = _output(out_dir, Path("results/paper"))
-    _create(out_dir)
-    try:
-        report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs,
-                             progress=None if quiet else (lambda line: out.print(line, markup=False)))
-    except ValueError as exc:
-        _bad_input([str(exc)])
+    out_dir = output_dir(out_dir, Path("results/paper"))
+    create_output_dir(out_dir)
+    report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs,
+                         progress=None if quiet else (lambda line: out.print(line, markup=False)))
     _claims_summary(report)
 
 
@@ -52,12 +52,8 @@ def figures(results_dir: ResultsArg) -> None:
     from swarmctl.paper.reproduce import redraw
 
     if not results_dir.is_dir():
-        _bad_input([f"RESULTS_DIR: expected a directory written by swarmctl reproduce, got {results_dir}"])
-    try:
-        report = redraw(results_dir)
-    except ValueError as exc:
-        _bad_input([str(exc)])
-    _claims_summary(report)
+        raise SwarmctlError(f"RESULTS_DIR: expected a directory written by swarmctl reproduce, got {results_dir}")
+    _claims_summary(redraw(results_dir))
 
 
 def _claims_summary(report) -> None:
@@ -94,12 +90,9 @@ def bench_command(
     from swarmctl.bench.run import check_names, run_and_write
     from swarmctl.bench.table import markdown_table
 
-    try:
-        names = check_names(only)
-    except ValueError as exc:
-        _bad_input([str(exc)])
-    out_dir = _output(out_dir, Path("results/bench"))
-    _create(out_dir)
+    names = check_names(only)
+    out_dir = output_dir(out_dir, Path("results/bench"))
+    create_output_dir(out_dir)
     command = " ".join(["swarmctl bench", *(["--quick"] if quick else []), *(f"--only {n}" for n in only or []),
                         f"--out {out_dir}"])
     facts = describe()

@@ -11,9 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-
-class BadPath(ValueError):
-    """An output path that cannot be used (the message names the option)."""
+from swarmctl.core.errors import SwarmctlError
 
 
 def output_dir(text: str | None, default: Path, option: str = "--out") -> Path:
@@ -21,29 +19,29 @@ def output_dir(text: str | None, default: Path, option: str = "--out") -> Path:
     if text is None:
         path = default
     elif not text.strip():
-        raise BadPath(f"{option}: expected a directory path, got {text!r}")
+        raise SwarmctlError(f"{option}: expected a directory path, got {text!r}")
     elif "\x00" in text:
-        raise BadPath(f"{option}: expected a directory path, got a name with a NUL character")
+        raise SwarmctlError(f"{option}: expected a directory path, got a name with a NUL character")
     else:
         path = Path(text)
     if path.exists() and not path.is_dir():
-        raise BadPath(f"{option}: expected a directory, got the file {path}")
+        raise SwarmctlError(f"{option}: expected a directory, got the file {path}")
     ancestor = path
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent
     if ancestor != path and not ancestor.is_dir():
-        raise BadPath(f"{option}: expected a directory path, got {path} (its parent {ancestor} is a file)")
+        raise SwarmctlError(f"{option}: expected a directory path, got {path} (its parent {ancestor} is a file)")
     if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise BadPath(f"{option}: expected a writable directory, got {path} ({ancestor} is not writable)")
+        raise SwarmctlError(f"{option}: expected a writable directory, got {path} ({ancestor} is not writable)")
     return path
 
 
 def create_output_dir(path: Path, option: str = "--out") -> None:
-    """Create ``path`` (and its parents) or raise :class:`BadPath` saying why not."""
+    """Create ``path`` (and its parents) or raise a ``SwarmctlError`` saying why not."""
     try:
         path.mkdir(parents=True, exist_ok=True)
         probe = path / f".swarmctl-write-test-{os.getpid()}"
         probe.touch()
         probe.unlink()
     except OSError as exc:
-        raise BadPath(f"{option}: expected a writable directory, got {path} ({exc.strerror or exc})") from None
+        raise SwarmctlError(f"{option}: expected a writable directory, got {path} ({exc.strerror or exc})") from None

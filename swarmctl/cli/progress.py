@@ -69,7 +69,9 @@ class SweepProgress:
         return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}"
 
     def finished(self, record: dict) -> None:
-        if record["status"] == "failed":
+        from swarmctl.sim.stop import FAILED  # loaded by the run by now; not at the CLI's start-up
+
+        if record["status"] == FAILED:
             self.failed += 1
         else:
             self.done += 1

@@ -1,5 +1,5 @@
 """The commands about a results directory: ``show``, ``check`` and ``compact`` (registered on
-:data:`swarmctl.cli.app.app` when that module is imported)."""
+:data:`swarmctl.cli.common.app` when :mod:`swarmctl.cli.app` imports this module)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .app import JsonOption, ResultsArg, _bad_input, _damaged, app, out
+from .common import JsonOption, ResultsArg, app, out
 
 
 @app.command()
@@ -22,15 +22,9 @@ def compact(
 
     Example: `swarmctl compact results/perturbation`
     """
-    from swarmctl.experiment.campaign import NotResults, compact_results
-    from swarmctl.io.store import Damaged, Refused
+    from swarmctl.experiment.campaign import compact_results
 
-    try:
-        done, planned = compact_results(results_dir)
-    except (NotResults, Refused) as exc:
-        _bad_input([str(exc)])
-    except Damaged as exc:
-        _damaged(exc.lines)
+    done, planned = compact_results(results_dir)
     out.print(f"compacted {done} of {planned} runs in {results_dir}", markup=False)
 
 
@@ -46,13 +40,10 @@ def check(results_dir: ResultsArg, as_json: JsonOption = False) -> None:
 
     Example: `swarmctl check results/perturbation`
     """
-    from swarmctl.io.store import Refused
+    from swarmctl.io.store import Damaged
     from swarmctl.io.verify import check_results
 
-    try:
-        result = check_results(results_dir)
-    except Refused as exc:
-        _bad_input([str(exc)])
+    result = check_results(results_dir)
     if as_json:
         from .json_output import check_document, emit
 
@@ -61,7 +52,7 @@ def check(results_dir: ResultsArg, as_json: JsonOption = False) -> None:
             raise typer.Exit(1)
         return
     if result.problems:
-        _damaged(result.lines)
+        raise Damaged(result.lines)
     out.print(result.summary, markup=False)
 
 
@@ -84,16 +75,10 @@ def show(
     import pandas as pd
 
     from swarmctl.experiment.aggregate import aggregate, group_columns
-    from swarmctl.io.store import Damaged, Refused
     from swarmctl.io.verify import read_dataset
 
-    try:
-        dataset = read_dataset(results_dir, "runs")
-        runs = dataset.to_pandas()
-    except Refused as exc:
-        _bad_input([str(exc)])
-    except Damaged as exc:
-        _damaged(exc.lines)
+    dataset = read_dataset(results_dir, "runs")
+    runs = dataset.to_pandas()
     every_run = runs_only or runs["repetition"].max() == 0
     if as_json:
         from .json_output import emit, show_document
@@ -127,5 +112,3 @@ def _fmt(value) -> str:
         return "" if pd.isna(value) else f"{value:.4g}"
     return "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
 
-
-# The paper's and the engine's commands live beside this module; importing it registers them.

@@ -1,5 +1,5 @@
 """The commands about specs themselves: ``list`` (the shipped ones, or a directory's) and
-``init`` (a shipped spec copied out to edit); registered on :data:`swarmctl.cli.app.app`."""
+``init`` (a shipped spec copied out to edit); registered on :data:`swarmctl.cli.common.app`."""
 
 from __future__ import annotations
 
@@ -10,9 +10,10 @@ from typing import Annotated, Optional
 import typer
 from rich.table import Table
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.experiment.source import SpecError
 
-from .app import _bad_input, app, out
+from .common import app, out
 
 
 @app.command("list")
@@ -33,7 +34,7 @@ def list_specs(
     elif directory.is_dir():
         specs = {str(path): path for path in sorted(directory.rglob("*.yaml"))}
     else:
-        _bad_input([f"DIRECTORY: expected a directory of specs, got {directory} (not found)"])
+        raise SwarmctlError(f"DIRECTORY: expected a directory of specs, got {directory} (not found)")
     table = Table(box=None, pad_edge=False)
     table.add_column("spec", no_wrap=True)
     table.add_column("experiment", no_wrap=True)
@@ -62,19 +63,20 @@ def init(
 
     source = shipped.find(name)
     if source is None:
-        _bad_input([f"NAME: expected a shipped spec, one of {', '.join(shipped.names())}, got {name!r}"])
+        raise SwarmctlError(f"NAME: expected a shipped spec, one of {', '.join(shipped.names())}, got {name!r}")
     if directory.exists() and not directory.is_dir():
-        _bad_input([f"DIRECTORY: expected a directory, got the file {directory}"])
+        raise SwarmctlError(f"DIRECTORY: expected a directory, got the file {directory}")
     target = directory / source.name
     if (target.exists() or target.is_symlink()) and not force:
-        _bad_input([f"DIRECTORY: {target} exists; expected a new file (pass --force to overwrite it)"])
+        raise SwarmctlError(f"DIRECTORY: {target} exists; expected a new file (pass --force to overwrite it)")
     try:
         directory.mkdir(parents=True, exist_ok=True)
         if target.is_symlink():
             os.unlink(target)  # overwrite the link, never the file it points to
         write_bytes(target, source.read_bytes())
     except OSError as exc:
-        _bad_input([f"DIRECTORY: expected a writable directory, got {directory} ({exc.strerror or exc})"])
+        raise SwarmctlError(f"DIRECTORY: expected a writable directory, got {directory} ({exc.strerror or exc})") \
+            from None
     out.print(f"wrote {target}; run it with: swarmctl run {target}", markup=False)
 
 
@@ -102,10 +104,7 @@ def describe(
         sys.stdout.write(as_markdown() + "\n")
         return
     names = list(DATASETS) if dataset is None else [dataset]
-    try:
-        found = {name: columns(name) for name in names}
-    except ValueError as exc:
-        _bad_input([str(exc)])
+    found = {name: columns(name) for name in names}
     if as_json:
         sys.stdout.write(json.dumps(found, indent=2) + "\n")
         return

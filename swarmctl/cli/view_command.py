@@ -1,5 +1,5 @@
 """``swarmctl view``: the recordings of a results directory in one viewer, or in one ``.rrd``;
-registered on :data:`swarmctl.cli.app.app` (docs/recordings.md)."""
+registered on :data:`swarmctl.cli.common.app` (docs/recordings.md)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from typing import Annotated, Optional
 
 import typer
 
-from .app import _bad_input, app, err, out
+from swarmctl.core.errors import SwarmctlError
+
+from .common import app, err, out
 
 
 def _has_display() -> bool:
@@ -49,47 +51,39 @@ def view(
     Example: `swarmctl view results/greedy`; `swarmctl view results/perturbation --variant greedy
     --out compare.rrd`; `swarmctl view results/greedy --web`
     """
-    from swarmctl.io.recording_compare import ViewError, combine, rerun_binary, select_runs, write_compare
-    from swarmctl.io.store import Damaged, Refused, ResultsDir
+    from swarmctl.io.recording_compare import combine, rerun_binary, select_runs, write_compare
+    from swarmctl.io.store import ResultsDir
     from swarmctl.io.verify import read_dataset
 
     if out_file is not None and out_file.suffix != ".rrd":
-        _bad_input([f"--out: expected a FILE.rrd, got {out_file}"])
+        raise SwarmctlError(f"--out: expected a FILE.rrd, got {out_file}")
     if out_file is None and not web and not _has_display():
-        _bad_input(["no display (DISPLAY is not set): use --web to serve the web viewer, or --out FILE.rrd to "
-                    "write one file to open elsewhere"])
-    try:
-        runs = read_dataset(results_dir, "runs")
-        manifest = ResultsDir(results_dir).manifest() or {}
-        rows = select_runs(runs, list(variant or []), list(run or []))
-    except (Refused, Damaged) as exc:
-        _bad_input([str(exc).splitlines()[0]])
-    except ViewError as exc:
-        _bad_input([str(exc)])
+        raise SwarmctlError("no display (DISPLAY is not set): use --web to serve the web viewer, or --out FILE.rrd "
+                            "to write one file to open elsewhere")
+    runs = read_dataset(results_dir, "runs")
+    manifest = ResultsDir(results_dir).manifest() or {}
+    rows = select_runs(runs, list(variant or []), list(run or []))
     recorded = [r for r in rows if r["recording"] and (results_dir / r["recording"]).is_file()]
     if not recorded:
-        _bad_input([f"RESULTS_DIR: no recordings among the {len(rows)} selected runs of {results_dir} (record.rerun "
-                    "in the spec says which runs write one)"])
+        raise SwarmctlError(f"RESULTS_DIR: no recordings among the {len(rows)} selected runs of {results_dir} "
+                            "(record.rerun in the spec says which runs write one)")
     experiment = manifest.get("experiment", results_dir.name)
     paths = [results_dir / r["recording"] for r in recorded]
     with tempfile.TemporaryDirectory(prefix="swarmctl-view-") as scratch:
-        try:
-            if len(rows) > 1:
-                steps = read_dataset(results_dir, "steps", ["run_key", "step", "t", "objective"])
-                if steps is not None:
-                    compare = Path(scratch) / "compare.rrd"
-                    write_compare(compare, experiment, rows, steps, _grid_words(manifest))
-                    paths.append(compare)
-            if out_file is not None:
-                combine(paths, out_file)
-                out.print(f"wrote {out_file} ({len(recorded)} recordings{' and the comparison' if len(rows) > 1 else ''}"
-                          f"); view: rerun {out_file}", markup=False)
-                if not web:
-                    return
-                paths = [out_file]
-            command = [rerun_binary(), *(["--web-viewer"] if web else []), *map(str, paths)]
-        except (Damaged, ViewError) as exc:
-            _bad_input([str(exc).splitlines()[0]])
+        if len(rows) > 1:
+            steps = read_dataset(results_dir, "steps", ["run_key", "step", "t", "objective"])
+            if steps is not None:
+                compare = Path(scratch) / "compare.rrd"
+                write_compare(compare, experiment, rows, steps, _grid_words(manifest))
+                paths.append(compare)
+        if out_file is not None:
+            combine(paths, out_file)
+            out.print(f"wrote {out_file} ({len(recorded)} recordings{' and the comparison' if len(rows) > 1 else ''}); "
+                      f"view: rerun {out_file}", markup=False)
+            if not web:
+                return
+            paths = [out_file]
+        command = [rerun_binary(), *(["--web-viewer"] if web else []), *map(str, paths)]
         if web:
             err.print("serving the web viewer (open the address rerun prints; Ctrl-C stops it)", markup=False)
         try:

@@ -15,11 +15,13 @@ from typing import Mapping
 
 import numpy as np
 
+from swarmctl.core.errors import SwarmctlError
+
 #: The usual cause: every matrix of the theory is built from the thrust, the positions and the goal.
 CAUSE = "the thrust or the positions overflowed"
 
 
-class NumericalError(ArithmeticError, ValueError):
+class NumericalError(SwarmctlError, ArithmeticError, ValueError):
     """A quantity is not finite; the message names it and, in brackets, the likely cause.
 
     Also a ValueError: the public entry points that refuse a non-finite argument keep

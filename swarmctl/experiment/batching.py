@@ -17,6 +17,7 @@ from dataclasses import replace
 from datetime import datetime, timezone
 from typing import Callable, Sequence
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.store import ResultsDir
 
 from .build import RunOutcome, build
@@ -83,7 +84,7 @@ def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = N
     return records
 
 
-class _NotBatched(Exception):
+class _NotBatched(SwarmctlError):
     """The controller or the noise has no batched form."""
 
 

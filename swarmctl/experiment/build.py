@@ -24,7 +24,7 @@ from swarmctl.core.sampling import VECTOR_SAMPLERS
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.frames import FrameRecorder
 from swarmctl.sim.loop import Disturbance, RunResult, simulate
-from swarmctl.sim.stop import StopRule
+from swarmctl.sim.stop import FAILED, StopRule
 
 from .spec import AXIS_INDEX, ExperimentSpec
 
@@ -144,6 +144,6 @@ def execute(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0),
         result = simulate(problem.state, problem.goal, problem.controller, problem.stop, problem.rng, on_step,
                           problem.disturbances, problem.noise_rng, recorders)
     except Exception as exc:  # a failed run is data; the others go on
-        return RunOutcome(None, "failed", f"{type(exc).__name__}: {exc}", time.perf_counter() - start, started_at,
+        return RunOutcome(None, FAILED, f"{type(exc).__name__}: {exc}", time.perf_counter() - start, started_at,
                           traceback.format_exc())
     return RunOutcome(result, result.status, result.message, time.perf_counter() - start, started_at)

@@ -20,11 +20,13 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io import tables
 from swarmctl.io.manifest import HISTORY, append_history, write_manifest
 from swarmctl.io.records import output_failure
-from swarmctl.io.store import Damaged, ResultsDir
+from swarmctl.io.store import Damaged, Refused, ResultsDir
 from swarmctl.io.verify import inspect, refuse_foreign
+from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
 from .batching import batches, run_batch
 from .build import RunOutcome, execute
@@ -34,7 +36,7 @@ from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
 from .sweep import RunPlan, RunTask, resolved_values
 
 
-class OutputConflict(Exception):
+class OutputConflict(SwarmctlError):
     """The output directory holds results of a different experiment."""
 
 
@@ -115,10 +117,10 @@ def finish(store: ResultsDir, job: dict, spec: ExperimentSpec, outcome: RunOutco
                 writer.close()
                 writer = None
         except Exception as exc:  # the run is fine, its files are not: record why
-            status, message, error = "failed", f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
+            status, message, error = FAILED, f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
     if writer is not None:
         writer.abort()
-    written = result is not None and status != "failed"
+    written = result is not None and status != FAILED
     if written and shown is not None:
         # The recording is a view of the run, not its result: if it cannot be written the
         # run keeps its status, and its message says why there is no recording.
@@ -166,7 +168,7 @@ def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:
         "grid_index": task.grid_index, "repetition": task.repetition, "params": task.params,
         "values": resolved_values(task.spec), "controller": task.spec.controller.kind, "goal": task.spec.goal.kind,
         "n_agents": task.spec.swarm.n,
-        "dim": task.spec.swarm.dim, "status": "failed", "message": f"worker: {type(exc).__name__}: {exc}",
+        "dim": task.spec.swarm.dim, "status": FAILED, "message": f"worker: {type(exc).__name__}: {exc}",
         "steps": 0, "total_time": None, "initial_objective": None, "final_objective": None,
         "wall_seconds": 0.0, "started_at": datetime.now(timezone.utc).isoformat(),
         "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False, "engine": "single", "batch_size": 1,
@@ -181,15 +183,20 @@ class Summary:
     executed: list[dict] = field(default_factory=list)
     skipped: int = 0
     failed_before: list[dict] = field(default_factory=list)  # failed runs skipped (not --retry-failed)
+    faulty_before: list[dict] = field(default_factory=list)  # numerical_error runs skipped (done, but reported)
     recomputed: list[str] = field(default_factory=list)  # damage found and repaired by running again
 
     @property
     def failed(self) -> list[dict]:
-        return [r for r in self.executed if r["status"] == "failed"]
+        return [r for r in self.executed if r["status"] == FAILED]
+
+
+#: What ``swarmctl plan`` says of each run of a plan.
+PLAN_STATES = ("done", FAILED, "todo")
 
 
 def status_of(plan: RunPlan, out_dir: Path) -> dict[str, str]:
-    """For ``swarmctl plan``: each run key -> 'done', 'failed' or 'todo' (what ``run`` would run:
+    """For ``swarmctl plan``: each run key -> one of PLAN_STATES ('todo' is what ``run`` would run:
     no record, a damaged record or rows, or a failure in writing outputs). Raises ``Damaged``
     for a manifest that is not one."""
     store = ResultsDir(out_dir)
@@ -198,7 +205,7 @@ def status_of(plan: RunPlan, out_dir: Path) -> dict[str, str]:
         return {task.key: "todo" for task in plan.tasks}
     trusted = _trusted(store, manifest, [t.key for t in plan.tasks])[0]
     return {task.key: "todo" if (record := trusted.get(task.key)) is None or output_failure(record)
-            else "failed" if record["status"] == "failed" else "done" for task in plan.tasks}
+            else FAILED if record["status"] == FAILED else "done" for task in plan.tasks}
 
 
 def _trusted(store: ResultsDir, manifest: dict | None, keys: list[str]) -> tuple[dict[str, dict], list[str]]:
@@ -253,11 +260,13 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         keys = [t.key for t in plan.tasks]
         # Trust before skipping: a run whose record or rows are damaged is not done (run again).
         records, damage = _trusted(store, existing, keys)
-        todo = [t for t in plan.tasks if t.key not in records or (records[t.key]["status"] == "failed" and (
+        todo = [t for t in plan.tasks if t.key not in records or (records[t.key]["status"] == FAILED and (
             retry_failed or output_failure(records[t.key])))]
         summary = Summary(planned=len(plan.tasks), skipped=len(plan.tasks) - len(todo), recomputed=damage)
         again = {t.key for t in todo}
-        summary.failed_before = [records[k] for k in keys if k not in again and records[k]["status"] == "failed"]
+        skipped = [records[k] for k in keys if k not in again]
+        summary.failed_before = [r for r in skipped if r["status"] == FAILED]
+        summary.faulty_before = [r for r in skipped if r["status"] == NUMERICAL_ERROR]
         started_at = datetime.now(timezone.utc)
         # The first invocation's provenance stays; a no-op rerun leaves manifest.json as it is
         # and only adds its line to the history.
@@ -351,20 +360,16 @@ def _compact(store: ResultsDir, keys: list[str], records: dict[str, dict], axes:
     return done
 
 
-class NotResults(ValueError):
-    """The directory has no manifest: it is not (yet) a results directory."""
-
-
 def compact_results(out_dir: Path) -> tuple[int, int]:
     """Rebuild the datasets of a results directory from its run records (after a crash);
-    ``(runs compacted, runs planned)``. Raises :class:`NotResults`, ``Refused`` (another
-    process holds the directory, a foreign file in a dataset folder) or ``Damaged`` (a record,
+    ``(runs compacted, runs planned)``. Raises ``Refused`` (no manifest, another process
+    holds the directory, a foreign file in a dataset folder) or ``Damaged`` (a record,
     a dataset or a manifest that is not what swarmctl wrote, or rows of runs that are gone:
     ``swarmctl run`` computes those again)."""
     store = ResultsDir(out_dir)
     manifest = store.manifest() if out_dir.is_dir() else None
     if manifest is None:
-        raise NotResults(f"RESULTS_DIR: expected a results directory with manifest.json, got {out_dir}")
+        raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json, got {out_dir}")
     with store.lock():
         refuse_foreign(out_dir)
         keys = manifest["run_keys"]

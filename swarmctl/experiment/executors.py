@@ -26,6 +26,7 @@ import sys
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Callable, Iterator
 
+from swarmctl.core.errors import BadInput, SwarmctlError
 from swarmctl.io import store
 
 #: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
@@ -121,7 +122,7 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
 CONNECT_TIMEOUT_S = 10
 
 
-class SchedulerUnreachable(Exception):
+class SchedulerUnreachable(SwarmctlError):
     """``--scheduler ADDRESS`` names no scheduler that answers: bad input, not a failed run."""
 
 
@@ -193,20 +194,20 @@ def stop(executor: Executor, timeout: float = 10.0) -> None:
 
 
 def parse_scheduler(value: str | None) -> str | None:
-    """Check ``--scheduler``: ``local:N``, ``local-threads:N`` (N >= 1) or an address; ValueError otherwise."""
+    """Check ``--scheduler``: ``local:N``, ``local-threads:N`` (N >= 1) or an address; BadInput otherwise."""
     if value is None:
         return None
     for prefix in ("local:", "local-threads:"):
         if value.startswith(prefix):
             count = value[len(prefix):]
             if not count.isdigit() or int(count) < 1:
-                raise ValueError(f"--scheduler: expected {prefix}N with N >= 1 workers, got {value!r}")
+                raise BadInput(f"--scheduler: expected {prefix}N with N >= 1 workers, got {value!r}")
             break
     else:
         if "://" not in value and ":" not in value:
-            raise ValueError(f"--scheduler: expected local:N, local-threads:N or a scheduler address such as "
-                             f"tcp://HOST:8786, got {value!r}")
+            raise BadInput(f"--scheduler: expected local:N, local-threads:N or a scheduler address such as "
+                           f"tcp://HOST:8786, got {value!r}")
     if importlib.util.find_spec("distributed") is None:  # an optional extra: the main job needs no Dask
-        raise ValueError(f"--scheduler: expected Dask distributed to be installed (pip install "
-                         f"'swarmctl[distributed]'), got --scheduler {value} without it")
+        raise BadInput(f"--scheduler: expected Dask distributed to be installed (pip install "
+                       f"'swarmctl[distributed]'), got --scheduler {value} without it")
     return value

@@ -18,13 +18,11 @@ from typing import Any
 
 import yaml
 
+from swarmctl.core.errors import SwarmctlError
 
-class SpecError(Exception):
+
+class SpecError(SwarmctlError):
     """Bad input: one line per problem; the CLI prints them and exits with code 2."""
-
-    def __init__(self, lines: list[str]):
-        self.lines = lines
-        super().__init__("\n".join(lines))
 
 
 # --- limits on the file itself (a spec cannot raise these: they guard reading it) ----
@@ -47,7 +45,7 @@ def file_limit(name: str) -> int:
     return int(text)
 
 
-class YAMLLimitError(yaml.MarkedYAMLError):
+class YAMLLimitError(yaml.MarkedYAMLError, SwarmctlError):
     """A YAML document deeper or (with its aliases expanded) larger than the limits."""
 
 

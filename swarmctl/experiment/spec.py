@@ -26,6 +26,7 @@ from pydantic import (
 )
 
 from swarmctl.control import registry
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.strict import StrictModel
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
@@ -475,7 +476,7 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
     return problems
 
 
-class SpecConsistencyError(ValueError):
+class SpecConsistencyError(SwarmctlError, ValueError):
     """Cross-field problems, each with the key path it belongs to."""
 
     def __init__(self, problems: list[tuple[tuple, str]]):

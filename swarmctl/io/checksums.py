@@ -17,6 +17,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.atomic import write_bytes
 
 NAME = "checksums.json"
@@ -34,8 +35,10 @@ def entry_of(path: Path) -> dict:
     return {"sha256": sha256_of(path), "bytes": path.stat().st_size}
 
 
-class ChecksumsError(ValueError):
+class ChecksumsError(SwarmctlError):
     """checksums.json is there but is not what compaction writes."""
+
+    code = 1
 
 
 class Checksums:

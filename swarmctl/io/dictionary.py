@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import pyarrow as pa
 
+from swarmctl.core.errors import BadInput
 from swarmctl.io import tables
 
 DATASETS: dict[str, tuple[pa.Schema, str]] = {
@@ -43,7 +44,7 @@ def columns(dataset: str) -> list[dict[str, str]]:
     """The columns of ``dataset``: name, type, unit, description; for ``runs`` also the
     families of columns that depend on the run (swept parameters, metrics, ``spec.*``)."""
     if dataset not in DATASETS:
-        raise ValueError(f"DATASET: expected one of {', '.join(DATASETS)}, got {dataset!r}")
+        raise BadInput(f"DATASET: expected one of {', '.join(DATASETS)}, got {dataset!r}")
     schema, _ = DATASETS[dataset]
     rows = [{"name": f.name, "type": _type(f.type), "unit": UNITS.get(f.name, ""),
              "description": f.metadata[b"description"].decode()} for f in schema]

@@ -343,7 +343,10 @@ def write_recording(
             repetition=-1 if repetition is None else repetition, run_key=run_key))
         t, first = timeline_times(result.time)
         warning = None if first is None else _clip_warning(result, first)
-        _log(rec, result, (run_key, name, description), t, first, warning, goal, tol)
+        # Rerun stores float32: a position past its range (a numerical_error run's) becomes inf there, as
+        # the run's status and message already say in words, so numpy's cast warning is not repeated.
+        with np.errstate(over="ignore"):
+            _log(rec, result, (run_key, name, description), t, first, warning, goal, tol)
         # flush() drains the batcher into the file sink; disconnect() drops the sink,
         # which writes the footer and closes the file. Only then is the file complete.
         rec.flush()

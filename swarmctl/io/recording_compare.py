@@ -20,11 +20,13 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import rerun as rr
 
+from swarmctl.core.errors import SwarmctlError
+
 from .recording import timeline_times
 from .recording_layout import compare_blueprint
 
 
-class ViewError(ValueError):
+class ViewError(SwarmctlError):
     """A selection of runs that cannot be viewed; the message is one line naming the option."""
 
 

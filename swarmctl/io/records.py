@@ -11,6 +11,8 @@ from __future__ import annotations
 import re
 from datetime import datetime
 
+from swarmctl.sim.stop import FAILED, STATUSES
+
 KEY = re.compile(r"[0-9a-f]{16}")
 
 _NUMBER = (int, float)
@@ -30,7 +32,6 @@ RECORD_FIELDS: dict[str, tuple[type, ...]] = {
 OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {
     "trajectory_every": (int, type(None)), "recording_agents": (int, type(None)), "cause": (str,), "values": (dict,),
 }
-STATUSES = ("converged", "stalled", "max_steps", "max_time", "done", "failed")
 
 #: How ``finish`` words a run whose simulation was fine but whose files could not be written
 #: (a full disk, a lost mount): the environment failed, not the run, so a plain rerun retries it.
@@ -71,7 +72,7 @@ def record_problem(key: str, record) -> str | None:
 def output_failure(record: dict) -> bool:
     """True for a run that failed only in writing its outputs (``cause: outputs``, or the message
     ``finish`` writes for it): recomputed by a plain rerun."""
-    return record.get("status") == "failed" and (
+    return record.get("status") == FAILED and (
         record.get("cause") == "outputs" or str(record.get("message", "")).startswith(OUTPUTS_FAILURE))
 
 

@@ -18,12 +18,13 @@ from pathlib import Path
 
 import pandas as pd
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.manifest import HISTORY, read_history
 from swarmctl.io.store import Damaged, Refused, ResultsDir
 from swarmctl.io.verify import read_dataset
 
 
-class ResultsError(ValueError):
+class ResultsError(SwarmctlError, ValueError):
     """A results directory that is missing, damaged, or lacks what is asked of it."""
 
 

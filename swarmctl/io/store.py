@@ -45,6 +45,7 @@ from typing import Callable, Iterator
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.atomic import atomic_path, write_bytes, write_with
 from swarmctl.io.checksums import NAME as CHECKSUMS
 from swarmctl.io.checksums import Checksums, ChecksumsError, entry_of
@@ -65,7 +66,7 @@ LEGACY = ("runs.parquet", "steps.parquet", "trajectories.parquet")
 RECORD_GUARDS: list[Callable[[], None]] = []
 
 
-class Refused(Exception):
+class Refused(SwarmctlError):
     """The directory cannot be used as it is (the message says why and what to do)."""
 
 
@@ -73,12 +74,10 @@ class Busy(Refused):
     """Another swarmctl process holds the directory."""
 
 
-class Damaged(Exception):
+class Damaged(SwarmctlError):
     """Files of the directory are not what swarmctl wrote (``lines``: one per problem, path and what to do)."""
 
-    def __init__(self, lines: list[str]):
-        super().__init__("\n".join(lines))
-        self.lines = lines
+    code = 1
 
 
 #: The temporaries this program writes (``.NAME.tmp-PID`` beside NAME, ``swarmctl.io.atomic``),

@@ -17,6 +17,7 @@ from swarmctl.control import registry
 from swarmctl.control.metrics import WALL_CLOCK
 from swarmctl.core.goals import Goal
 from swarmctl.sim.loop import RunResult
+from swarmctl.sim.stop import STATUS_MEANINGS
 
 
 def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
@@ -37,9 +38,8 @@ RUNS_SCHEMA = _schema(
     ("goal", pa.string(), "goal kind"),
     ("n_agents", pa.int64(), "number of agents"),
     ("dim", pa.int64(), "3 in space, 2 for the planar model"),
-    ("status", pa.string(), "why the run stopped: converged (objective <= tol) | stalled | max_steps | max_time | "
-                            "done | infeasible | unbounded | solver_error (a planner's) | numerical_error (a "
-                            "value overflowed: message says which, at which step) | failed (raised; see error)"),
+    ("status", pa.string(), "why the run stopped, one of: "
+                            + " | ".join(f"{status}: {meaning}" for status, meaning in STATUS_MEANINGS.items())),
     ("converged", pa.bool_(), "status == 'converged': the run reached objective <= tol (the column to filter on)"),
     ("message", pa.string(), "why the run stopped, in words"),
     ("steps", pa.int64(), "control steps taken"),
@@ -279,9 +279,12 @@ def agents_table(run_key: str, result: RunResult, goal: Goal) -> pa.Table:
     targets, _ = goal.targets(final)
     free = np.isnan(targets)
     gap = np.where(free, 0.0, final - np.where(free, 0.0, targets))
-    distance = np.where(free.all(axis=1), np.nan, np.sqrt((gap * gap).sum(axis=1)))
-    speed = np.sqrt((np.asarray(result.final.thrust, dtype=float) ** 2).sum(axis=1))
-    path = speed * (result.total_time if np.isfinite(result.total_time) else np.nan)
+    # A numerical_error run's positions can overflow here: the distance is then inf, and the run's
+    # status and message already say so in words (no numpy warning on top).
+    with np.errstate(over="ignore", invalid="ignore"):
+        distance = np.where(free.all(axis=1), np.nan, np.sqrt((gap * gap).sum(axis=1)))
+        speed = np.sqrt((np.asarray(result.final.thrust, dtype=float) ** 2).sum(axis=1))
+        path = speed * (result.total_time if np.isfinite(result.total_time) else np.nan)
     n = len(final)
     final3, targets3 = _pad3(final), _pad3(targets)
 

@@ -23,6 +23,7 @@ from swarmctl.io.checksums import Checksums, ChecksumsError
 from swarmctl.io.records import KEY
 from swarmctl.io.store import DATASETS, PART, SCHEMAS, TABLES, Damaged, Refused, ResultsDir, key_counts
 from swarmctl.io.tables import METRICS, RUNS_SCHEMA
+from swarmctl.sim.stop import FAILED
 
 
 @dataclass
@@ -172,7 +173,7 @@ def inspect(store: ResultsDir, manifest: dict) -> Report:
                                        f"have records, got {len(runs)} rows", compact, "parts"))
     held = {name: set(rows) for name, rows in found.items() if rows is not None}
     for key, record in report.records.items():
-        if record["status"] == "failed":
+        if record["status"] == FAILED:
             continue
         tables = [t for t in TABLES if t != "trajectories" or record.get("trajectory_every") is not None]
         for name in tables:
@@ -235,7 +236,7 @@ def check_results(root: Path) -> CheckResult:
     report = inspect(store, manifest)
     # a part and its run can be reported twice (a lost run listed per table): one line each
     problems = list({p.line(): p for p in report.problems}.values())
-    failed = sum(1 for r in report.records.values() if r["status"] == "failed")
+    failed = sum(1 for r in report.records.values() if r["status"] == FAILED)
     planned = len(manifest["run_keys"])
     counts = {"planned": planned, "done": len(report.records) - failed, "failed": failed,
               "todo": planned - len(report.records),

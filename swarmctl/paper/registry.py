@@ -12,6 +12,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarmctl.core.errors import BadInput
 from swarmctl.experiment import shipped
 from swarmctl.paper import claims as C
 from swarmctl.paper import drawing_control as DC
@@ -135,12 +136,12 @@ QUICK_CLAIMS: list[str] = [claim for f in FIGURES.values() if f.in_quick for cla
 
 def figure_names(names: Sequence[str] | None, quick: bool = False) -> list[str]:
     """The figures to work on, in registry order (every one, or with ``quick`` those in the
-    quick set, when none is named); ValueError naming unknown ones."""
+    quick set, when none is named); BadInput naming unknown ones."""
     if not names:
         return [name for name, fig in FIGURES.items() if fig.in_quick or not quick]
     unknown = [n for n in names if n not in FIGURES]
     if unknown:
-        raise ValueError(f"unknown figure{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
-                         f"expected one of: {', '.join(FIGURES)}")
+        raise BadInput(f"unknown figure{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
+                       f"expected one of: {', '.join(FIGURES)}")
     return [n for n in FIGURES if n in set(names)]
 

@@ -23,9 +23,11 @@ from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
 
+from swarmctl.core.errors import BadInput
 from swarmctl.paper.registry import FIGURES, figure_names
 from swarmctl.paper.report import PaperReport, assemble
 from swarmctl.paper.results import Results
+from swarmctl.sim.stop import FAILED
 
 DEFAULT_OUT = Path("results") / "paper"
 
@@ -45,7 +47,7 @@ def evaluate(name: str, out_dir: str | Path) -> dict:
     except Exception as exc:  # noqa: BLE001 - reported in the report, not raised
         result["error"] = f"{type(exc).__name__}: {exc}"
         return result
-    failed = results.runs[results.runs["status"] == "failed"]
+    failed = results.runs[results.runs["status"] == FAILED]
     result["failed_runs"] = failed[["run_key", "message"]].to_dict("records")
     errors = []
     try:
@@ -70,7 +72,7 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
     """Run the figures' specs, draw the figures, check the claims, write ``out_dir/report.md``.
 
     ``names``: figure names (``fig2`` ... ``fig7d``, see :data:`FIGURES`); None or empty for
-    all; an unknown name raises ValueError listing the valid ones. ``quick``: fewer Monte
+    all; an unknown name raises BadInput (a ValueError) listing the valid ones. ``quick``: fewer Monte
     Carlo runs and a smaller N grid (for CI). ``jobs``: local worker processes (1: in this
     process). Each figure's runs go to ``out_dir/<figure>/`` exactly as ``swarmctl run``
     writes them (runs already done there are reused; results of a different spec, e.g. of
@@ -137,14 +139,14 @@ def redraw(out_dir: str | Path = DEFAULT_OUT, names: Sequence[str] | None = None
 
     Nothing runs. ``out_dir`` is a directory written by :func:`reproduce` (one results
     directory per figure); figures without results there are left out, or, when
-    ``names`` asks for them, fail their claims. ValueError when it holds none.
+    ``names`` asks for them, fail their claims. BadInput when it holds none.
     """
     out_dir = Path(out_dir)
     requested = figure_names(names)
     present = [n for n in requested if (out_dir / n / "manifest.json").is_file()]
     if not present:
-        raise ValueError(f"{out_dir}: expected the results of `swarmctl reproduce` (subdirectories "
-                         f"{', '.join(FIGURES)} with manifest.json), found none")
+        raise BadInput(f"{out_dir}: expected the results of `swarmctl reproduce` (subdirectories "
+                       f"{', '.join(FIGURES)} with manifest.json), found none")
     selected = requested if names else present
     start = time.perf_counter()
     evaluated = {name: evaluate(name, out_dir) for name in selected}

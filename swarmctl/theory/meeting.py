@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.numerics import finite_svd
 from swarmctl.core.rotations import aligning_rotation, rot2, rotation_class, skew
 from swarmctl.core.swarm import check_agents
@@ -39,7 +40,7 @@ from .linalg import rank_from_singular_values
 from .plan import EMPTY_PLAN, SegmentPlan
 
 
-class SingularMeetingError(ValueError):
+class SingularMeetingError(SwarmctlError, ValueError):
     """The 9x9 matrix of eq. (24) is singular: no unique four-agent meeting point."""
 
 

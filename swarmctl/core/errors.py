@@ -1,0 +1,35 @@
+"""The one root of swarmctl's errors (docs/architecture.md).
+
+Every exception the package raises on purpose is a :class:`SwarmctlError`: it carries its message
+as lines (one per problem, each ``KEY: expected ..., got ...``) and the exit code the command line
+ends with (2 bad input, 1 results that are not what swarmctl wrote or a run's numerical fault). The
+CLI catches this one type and prints ``error: LINE`` per line, without a traceback. A class that
+callers also catch as a ``ValueError`` (pydantic validators, numpy-style argument checks) keeps
+that as its second base.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+
+class SwarmctlError(Exception):
+    """An error of swarmctl: ``lines`` (one per problem) and the exit ``code`` of the command line."""
+
+    #: The command line's exit code: 2 bad input (the default; docs/architecture.md lists the others).
+    code: int = 2
+
+    def __init__(self, lines: str | Sequence[str] = ()):
+        self._lines = [lines] if isinstance(lines, str) else list(lines)
+        super().__init__("\n".join(self._lines))
+
+    @property
+    def lines(self) -> list[str]:
+        """One line per problem; a subclass whose other base builds the message (YAML's) gives its text's lines."""
+        lines = getattr(self, "_lines", None)
+        return lines if lines is not None else str(self).splitlines()
+
+
+class BadInput(SwarmctlError, ValueError):
+    """Bad input to a public function (a figure name, a benchmark, a dataset, ``--scheduler``): also
+    the ``ValueError`` its Python callers catch."""
