@@ -1,10 +1,5 @@
-"""What every command module shares: the Typer ``app`` they register on, the two consoles, the
-options several commands take, and the one handler of :class:`~swarmctl.core.errors.SwarmctlError`.
-
-A command raises a ``SwarmctlError`` for anything that is not a result (bad input exit 2, results
-that are not what swarmctl wrote exit 1); :class:`Commands` prints its lines as ``error: LINE`` on
-stderr and exits with its code, never with a traceback.
-"""
+"""What the command modules share: the Typer ``app`` they register on, the consoles, the options
+several commands take, and the one handler of ``SwarmctlError`` (docs/architecture.md#errors)."""
 
 from __future__ import annotations
 

@@ -1,12 +1,5 @@
-"""The one root of swarmctl's errors (docs/architecture.md).
-
-Every exception the package raises on purpose is a :class:`SwarmctlError`: it carries its message
-as lines (one per problem, each ``KEY: expected ..., got ...``) and the exit code the command line
-ends with (2 bad input, 1 results that are not what swarmctl wrote or a run's numerical fault). The
-CLI catches this one type and prints ``error: LINE`` per line, without a traceback. A class that
-callers also catch as a ``ValueError`` (pydantic validators, numpy-style argument checks) keeps
-that as its second base.
-"""
+"""The one root of swarmctl's errors: its message as lines and the command line's exit code; the CLI
+handles this one type (docs/architecture.md#errors)."""
 
 from __future__ import annotations
 
@@ -16,7 +9,7 @@ from collections.abc import Sequence
 class SwarmctlError(Exception):
     """An error of swarmctl: ``lines`` (one per problem) and the exit ``code`` of the command line."""
 
-    #: The command line's exit code: 2 bad input (the default; docs/architecture.md lists the others).
+    #: The command line's exit code: 2 bad input, 1 results that are not what swarmctl wrote.
     code: int = 2
 
     def __init__(self, lines: str | Sequence[str] = ()):
@@ -31,5 +24,5 @@ class SwarmctlError(Exception):
 
 
 class BadInput(SwarmctlError, ValueError):
-    """Bad input to a public function (a figure name, a benchmark, a dataset, ``--scheduler``): also
+    """Bad input to a public function (a figure name, a benchmark, a dataset, a scheduler, a view): also
     the ``ValueError`` its Python callers catch."""

@@ -26,7 +26,7 @@ import sys
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from typing import Callable, Iterator
 
-from swarmctl.core.errors import BadInput, SwarmctlError
+from swarmctl.core.errors import BadInput
 from swarmctl.io import store
 
 #: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
@@ -122,10 +122,6 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
 CONNECT_TIMEOUT_S = 10
 
 
-class SchedulerUnreachable(SwarmctlError):
-    """``--scheduler ADDRESS`` names no scheduler that answers: bad input, not a failed run."""
-
-
 def _connect(client_class, address: str):
     try:
         return client_class(address, timeout=CONNECT_TIMEOUT_S)
@@ -133,7 +129,8 @@ def _connect(client_class, address: str):
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         expected = "a Dask scheduler address such as tcp://HOST:8786" if isinstance(exc, ValueError) else \
             "a reachable Dask scheduler"
-        raise SchedulerUnreachable(f"--scheduler: expected {expected}, got {address} ({reason})") from None
+        # bad input (exit 2), not a failed run
+        raise BadInput(f"--scheduler: expected {expected}, got {address} ({reason})") from None
 
 
 #: Linux ``prctl(PR_SET_PDEATHSIG, sig)``: the kernel sends ``sig`` to this process when its parent dies.

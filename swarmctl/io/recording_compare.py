@@ -20,14 +20,10 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import rerun as rr
 
-from swarmctl.core.errors import SwarmctlError
+from swarmctl.core.errors import BadInput
 
 from .recording import timeline_times
 from .recording_layout import compare_blueprint
-
-
-class ViewError(SwarmctlError):
-    """A selection of runs that cannot be viewed; the message is one line naming the option."""
 
 
 def rerun_binary() -> str:
@@ -37,23 +33,23 @@ def rerun_binary() -> str:
         return str(here)
     found = which("rerun")
     if found is None:
-        raise ViewError("the rerun viewer is not installed (pip install rerun-sdk)")
+        raise BadInput("the rerun viewer is not installed (pip install rerun-sdk)")
     return found
 
 
 def select_runs(runs: pa.Table, variants: list[str], keys: list[str]) -> list[dict]:
     """The runs table's rows (as dicts, in table order) of the given variants and run keys (all
-    when none is given); :class:`ViewError` for a name the table does not hold."""
+    when none is given); ``BadInput`` for a name the table does not hold."""
     rows = runs.select(["run_key", "variant", "grid_index", "repetition", "recording"]).to_pylist()
     known_variants = sorted({str(r["variant"]) for r in rows if r["variant"] is not None})
     for variant in variants:
         if variant not in known_variants:
-            raise ViewError(f"--variant: unknown variant {variant!r} (this directory has: "
+            raise BadInput(f"--variant: unknown variant {variant!r} (this directory has: "
                             f"{', '.join(known_variants) or 'none'})")
     known_keys = {r["run_key"] for r in rows}
     for key in keys:
         if key not in known_keys:
-            raise ViewError(f"--run: unknown run key {key!r} (swarmctl show DIR lists them)")
+            raise BadInput(f"--run: unknown run key {key!r} (swarmctl show DIR lists them)")
     return [r for r in rows if (not variants or r["variant"] in variants) and (not keys or r["run_key"] in keys)]
 
 
@@ -99,7 +95,7 @@ def combine(paths: list[Path], out: Path) -> None:
                               capture_output=True, text=True, timeout=600)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
-            raise ViewError(f"--out: rerun rrd merge failed: {last}")
+            raise BadInput(f"--out: rerun rrd merge failed: {last}")
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)
