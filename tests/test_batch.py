@@ -52,7 +52,7 @@ def assert_same_runs(path: str, overrides: list[str], runs: int, grid_index: int
     expected = [one_run(p) for p in ones]
     got = simulate_batch(batch, share_identical=False)
     assert len(got) == len(expected)
-    for i, (a, b) in enumerate(zip(expected, got)):
+    for i, (a, b) in enumerate(zip(expected, got, strict=True)):
         assert (b.status, b.message, b.steps) == (a.status, a.message, a.steps), f"run {i}"
         for name in ARRAYS:
             x, y = getattr(a, name), getattr(b, name)
@@ -154,13 +154,13 @@ def test_supports_batch():
 
 def test_a_batch_holds_runs_of_one_spec():
     mixed = problems("paper/fig7b.yaml", [], 2) + problems("paper/fig7b.yaml", ["controller.tol=1e-3"], 1)
-    with pytest.raises(ValueError, match="^Expected runs of one spec in a batch, got run 2 with another stop rule"):
+    with pytest.raises(ValueError, match=r"^Expected runs of one spec in a batch, got run 2 with another stop rule"):
         simulate_batch(mixed)
     searching = problems("paper/fig7b.yaml", ["controller.solver=nelder-mead"], 2)
     with pytest.raises(ValueError, match=r"^Expected a controller and disturbances with a batched step"):
         simulate_batch(searching)
     other_goal = problems("paper/fig7b.yaml", [], 1) + problems("paper/fig7b.yaml", ["goal={kind: mean}"], 1)
-    with pytest.raises(ValueError, match="^Expected goals that differ only in their targets d, got goal 1"):
+    with pytest.raises(ValueError, match=r"^Expected goals that differ only in their targets d, got goal 1"):
         simulate_batch(other_goal)
     assert simulate_batch([]) == []
 
@@ -229,9 +229,10 @@ def test_goal_batch_matches_each_goal(kind, n):
     batch = GoalBatch.of(goals)
     X, W = rng.normal(size=(4, n, 3)), rng.normal(size=(4, n, 3))
     W[1] = 1.0  # a common velocity: the meeting goals see no motion and give tau = 0
-    np.testing.assert_array_equal(batch.objective(X), [g.objective(x) for g, x in zip(goals, X)])
-    np.testing.assert_array_equal(batch.residual(X), np.stack([g.residual(x) for g, x in zip(goals, X)]))
-    np.testing.assert_array_equal(batch.optimal_step(X, W), [g.optimal_step(x, w) for g, x, w in zip(goals, X, W)])
+    np.testing.assert_array_equal(batch.objective(X), [g.objective(x) for g, x in zip(goals, X, strict=True)])
+    np.testing.assert_array_equal(batch.residual(X), np.stack([g.residual(x) for g, x in zip(goals, X, strict=True)]))
+    np.testing.assert_array_equal(batch.optimal_step(X, W),
+                                  [g.optimal_step(x, w) for g, x, w in zip(goals, X, W, strict=True)])
     np.testing.assert_array_equal(batch.take(np.array([3, 1])).d, batch.d[[3, 1]])
 
 
@@ -239,14 +240,15 @@ def test_best_rotations_match_best_rotation_reflections_included():
     rng = np.random.default_rng(5)
     R, V = rng.normal(size=(200, 4, 3)), rng.normal(size=(200, 4, 3))
     got = best_rotations(R, V)
-    expected = np.stack([best_rotation(r, v) for r, v in zip(R, V)])
+    expected = np.stack([best_rotation(r, v) for r, v in zip(R, V, strict=True)])
     np.testing.assert_array_equal(got, expected)
     flipped = np.linalg.det(np.linalg.svd(R.transpose(0, 2, 1) @ V)[0]) * np.linalg.det(
         np.linalg.svd(R.transpose(0, 2, 1) @ V)[2]) < 0
     assert flipped.any() and not flipped.all()  # both branches of the reflection fix were taken
     np.testing.assert_allclose(np.linalg.det(got), 1.0, atol=1e-12)
     planar = rng.normal(size=(20, 3, 2)), rng.normal(size=(20, 3, 2))
-    np.testing.assert_array_equal(best_rotations(*planar), np.stack([best_rotation(r, v) for r, v in zip(*planar)]))
+    np.testing.assert_array_equal(best_rotations(*planar),
+                                  np.stack([best_rotation(r, v) for r, v in zip(*planar, strict=True)]))
 
 
 def test_stop_rule_messages_match_for_a_run_without_steps():

@@ -27,7 +27,7 @@ def test_batched_runs_write_the_same_tables_as_single_runs(tmp_path, monkeypatch
     engines = pd.read_parquet(batched / "runs")[["engine", "batch_size"]].drop_duplicates()
     assert engines.values.tolist() == [["batched", 4]]
     assert pd.read_parquet(single / "runs")["engine"].unique().tolist() == ["single"]
-    for a, b in zip(_tables(batched), _tables(single)):
+    for a, b in zip(_tables(batched), _tables(single), strict=True):
         pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 

@@ -31,7 +31,7 @@ def test_quick_run_has_every_benchmark_and_case(quick):
     _, _, csv = quick
     assert list(csv.columns) == list(table.COLUMNS)
     assert list(dict.fromkeys(csv["benchmark"])) == list(BENCHMARKS)
-    cases = set(zip(csv["benchmark"], csv["case"]))
+    cases = set(zip(csv["benchmark"], csv["case"], strict=True))
     for n in step.QUICK_SIZES:
         assert {("step", f"n={n}"), ("step", f"n={n} peak memory")} <= cases
     assert {("batch", f"B={b}") for b in batch.QUICK_SIZES} <= cases

@@ -98,7 +98,7 @@ def test_bad_spec_in_a_real_process(tmp_path, command):
     text = BASE.replace("  n: 3", "  n: 0")
     (tmp_path / "bad.yaml").write_text(text)
     proc = subprocess.run([str(SWARMCTL), command, "bad.yaml"], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=60)
+                          timeout=60, check=False)
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stdout + proc.stderr
     assert proc.stdout == ""
@@ -259,7 +259,8 @@ def test_show_without_runs_exits_2(cwd):
     result = invoke("show", "empty")
     assert result.exit_code == 2
     assert result.stdout == ""
-    assert result.stderr == "error: RESULTS_DIR: expected a results directory with manifest.json and runs/part-00000.parquet, got empty\n"
+    assert result.stderr == ("error: RESULTS_DIR: expected a results directory with manifest.json and "
+                             "runs/part-00000.parquet, got empty\n")
 
 
 @pytest.mark.parametrize("command, example", [

@@ -157,7 +157,7 @@ def test_median_band_is_the_median_and_stays_positive():
     ax = fig.add_subplot()
     values = np.array([[1.0, 1e-5], [1.0, 1e-5], [1.0, 1e-5], [2.0, 10.0]])  # one run not yet converged
     drawing.median_band(ax, np.array([0.0, 1.0]), values, {"color": "black", "label": "m"})
-    line = [artist for artist in ax.lines if isinstance(artist, Line2D)][0]
+    line = next(artist for artist in ax.lines if isinstance(artist, Line2D))
     assert list(line.get_ydata()) == [1.0, 1e-5]  # the mean would be 2.5, far above every converged run
     band = ax.collections[0].get_paths()[0].vertices[:, 1]
     assert band.min() > 0

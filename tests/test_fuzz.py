@@ -131,7 +131,8 @@ def test_loader_returns_or_raises_spec_error_on_mutated_specs(tmp_path, data):
 
 
 YAML_BITS = ["&a ", "*a", "[", "]", "{", "}", ": ", "- ", "\n", "  ", "!!binary ", "!!set ",
-             "!!python/object:os.system", "2001-12-14", "<<: ", "? ", "|", ">", "'", '"', "\t", "#", ",", "\x85", "1e999", "~", "0x1F", "0o17",
+             "!!python/object:os.system", "2001-12-14", "<<: ", "? ", "|", ">", "'", '"', "\t", "#", ",", "\x85",
+             "1e999", "~", "0x1F", "0o17",
              "1_000", ".nan", "---\n", "...\n", "%YAML 1.1\n", "\\u0000"]
 
 

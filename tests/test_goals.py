@@ -112,7 +112,8 @@ def test_optimal_step_minimizes_V_along_w(case):
     assert V(tau) <= ref.fun + 1e-12 * (1 + abs(ref.fun))
     # Stationary: dV/dtau = 0 at tau (rate along w after the step vanishes) unless tau = 0.
     if tau > 0:
-        assert goal.rate(x + tau * w, w) == pytest.approx(0.0, abs=1e-8 * (1 + np.abs(goal.residual(x)).sum() * np.abs(w).sum()))
+        scale = 1 + np.abs(goal.residual(x)).sum() * np.abs(w).sum()
+        assert goal.rate(x + tau * w, w) == pytest.approx(0.0, abs=1e-8 * scale)
 
 
 @SETTINGS

@@ -34,7 +34,7 @@ def swarmctl(*args: object, env: dict | None = None, timeout: float = GUARD_S) -
 
     result = subprocess.run([sys.executable, "-m", "swarmctl.cli", *map(str, args)], capture_output=True, text=True,
                             timeout=timeout, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT), **(env or {})},
-                            preexec_fn=cap if sys.platform.startswith("linux") else None)
+                            preexec_fn=cap if sys.platform.startswith("linux") else None, check=False)
     result.output = result.stdout + result.stderr
     return result
 

@@ -39,7 +39,7 @@ def test_samplers_give_proper_rotations_deterministically(kind, count):
 def test_euler_xyx_is_rx_ry_rx_of_the_drawn_angles():
     R = sample_rotations("euler-xyx", 30, np.random.default_rng(11))
     angles = np.random.default_rng(11).uniform(0.0, 2.0 * np.pi, size=(30, 3))  # the documented draw
-    for Rj, (a, b, c) in zip(R, angles):
+    for Rj, (a, b, c) in zip(R, angles, strict=True):
         np.testing.assert_allclose(Rj, rotations.rx(a) @ rotations.ry(b) @ rotations.rx(c), atol=1e-12)
 
 

@@ -110,7 +110,7 @@ def test_highs_failure_is_data(monkeypatch):
 
 
 def test_bad_highs_option_is_rejected():
-    with pytest.raises(ValueError, match="HiGHS option.*no_such_option"):
+    with pytest.raises(ValueError, match=r"HiGHS option.*no_such_option"):
         TimeLP(9, 51, solver="HIGHS", no_such_option=1)
 
 

@@ -166,12 +166,12 @@ def test_closed_form_matches_numerical_integration(seed, frame):
         s, A = np.sign(theta), abs(theta)
         state = SwarmState.create(x0, v, R0).revolve(axis, rate, theta, frame)
 
-        def R_of(t):
+        def R_of(t, s=s):
             turn = Rotation.from_rotvec(axis * s * rate * t).as_matrix()
             return R0 @ turn if frame == "body" else turn @ R0
 
         # dx/dt = R(t) v, integrated adaptively with scipy.
-        integral, err = quad_vec(lambda t: (v @ R_of(t).T).ravel(), 0.0, A / rate, epsabs=1e-13, epsrel=1e-13)
+        integral, _ = quad_vec(lambda t: (v @ R_of(t).T).ravel(), 0.0, A / rate, epsabs=1e-13, epsrel=1e-13)
         np.testing.assert_allclose(state.positions - x0, integral.reshape(4, 3), atol=1e-10)
         np.testing.assert_allclose(state.orientation, R_of(A / rate), atol=1e-12)
         assert state.time == pytest.approx(A / rate, rel=1e-14)
@@ -269,7 +269,7 @@ def test_orientation_stays_in_so3_over_a_million_compositions():
     identity = np.eye(3)
     worst_orth, worst_det, worst_return = 0.0, 0.0, 0.0
     start = time.perf_counter()
-    for k in range(500):  # 500 * 2000 = 10**6 compositions
+    for _ in range(500):  # 500 * 2000 = 10**6 compositions
         for dR in pool:
             R = compose(R, dR, "body")
         worst_orth = max(worst_orth, np.abs(R.T @ R - identity).max())
@@ -388,7 +388,7 @@ def test_rotate_rejects_a_non_rotation(dR):
     # A non-rotation increment must not be silently turned into something else:
     # compose's single Newton step maps 2 I to -I (det -1), a reflection.
     state = SwarmState.create(np.zeros((2, 3)), np.ones((2, 3)))
-    with pytest.raises(ValueError, match="dR|rotation"):
+    with pytest.raises(ValueError, match=r"dR|rotation"):
         state.rotate(dR)
 
 

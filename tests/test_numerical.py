@@ -87,7 +87,7 @@ def one_run(p):
 def assert_same(expected, got, batch_problems, one_problems):
     """The batched engine's runs are the one-run engine's: status, message, steps, arrays, generators."""
     assert len(got) == len(expected)
-    for i, (a, b) in enumerate(zip(expected, got)):
+    for i, (a, b) in enumerate(zip(expected, got, strict=True)):
         assert (b.status, b.message, b.steps) == (a.status, a.message, a.steps), f"run {i}"
         for name in ARRAYS:
             np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=f"run {i}: {name}")
@@ -107,7 +107,7 @@ def test_overflowing_positions_cli_ends_numerical_error_in_bounded_time(tmp_path
     command = [sys.executable, "-m", "swarmctl.cli", "run", str(EXPERIMENTS / "greedy.yaml"), HUGE_POSITIONS,
                "--out", str(out)]
     try:
-        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120,
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
                               env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
     except subprocess.TimeoutExpired:
         pytest.fail("swarmctl run with huge positions did not end within 120 s")
@@ -335,7 +335,7 @@ def test_recording_with_huge_times_verifies(tmp_path):
     path = tmp_path / "huge.rrd"
     write_recording(path, result, run_key="huge-t", experiment="exp")
     verify = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=60, check=False)
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
     chunks = RrdReader(path).stream().filter(content="/objective", is_static=False).to_chunks()
@@ -359,5 +359,5 @@ def test_recording_of_a_numerical_error_run_with_an_infinite_time_verifies(tmp_p
     path = tmp_path / "inf.rrd"
     write_recording(path, result, run_key="inf-t", experiment="exp")
     verify = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=60, check=False)
     assert verify.returncode == 0, verify.stdout + verify.stderr

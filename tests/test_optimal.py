@@ -66,8 +66,8 @@ def assert_proper(plan, max_segments):
 def test_quaternion_map_is_scipys_rotation_scalar_last():
     A = theory.quaternion_map()
     rng = np.random.default_rng(0)
-    for q in rng.standard_normal((50, 4)):
-        q /= np.linalg.norm(q)
+    for raw in rng.standard_normal((50, 4)):
+        q = raw / np.linalg.norm(raw)
         R = theory.rotation_from_gram(np.outer(q, q))
         np.testing.assert_allclose(R, Rotation.from_quat(q).as_matrix(), atol=1e-15)  # scalar-last (x, y, z, w)
     np.testing.assert_array_equal(theory.rotation_from_gram(np.eye(4)), 0.0)  # A(I) = 0: tr Y is free
@@ -404,7 +404,7 @@ def test_bad_arguments_are_clear_errors():
     planar = SwarmState.create(np.zeros((2, 2)), np.eye(2))
     with pytest.raises(ValueError, match="3D"):
         OptimalPlan().reset(planar, Goal.origin(2, dim=2), np.random.default_rng(0))
-    state, goal = problem(0)
+    state, _ = problem(0)
     with pytest.raises(ValueError, match="goal for 3 agents"):
         theory.solve(state, Goal.origin(4))
 

@@ -34,7 +34,7 @@ def test_shipped_specs_are_found_by_name(tmp_path, monkeypatch):
 
 
 def _run(argv: list[str], cwd: Path, env: dict, timeout: float = 600) -> subprocess.CompletedProcess:
-    done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
+    done = subprocess.run(argv, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, check=False)
     assert "Traceback" not in done.stderr, done.stderr
     return done
 

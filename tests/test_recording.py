@@ -12,14 +12,14 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from helpers import octant_state, run_controller  # noqa: E402
-from rerun.chunk import RrdReader  # noqa: E402
+from helpers import octant_state, run_controller
+from rerun.chunk import RrdReader
 
-from swarmctl.control import Greedy  # noqa: E402
-from swarmctl.core.goals import Goal  # noqa: E402
-from swarmctl.io.recording import write_recording  # noqa: E402
-from swarmctl.sim.loop import RunResult  # noqa: E402
-from swarmctl.sim.stop import StopRule  # noqa: E402
+from swarmctl.control import Greedy
+from swarmctl.core.goals import Goal
+from swarmctl.io.recording import write_recording
+from swarmctl.sim.loop import RunResult
+from swarmctl.sim.stop import StopRule
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -64,7 +64,8 @@ def _vec3(column: pa.Array) -> np.ndarray:
 
 
 def _verify(path: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)
+    return subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60,
+                          check=False)
 
 
 def test_recording_reads_back(tmp_path, spatial):
@@ -219,7 +220,7 @@ def test_trails_grow_and_thrust_arrows_are_decimated(tmp_path, spatial):
     from swarmctl.io import recording
 
     path = _write_full(tmp_path, spatial, None)
-    steps, strips = _temporal(path, "/world/trails", "LineStrips3D:strips")
+    steps, _ = _temporal(path, "/world/trails", "LineStrips3D:strips")
     assert len(steps) > 1 and steps[-1] == spatial.steps  # logged over time, not one static strip
     assert "LineStrips3D:strips" not in _static_columns(path, "/world/trails")  # colours only
     steps, _ = _temporal(path, "/world/thrust", "Arrows3D:vectors")
@@ -249,7 +250,7 @@ def test_meeting_goals_show_the_meeting_point_and_errors(tmp_path, kind):
     path = _write_full(tmp_path, result, goal)
     assert _verify(path).returncode == 0
     assert {"/world/meeting", "/world/meeting_final", "/error/agents"} <= _entities(path)
-    steps, meeting = _temporal(path, "/world/meeting", "Points3D:positions")
+    _, meeting = _temporal(path, "/world/meeting", "Points3D:positions")
     point = {"mean": result.positions.mean(axis=1), "agent": result.positions[:, 1],
              "pair": result.positions[:, [0, 3]].mean(axis=1)}[kind]
     np.testing.assert_allclose(_vec3(meeting), point, rtol=1e-5, atol=1e-5)

@@ -60,7 +60,7 @@ def test_the_spec_schema_lists_every_kind():
 @pytest.mark.parametrize("kind", [k for k in KINDS if 2 not in registry.kind(k).controller.dims])
 def test_one_rule_for_planar_swarms_in_the_spec_and_at_reset(kind):
     problems = consistency_problems(2, 2, {}, {"kind": "origin"}, {"kind": kind})
-    (loc, message), = [p for p in problems if p[0] == ("controller", "kind")]
+    (_, message), = [p for p in problems if p[0] == ("controller", "kind")]
     assert message.startswith("expected a controller for planar swarms (greedy, orbit, steer)")
     controller = build(spec_for(kind)).controller
     planar = SwarmState.create(np.zeros((2, 2)), np.eye(2))

@@ -17,10 +17,10 @@ import pandas as pd
 import pytest
 
 from swarmctl.paper.registry import CLAIMS, FIGURES, QUICK_CLAIMS, figure_names
-
-QUICK_FIGURES = [name for name, fig in FIGURES.items() if fig.in_quick]
 from swarmctl.paper.reproduce import redraw, reproduce
 from swarmctl.paper.style import COLUMN, PAGE, PNG_DPI
+
+QUICK_FIGURES = [name for name, fig in FIGURES.items() if fig.in_quick]
 
 #: The range a claim's headline value must fall in (on top of the claim passing): the
 #: numbers the paper's statements imply, with round-off room.
@@ -137,7 +137,7 @@ def test_redraw_gives_the_same_claims_without_running(quick):
     before = {p: p.stat().st_mtime_ns for p in quick.out_dir.glob("*/runs/*.parquet")}
     again = redraw(quick.out_dir)
     assert [c.id for c in again.claims] == [c.id for c in quick.claims]
-    for old, new in zip(quick.claims, again.claims):
+    for old, new in zip(quick.claims, again.claims, strict=True):
         assert new.passed == old.passed
         assert new.measured == old.measured
         assert new.value == old.value or (math.isnan(new.value) and math.isnan(old.value))

@@ -69,7 +69,8 @@ def test_perturbation_scenario(tmp_path):
 
 @pytest.mark.parametrize("spec, override, needle", [
     ("greedy", "controller.kind=pid", "controller.kind: expected one of 'greedy'"),
-    ("lp", "controller.sampler=sobol", "controller.sampler: expected one of 'euler-xyx', 'chain' or 'haar', got 'sobol'"),
+    ("lp", "controller.sampler=sobol",
+     "controller.sampler: expected one of 'euler-xyx', 'chain' or 'haar', got 'sobol'"),
     ("lp", "controller.rotations=0", "controller.rotations: expected a number >= 1, got 0"),
     ("perturbation", "noise.thrust_sigma=-0.1", "noise.thrust_sigma: expected a number >= 0.0, got -0.1"),
     ("orbit", "controller.rate=0", "controller.rate: expected a number > 0.0, got 0"),

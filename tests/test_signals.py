@@ -157,7 +157,7 @@ def test_an_orphaned_worker_exits_before_writing_a_record(tmp_path):
             "ResultsDir(sys.argv[2]).write_record('k', {}); print('wrote')")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     ran = {how: subprocess.run([sys.executable, "-c", code, how, tmp_path / how], env=env, capture_output=True,
-                               text=True, timeout=GUARD) for how in ("orphan", "child")}
+                               text=True, timeout=GUARD, check=False) for how in ("orphan", "child")}
     assert ran["orphan"].returncode == 1 and "wrote" not in ran["orphan"].stdout, ran["orphan"].stderr
     assert ran["child"].returncode == 0 and "wrote" in ran["child"].stdout, ran["child"].stderr
     assert not (tmp_path / "orphan" / "parts").exists()

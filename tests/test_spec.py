@@ -271,7 +271,8 @@ def test_duplicate_keys_are_rejected(write):
     path = write(text)
     lines = errors(path)
     assert lines == [
-        f"{path}:{line_of(text, 'tol:', 2)}: controller.tol: duplicate key (first given on line {line_of(text, 'tol:')})",
+        f"{path}:{line_of(text, 'tol:', 2)}: controller.tol: duplicate key "
+        f"(first given on line {line_of(text, 'tol:')})",
         f"{path}:{line_of(text, 'max_steps:', 2)}: controller.max_steps: duplicate key "
         f"(first given on line {line_of(text, 'max_steps:')})",
         f"{path}:{line_of(text, 'seed:', 2)}: seed: duplicate key (first given on line {line_of(text, 'seed:')})",

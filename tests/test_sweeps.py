@@ -40,7 +40,7 @@ def test_grid_with_repetitions_runs_once(tmp_path):
     assert len(runs) == 24 and runs["run_key"].is_unique
     # seed material: the root seed and a distinct spawn key per run
     assert (runs["seed"] == 7).all()
-    assert len(set(zip(runs["grid_index"], runs["repetition"]))) == 24
+    assert len(set(zip(runs["grid_index"], runs["repetition"], strict=True))) == 24
     assert sorted(runs["grid_index"].unique()) == list(range(6)) and sorted(runs["repetition"].unique()) == [0, 1, 2, 3]
     # the swept parameters are typed columns
     assert runs["noise_thrust_sigma"].dtype == np.float64 and runs["controller_tol"].dtype == np.float64
@@ -159,7 +159,8 @@ def test_kill_minus_nine_then_resume_equals_an_uninterrupted_sweep(tmp_path):
         pd.testing.assert_frame_equal(dataset(out, name), dataset(reference, name))
     assert not [p for p in out.rglob(".*") if p.name != ".lock"]  # no temporaries left
     for name in ("steps", "trajectories"):
-        assert (out / name / "part-00000.parquet").read_bytes() == (reference / name / "part-00000.parquet").read_bytes()
+        part = Path(name) / "part-00000.parquet"
+        assert (out / part).read_bytes() == (reference / part).read_bytes()
 
 
 def test_a_busy_directory_is_refused(tmp_path):

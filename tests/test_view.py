@@ -11,8 +11,8 @@ import pytest
 
 pytest.importorskip("rerun")
 
-from helpers import EXPERIMENTS, invoke, run_spec  # noqa: E402
-from rerun.chunk import RrdReader  # noqa: E402
+from helpers import EXPERIMENTS, invoke, run_spec
+from rerun.chunk import RrdReader
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -40,7 +40,8 @@ def test_out_combines_every_selected_recording_with_its_name(results, tmp_path):
     out = tmp_path / "all.rrd"
     result = invoke("view", results, "--out", out, allow_traceback=False)
     assert result.exit_code == 0, result.output
-    verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True, text=True, timeout=60)
+    verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True, text=True, timeout=60,
+                            check=False)
     assert verify.returncode == 0, verify.stderr
     names = _names(out)
     assert sorted(n for n in names.values() if "compared" not in n) == ["greedy [exact] grid 0 rep 0",

@@ -15,7 +15,7 @@ and its first compilation), as in a campaign; cvxpy's import is paid before timi
 from __future__ import annotations
 
 import statistics
-from typing import Callable
+from collections.abc import Callable
 
 from swarmctl.experiment.build import build
 from swarmctl.sim.loop import RunResult, simulate
@@ -79,7 +79,7 @@ def nelder_mead(quick: bool, progress: Callable[[str], None]) -> list[Row]:
     return [
         Row("controllers", "greedy nelder-mead (mode 3) per step", "ms/step", statistics.median(ms_step),
             statistics.median(exact_ms_step), "greedy exact per step",
-            statistics.median(a / b for a, b in zip(ms_step, exact_ms_step)), timed.repeats,
+            statistics.median(a / b for a, b in zip(ms_step, exact_ms_step, strict=True)), timed.repeats,
             f"{note}; {NELDER_MEAD_REFERENCE}"),
         Row("controllers", "greedy nelder-mead (mode 3) per run", "s/run", timed.median(), timed.reference_median(),
             "greedy exact per run", timed.ratio(), timed.repeats, note),

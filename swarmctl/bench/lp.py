@@ -9,20 +9,33 @@ problem per shape. cvxpy's import is paid before timing. The problem is the firs
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
+from swarmctl.core.goals import Goal
 from swarmctl.core.rotation_sampling import sample_rotations
 from swarmctl.experiment.build import build
 from swarmctl.theory.lp import TimeLP
 
 from .paths import variant
 from .table import Row
-from .timing import clock, paired
+from .timing import Measure, clock, paired
 
 SIZES = (200, 5000)
 QUICK_SIZES = (50,)
+
+
+def _solve(goal: Goal, x: np.ndarray, V: np.ndarray, count: int, rng: np.random.Generator, statuses: set[str],
+           reused: TimeLP | None) -> Measure:
+    """A timed solve of fresh candidates on ``reused`` (only the parameters' values change),
+    or on a new ``TimeLP`` (built, compiled and solved) when ``reused`` is None."""
+    def measure() -> float:
+        candidates = sample_rotations("euler-xyx", count, rng)
+        lp = reused or TimeLP(goal.rows, count)
+        return clock(lambda: statuses.add(lp.solve_goal(goal, x, V, candidates).status))
+
+    return measure
 
 
 def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
@@ -39,12 +52,8 @@ def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
         reused = TimeLP(goal.rows, count)
         reused.solve_goal(goal, x, V, sample_rotations("euler-xyx", count, rng))  # compiled before timing
         statuses: set[str] = set()
-
-        def solve(lp: Callable[[], TimeLP]) -> float:
-            candidates = sample_rotations("euler-xyx", count, rng)
-            return clock(lambda: statuses.add(lp().solve_goal(goal, x, V, candidates).status))
-
-        timed = paired(lambda: solve(lambda: TimeLP(goal.rows, count)), lambda: solve(lambda: reused), repeats)
+        timed = paired(_solve(goal, x, V, count, rng, statuses, None), _solve(goal, x, V, count, rng, statuses, reused),
+                       repeats)
         rows.append(Row("lp", f"N={count}: first solve (build + compile)", "ms", timed.median() * 1e3,
                         timed.reference_median() * 1e3, "repeated solve", timed.ratio(), timed.repeats,
                         f"3 agents, {goal.rows} equations, euler-xyx candidates; LP status "

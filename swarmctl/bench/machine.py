@@ -11,7 +11,7 @@ import importlib.util
 import os
 import platform
 import sys
-from typing import Iterator
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -41,8 +41,8 @@ def blas_threads() -> str:
     pools = [p for p in threadpool_info() if p.get("user_api") == "blas"]
     if not pools:
         return "no BLAS library found by threadpoolctl"
-    return ", ".join(f"{p.get('internal_api')} {p.get('version') or ''} {p.get('num_threads')} threads".replace("  ", " ")
-                     for p in pools)
+    facts = ([p.get("internal_api"), p.get("version"), f"{p.get('num_threads')} threads"] for p in pools)
+    return ", ".join(" ".join(filter(None, pool)) for pool in facts)
 
 
 def default_blas_threads() -> int | None:

@@ -7,12 +7,13 @@ same loop, so the ratio says how much the command adds to Python's own start.
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from .paths import ROOT
 from .table import Row
@@ -46,7 +47,7 @@ def _environment() -> dict[str, str]:
 def timed_run(argv: list[str], env: dict[str, str]) -> float:
     """Wall seconds of one subprocess, which must exit 0."""
     start = time.perf_counter()
-    done = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True)
+    done = subprocess.run(argv, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     seconds = time.perf_counter() - start
     if done.returncode != 0:
         last = (done.stderr.strip().splitlines() or ["no output"])[-1]
@@ -65,7 +66,7 @@ def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
         progress(f"startup {label}: {repeats} repeats")
         if not quick:
             timed_run(argv, env)  # likewise for the package's files and the compiled bytecode
-        timed = paired(lambda: timed_run(argv, env), lambda: timed_run(bare, env), repeats)
+        timed = paired(functools.partial(timed_run, argv, env), functools.partial(timed_run, bare, env), repeats)
         rows.append(Row("startup", label, "s", timed.median(), timed.reference_median(), "python -c pass",
                         timed.ratio(), timed.repeats, f"fastest {min(timed.value):.3g} s"))
     return rows

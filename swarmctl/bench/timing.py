@@ -11,8 +11,8 @@ from __future__ import annotations
 import gc
 import statistics
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 #: A measurement: does its own untimed setup, then returns the seconds of the timed part.
 Measure = Callable[[], float]
@@ -46,7 +46,7 @@ class Paired:
 
     def ratio(self) -> float:
         """Median over repeats of value / reference, each pair measured back to back."""
-        return statistics.median(v / r for v, r in zip(self.value, self.reference))
+        return statistics.median(v / r for v, r in zip(self.value, self.reference, strict=True))
 
 
 def paired(value: Measure, reference: Measure, repeats: int) -> Paired:

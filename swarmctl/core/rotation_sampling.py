@@ -16,7 +16,7 @@ All matrices are orthogonal to round-off (each is pulled back onto SO(3)).
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from .rotations import rotation_class
 
 #: Names accepted by :func:`sample_rotations` (the spec's ``sampler`` of the LP controllers).
 RotationSampler = Literal["euler-xyx", "chain", "haar"]
-ROTATION_SAMPLERS: tuple[str, ...] = RotationSampler.__args__
+ROTATION_SAMPLERS: tuple[str, ...] = get_args(RotationSampler)
 
 
 def check_kind(kind: str) -> str:

@@ -23,8 +23,8 @@ import logging
 import os
 import signal
 import sys
+from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
-from typing import Callable, Iterator
 
 from swarmctl.io import store
 
@@ -42,7 +42,7 @@ class InlineExecutor(Executor):
             future.set_result(fn(*args, **kwargs))
         except KeyboardInterrupt:  # Ctrl-C (or SIGTERM) stops the sweep: it is no outcome of the task
             raise
-        except BaseException as exc:  # the caller sees it through the future, as with any executor
+        except BaseException as exc:  # noqa: BLE001 - the caller sees it through the future, as with any executor
             future.set_exception(exc)
         return future
 
@@ -52,7 +52,7 @@ def worker_count(executor: Executor) -> int:
     if isinstance(executor, InlineExecutor):
         return 1
     if isinstance(executor, ProcessPoolExecutor):
-        return executor._max_workers
+        return executor._max_workers  # type: ignore[attr-defined]  # private: there is no public worker count
     client = getattr(executor, "_client", None)  # distributed's ClientExecutor
     if client is not None:
         with contextlib.suppress(Exception):
@@ -180,7 +180,9 @@ def stop(executor: Executor, timeout: float = 10.0) -> None:
         for process in processes:
             process.join(timeout)
         if manager is not None:
-            manager.join(timeout)  # it fails the killed workers' futures, then exits
+            # typeshed calls this attribute a _ThreadWakeup; it is the manager thread, which fails the killed
+            # workers' futures, then exits
+            manager.join(timeout)  # type: ignore[attr-defined]
         return
     client = getattr(executor, "_client", None)  # distributed's ClientExecutor
     if client is not None:

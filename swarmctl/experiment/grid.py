@@ -7,7 +7,7 @@ spec asking for 10^12 values or runs is refused before one value is made (docs/l
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Union
+from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -35,7 +35,7 @@ class RangeAxis(StrictModel):
 
     def values(self) -> list:
         start, step = self.range[0], self.range[2] if len(self.range) == 3 else 1
-        values = [start + k * step for k in range(self.count())]
+        values = [start + k * step for k in range(int(self.count()))]  # finite: the limits are checked first
         return [int(v) for v in values] if all(float(x).is_integer() for x in self.range) else values
 
 
@@ -78,7 +78,7 @@ class LogspaceAxis(StrictModel):
         return [float(v) for v in np.logspace(*self.logspace)]
 
 
-SweepAxis = Union[Annotated[list[Any], Field(min_length=1)], RangeAxis, LinspaceAxis, LogspaceAxis]
+SweepAxis = Annotated[list[Any], Field(min_length=1)] | RangeAxis | LinspaceAxis | LogspaceAxis
 
 
 def axis_values(axis: Any) -> list:

@@ -22,7 +22,9 @@ def parse_key(text: str, override: str) -> tuple:
 
 def split_top_level(text: str) -> list[str]:
     """Split on commas outside brackets, braces and quotes: ``0,0.5,[1, 2]`` -> 3 parts."""
-    parts, depth, quote, current = [], 0, None, []
+    parts: list[str] = []
+    current: list[str] = []
+    depth, quote = 0, None
     for char in text:
         if quote:
             quote = None if char == quote else quote

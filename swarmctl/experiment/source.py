@@ -195,16 +195,15 @@ def read_yaml(path: str | Path) -> RawSpec:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise SpecError([f"{source}: expected a UTF-8 text file, got undecodable bytes at offset {exc.start}"]) from None
+        raise SpecError([f"{source}: expected a UTF-8 text file, got undecodable bytes at offset {exc.start}"]) \
+            from None
     try:
         node, data = _compose_and_construct(text)
-    except YAMLLimitError as exc:
-        mark = exc.problem_mark
-        raise SpecError([f"{source}:{mark.line + 1}:{mark.column + 1}: YAML: {exc.problem}"]) from None
-    except yaml.MarkedYAMLError as exc:
+    except yaml.MarkedYAMLError as exc:  # a limit (YAMLLimitError) is valid YAML, only too large
         mark = exc.problem_mark or exc.context_mark
         line = f":{mark.line + 1}:{mark.column + 1}" if mark is not None else ""
-        raise SpecError([f"{source}{line}: invalid YAML: {exc.problem or exc.context}"]) from None
+        what = "YAML" if isinstance(exc, YAMLLimitError) else "invalid YAML"
+        raise SpecError([f"{source}{line}: {what}: {exc.problem or exc.context}"]) from None
     except yaml.reader.ReaderError as exc:  # not marked: it says where in its own words, over two lines
         raise SpecError([f"{source}: invalid YAML: unacceptable character #x{exc.character:04x} at offset "
                          f"{exc.position} ({exc.reason})"]) from None
@@ -212,7 +211,8 @@ def read_yaml(path: str | Path) -> RawSpec:
         raise SpecError([f"{source}: invalid YAML: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"]) \
             from None
     if data is None:
-        raise SpecError([f"{source}: expected a mapping with keys experiment, swarm, goal, controller, got an empty file"])
+        raise SpecError([f"{source}: expected a mapping with keys experiment, swarm, goal, controller, "
+                         "got an empty file"])
     if not isinstance(data, dict):
         raise SpecError([f"{source}:1: expected a mapping with keys experiment, swarm, goal, controller, "
                          f"got {describe_value(data)}"])

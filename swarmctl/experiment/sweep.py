@@ -141,7 +141,7 @@ def expand(raw: RawSpec) -> RunPlan:
     points = list(itertools.product(*axes.values())) if axes else [()]
     checked = 0
     for grid_index, values in enumerate(points):
-        point = dict(zip(axes, values))
+        point = dict(zip(axes, values, strict=True))
         checked += 1
         try:
             experiment: Experiment = validate_experiment(_point_raw(raw, point))
@@ -152,8 +152,8 @@ def expand(raw: RawSpec) -> RunPlan:
             if len(found) > 20 or len(labels) > 20:
                 break  # the first problems say enough; a huge grid need not list every point
             continue
-        for variant, spec in experiment.runs:
-            spec = spec.model_copy(update={"sweep": {}, "repetitions": 1})
+        for variant, declared in experiment.runs:
+            spec = declared.model_copy(update={"sweep": {}, "repetitions": 1})
             # A variant that sets a swept key wins (an unperturbed baseline stays unperturbed
             # at every noise level); the runs record the value they used, not the grid's.
             used = {path: value_at(spec, path) for path in point}
@@ -184,12 +184,12 @@ def _shadowed(axes: dict[str, list], points: list[tuple], tasks: list[RunTask]) 
     """One line per (variant, swept key) whose runs use another value than their grid point's."""
     notes: dict[tuple, set] = {}
     for task in tasks:
-        grid = dict(zip(axes, points[task.grid_index]))
+        grid = dict(zip(axes, points[task.grid_index], strict=True))
         for path, used in task.params.items():
             if used != grid[path]:
                 notes.setdefault((task.variant, path), set()).add(json.dumps(used))
     return tuple(
-        f"variant {variant} {'has no ' + path + ' (its kind takes no such key)' if used == {'null'} else 'sets ' + path}"
+        f"variant {variant} {f'has no {path} (its kind takes no such key)' if used == {'null'} else f'sets {path}'}"
         f", which is swept: its runs use {' or '.join(sorted(used))}, not the grid's values, and record what they used"
         for (variant, path), used in notes.items())
 

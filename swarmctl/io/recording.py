@@ -50,6 +50,7 @@ rotation axis.
 
 from __future__ import annotations
 
+import itertools
 import os
 from pathlib import Path
 
@@ -210,7 +211,7 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
     pieces = kept[_evenly(len(kept), max(2, min(TRAIL_PIECES, TRAIL_STRIPS // max(n, 1)) + 1))]
     if len(pieces) > 1:
         cut = np.searchsorted(kept, pieces)
-        strips = [positions[kept[a:b + 1], i] for a, b in zip(cut[:-1], cut[1:]) for i in range(n)]
+        strips = [positions[kept[a:b + 1], i] for a, b in itertools.pairwise(cut) for i in range(n)]
         rec.log("world/trails", rr.LineStrips3D.from_fields(colors=colors, radii=rr.Radius.ui_points(1.0)),
                 static=True, strict=True)
         rec.send_columns("world/trails", indexes=_index(frames.steps[pieces[1:]], t),
@@ -288,7 +289,7 @@ def _log_body(rec: rr.RecordingStream, result: RunResult, t: np.ndarray) -> None
 
 
 def _log(rec: rr.RecordingStream, result: RunResult, header: tuple, t: np.ndarray, first: int | None,
-         warning: str | None, goal: Goal | None, tol: float | None) -> None:
+         goal: Goal | None, tol: float | None) -> None:
     frames = result.frames
     shown = np.arange(result.n_agents) if frames.agents is None else frames.agents
     views = GoalViews(goal, result.markers, result.n_agents, result.dim, shown)
@@ -296,9 +297,10 @@ def _log(rec: rr.RecordingStream, result: RunResult, header: tuple, t: np.ndarra
     _log_body(rec, result, t)
     notes += _log_series(rec, result, t, views, tol)
     run_key, name, description = header
+    warning = None if first is None else _clip_warning(result, first)
     summary = _summary(result, run_key, name, description, warning, notes)
     rec.log("run/summary", rr.TextDocument(summary, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
-    if warning is not None:
+    if first is not None and warning is not None:
         rec.set_time("step", sequence=first)
         rec.log("run/warnings", rr.TextLog(warning, level=rr.TextLogLevel.WARN), strict=True)
         rec.reset_time()
@@ -331,7 +333,7 @@ def write_recording(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     rec = rr.RecordingStream(application_id="swarmctl", recording_id=run_key)
-    if not rec.is_enabled():
+    if not rr.is_enabled(rec):
         # RERUN=off in the environment would silently turn save() into a no-op.
         raise RuntimeError("Rerun logging is disabled (RERUN=off?); cannot write a recording")
     name = recording_name(experiment, variant, grid_index, repetition, run_key)
@@ -342,8 +344,7 @@ def write_recording(
             experiment=experiment, variant=variant or "", grid_index=-1 if grid_index is None else grid_index,
             repetition=-1 if repetition is None else repetition, run_key=run_key))
         t, first = timeline_times(result.time)
-        warning = None if first is None else _clip_warning(result, first)
-        _log(rec, result, (run_key, name, description), t, first, warning, goal, tol)
+        _log(rec, result, (run_key, name, description), t, first, goal, tol)
         # flush() drains the batcher into the file sink; disconnect() drops the sink,
         # which writes the footer and closes the file. Only then is the file complete.
         rec.flush()

@@ -66,8 +66,7 @@ def write_compare(path: Path, experiment: str, rows: list[dict], steps: pa.Table
         keys = pa.array([r["run_key"] for r in rows])
         mask = pc.is_in(steps.column("run_key"), value_set=keys)
         table = steps.filter(mask).select(["run_key", "step", "t", "objective"]).to_pandas()
-        for row, (key, group) in _by_run(rows, table):
-            group = group.sort_values("step")
+        for row, (key, group) in _by_run(rows, table.sort_values(["run_key", "step"], kind="stable")):
             values = group["objective"].to_numpy(dtype=np.float64)
             with np.errstate(divide="ignore", invalid="ignore"):
                 log_v = np.where(values > 0, np.log10(values), np.nan)
@@ -94,7 +93,7 @@ def combine(paths: list[Path], out: Path) -> None:
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     try:
         done = subprocess.run([rerun_binary(), "rrd", "merge", *map(str, paths), "-o", str(tmp)],
-                              capture_output=True, text=True, timeout=600)
+                              capture_output=True, text=True, timeout=600, check=False)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
             raise ViewError(f"--out: rerun rrd merge failed: {last}")

@@ -6,6 +6,8 @@ Pure numpy, no Rerun: :mod:`swarmctl.io.recording` logs what these functions ret
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from swarmctl.core.goal_maps import Centering, Differences, Identity, Mask
@@ -48,12 +50,12 @@ class GoalViews:
         self.dim = dim
         self.shown = np.asarray(shown, dtype=np.int64)
         where = {int(a): j for j, a in enumerate(self.shown)}
-        self._targets = None  # (m, d) target per shown agent, NaN where free
-        self._meet = None  # how the meeting point is formed from the shown agents
+        self._targets: np.ndarray | None = None  # (m, d) target per shown agent, NaN where free
+        self._meet: tuple[str, Any] | None = None  # how the meeting point is formed from the shown agents
         self.note = ""
         self.capped = False
         cmap = None if goal is None else goal.map
-        if isinstance(cmap, (Identity, Mask)):  # fixed targets (NaN where free): Goal.targets
+        if goal is not None and isinstance(cmap, (Identity, Mask)):  # fixed targets (NaN where free): Goal.targets
             self._targets = goal.targets(np.zeros((n_agents, dim)))[0][self.shown]
         elif goal is None and len(markers) in (1, n_agents) and len(markers):
             targets = np.asarray(markers, dtype=np.float64)
@@ -70,10 +72,10 @@ class GoalViews:
                 self.note = "the goal's agents are not all among the shown ones: no meeting point or errors"
             elif len(anchors) == 1 and self.kind == "agent":
                 self._meet = ("agent", where[int(anchors[0])])
-                self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second)]
+                self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second, strict=True)]
             else:
                 self._meet = ("pair", [where[int(a)] for a in involved])
-                self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second)]
+                self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second, strict=True)]
 
     @property
     def meets(self) -> bool:
@@ -81,6 +83,7 @@ class GoalViews:
 
     def meeting_point(self, positions: np.ndarray) -> np.ndarray:
         """The meeting point of frames ``(k, m, d)`` of the shown agents: ``(k, d)``."""
+        assert self._meet is not None, "no meeting point: callers check .meets"
         how, which = self._meet
         if how == "mean":
             return positions.mean(axis=1)
@@ -90,8 +93,7 @@ class GoalViews:
 
     def final_meeting_point(self, final_positions: np.ndarray) -> np.ndarray:
         """The meeting point of the whole final state ``(n, d)``: ``(d,)`` (the mean of every agent)."""
-        how, which = self._meet
-        if how == "mean":
+        if self._meet is not None and self._meet[0] == "mean":
             return final_positions.mean(axis=0)
         return self.meeting_point(final_positions[self.shown][None])[0]
 

@@ -50,16 +50,15 @@ class LoadedResults:
             tables = {name: read_dataset(path, name) for name in ("runs", "steps", "trajectories", "goals", "agents")}
         except (Refused, Damaged) as exc:
             raise ResultsError(str(exc)) from None
-        if manifest is None or tables["runs"] is None or tables["steps"] is None:
+        runs, steps = tables.pop("runs"), tables.pop("steps")
+        if manifest is None or runs is None or steps is None:
             raise ResultsError(f"Expected a results directory with manifest.json, runs/ and steps/, got {path}")
-        frames = {name: None if table is None else table.to_pandas() for name, table in tables.items()}
-        order = {"steps": ["run_key", "step"], "trajectories": ["run_key", "step", "agent"],
-                 "goals": ["run_key", "marker"], "agents": ["run_key", "agent"]}
-        for name, keys in order.items():
-            if frames[name] is not None:
-                frames[name] = frames[name].sort_values(keys, kind="stable")
-        return cls(path, manifest, frames["runs"], frames["steps"], frames["trajectories"], frames["goals"],
-                   read_history(path / HISTORY), frames["agents"])
+        order = {"trajectories": ["run_key", "step", "agent"], "goals": ["run_key", "marker"],
+                 "agents": ["run_key", "agent"]}
+        more = {name: None if table is None else table.to_pandas().sort_values(order[name], kind="stable")
+                for name, table in tables.items()}
+        return cls(path, manifest, runs.to_pandas(), steps.to_pandas().sort_values(["run_key", "step"], kind="stable"),
+                   more["trajectories"], more["goals"], read_history(path / HISTORY), more["agents"])
 
     @property
     def experiment(self) -> str:

@@ -39,8 +39,8 @@ import fcntl
 import json
 import os
 import re
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -86,7 +86,7 @@ class Damaged(Exception):
 _TEMPORARIES = {
     ".": re.compile(r"\.(manifest|checksums)\.json\.tmp-\d+"),
     "dataset": re.compile(r"\.part-00000\.parquet\.tmp-\d+"),
-    "parts": re.compile(r"\.(record\.json|steps\.parquet|goals\.parquet|trajectories\.parquet|agents\.parquet)\.tmp-\d+"),
+    "parts": re.compile(r"\.(record\.json|(steps|goals|trajectories|agents)\.parquet)\.tmp-\d+"),
     "recordings": re.compile(r"\.[0-9a-f]{16}\.rrd\.tmp-\d+"),
 }
 
@@ -186,6 +186,7 @@ class ResultsDir:
         path = self.path / "manifest.json"
         if not path.exists() and not path.is_symlink():
             return None
+        problem: str | None
         try:
             data = json.loads(path.read_text())
         except (OSError, ValueError) as exc:
@@ -259,7 +260,8 @@ class ResultsDir:
     # --- writing one run (in any process) ----------------------------------------
 
     def write_part(self, key: str, name: str, table: pa.Table) -> None:
-        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **parquet_options(table.schema)))
+        options = parquet_options(table.schema)
+        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **options))
 
     def trajectory_writer(self, key: str, n_agents: int, every: int):
         """A frame recorder that streams the run's trajectories to its part file (``close()`` to finish)."""
@@ -299,7 +301,8 @@ class ResultsDir:
             for key in old_keys - set(keys):
                 if not (self.parts / key / f"{name}.parquet").is_file():
                     self.write_part(key, name, self._rows_of(old, key, schema))
-            self._replace(sums, name, lambda tmp: self._concatenate(tmp, name, schema, keys, old, old_keys), schema)
+            self._replace(sums, name, lambda tmp, name=name, schema=schema, old=old, old_keys=old_keys:
+                          self._concatenate(tmp, name, schema, keys, old, old_keys), schema)
         if not trajectories:
             (self.path / "trajectories" / PART).unlink(missing_ok=True)
             sums.forget(f"trajectories/{PART}")
@@ -333,8 +336,8 @@ class ResultsDir:
             written = pq.ParquetFile(tmp)
             same = written.schema_arrow.remove_metadata().equals(schema.remove_metadata())
             found = key_counts(written)
-        except (OSError, pa.ArrowException) as exc:
-            same, found = False, {"unreadable": f"{type(exc).__name__}: {exc}"}
+        except (OSError, pa.ArrowException):
+            same, found = False, {}
         if not same or found != {k: n for k, n in counts.items() if n}:
             raise Damaged([f"{target}: expected the new file to read back as written ({sum(counts.values())} rows of "
                            f"{len(counts)} runs), got {'another schema' if not same else 'other rows'}; nothing was "

@@ -14,6 +14,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 from swarmctl.paper.results import (
     Results,
@@ -95,7 +96,7 @@ def check_fig2(r: Results) -> dict[str, Measurement]:
         phi = np.arctan2(thrust[0, :, 1], thrust[0, :, 0])
         eq3 = meeting.planar_meeting_point(pos[0, i], pos[0, j], phi[i], phi[j])
         direct, _, _ = meeting.planar_fastest_meeting(pos[0, i], pos[0, j], thrust[0, i], thrust[0, j])
-        worst = max(worst, float(np.linalg.norm(eq3 - direct) / max(1.0, np.linalg.norm(direct))))
+        worst = max(worst, float(np.linalg.norm(eq3 - direct)) / max(1.0, float(np.linalg.norm(direct))))
     out["fig2.eq3"] = Measurement(f"largest |eq. 3 - direct solve| over the {len(pairs)} pairs: {_fmt(worst, 2)} "
                                   "(relative)", worst <= 1e-9, worst)
     a, b = r.task(key).spec.goal.agents
@@ -247,17 +248,20 @@ def check_fig6ab(r: Results) -> dict[str, Measurement]:
         t_ex, v_ex = r.curve(k_ex)
         level = max(tol, float(v_nm[-1])) * (1 + 1e-3)
         time_ratios.append(_first_time_below(t_ex, v_ex, level) / max(_first_time_below(t_nm, v_nm, level), 1e-300))
-    ratios, time_ratios = np.array(ratios), np.array(time_ratios)
-    per_step = lambda frame: float((frame["wall_seconds"] / frame["steps"].clip(lower=1)).mean())
-    worst = float(ratios.min()) if len(ratios) else math.nan
+    drops, times = np.array(ratios), np.array(time_ratios)
+
+    def per_step(frame: pd.DataFrame) -> float:
+        return float((frame["wall_seconds"] / frame["steps"].clip(lower=1)).mean())
+
+    worst = float(drops.min()) if len(drops) else math.nan
     out["fig6ab.exact_vs_nm"] = Measurement(
-        f"from each of the {len(ratios)} states on Nelder-Mead's paths ({len(nm)} problems, first "
+        f"from each of the {len(drops)} states on Nelder-Mead's paths ({len(nm)} problems, first "
         f"{_fmt(float(nm['total_time'].max()), 3)} time units) the exact rotation lowers V by {worst:.9f} to "
-        f"{_fmt(float(ratios.max()), 4)} x as much as Nelder-Mead's rotation (mean {_fmt(float(ratios.mean()), 6)}); "
-        f"over whole runs the two reach the same objective at {_fmt(float(time_ratios.min()), 5)} to "
-        f"{_fmt(float(time_ratios.max()), 5)} x the time (greedy is myopic); wall time per step "
+        f"{_fmt(float(drops.max()), 4)} x as much as Nelder-Mead's rotation (mean {_fmt(float(drops.mean()), 6)}); "
+        f"over whole runs the two reach the same objective at {_fmt(float(times.min()), 5)} to "
+        f"{_fmt(float(times.max()), 5)} x the time (greedy is myopic); wall time per step "
         f"{per_step(exact) * 1e3:.3g} ms vs {per_step(nm) * 1e3:.3g} ms",
-        bool(len(ratios)) and worst >= 1 - 1e-9, worst)
+        bool(len(drops)) and worst >= 1 - 1e-9, worst)
     return out
 
 
@@ -394,10 +398,11 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
     budget = int(table["max_steps"].max())
     small = table[table["n_agents"] == table["n_agents"].min()].iloc[0]
     fractions = table["fraction"].to_numpy()
-    per_n = ", ".join(f"n = {row.n_agents:,}: {row.converged}/{row.runs} (median V/V0 {_fmt(row.v_ratio, 3)})"
-                      for row in table.itertuples())
+    rows = table.to_dict("records")
+    per_n = ", ".join(f"n = {row['n_agents']:,}: {row['converged']}/{row['runs']} (median V/V0 "
+                      f"{_fmt(row['v_ratio'], 3)})" for row in rows)
     slope = step_slope(table)
-    costs = ", ".join(f"{_fmt(row.ms_per_step, 3)} ms at n = {row.n_agents:,}" for row in table.itertuples())
+    costs = ", ".join(f"{_fmt(row['ms_per_step'], 3)} ms at n = {row['n_agents']:,}" for row in rows)
     return {
         # Pass: every run of the smallest swarm converges.
         "scaling.small": Measurement(

@@ -96,10 +96,9 @@ def legend_above(ax, ncol: int = 1, **kwargs) -> None:
 
 def renderer(fig: Figure):
     """A renderer for ``fig`` (an Agg canvas), after laying the figure out once."""
-    if not isinstance(fig.canvas, FigureCanvasAgg):
-        FigureCanvasAgg(fig)
-    fig.canvas.draw()
-    return fig.canvas.get_renderer()
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)  # it attaches itself
+    canvas.draw()
+    return canvas.get_renderer()
 
 
 #: Where :func:`place_labels` tries a label, in points from its point: right-up first.
@@ -118,9 +117,9 @@ def place_labels(ax, points: np.ndarray, texts: list[str], avoid: np.ndarray | N
     marks = ax.transData.transform(np.vstack([points] + ([avoid] if avoid is not None and len(avoid) else [])))
     r = radius_pt * fig.dpi / 72
     boxes = [np.array([x - r, y - r, x + r, y + r]) for x, y in marks]
-    placed = []
+    placed: list[np.ndarray] = []
     shown = ax.transData.transform(points)
-    for k, (p, text) in enumerate(zip(points, texts)):
+    for k, (p, text) in enumerate(zip(points, texts, strict=True)):
         # First the offsets pointing away from the nearest other marker: a label between two
         # close markers would name either.
         others = np.delete(marks, k, axis=0)
@@ -142,6 +141,7 @@ def place_labels(ax, points: np.ndarray, texts: list[str], avoid: np.ndarray | N
                 label.remove()
             if overlap == 0:
                 break
+        assert best is not None  # _OFFSETS is not empty
         placed.append(best[2])
     return placed
 
@@ -175,7 +175,7 @@ def label_3d(ax, bins: tuple[int, int, int] = (4, 4, 4)) -> None:
     ax.set_xlabel(f"x {LEN}", labelpad=-2)
     ax.set_ylabel(f"y {LEN}", labelpad=-2)
     ax.set_zlabel(f"z {LEN}", labelpad=-3)
-    for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), bins):
+    for axis, n in zip((ax.xaxis, ax.yaxis, ax.zaxis), bins, strict=True):
         axis.set_major_locator(MaxNLocator(nbins=n, steps=[1, 2, 2.5, 5, 10]))
     ax.tick_params(pad=-2)
 

@@ -116,7 +116,7 @@ def draw_fig3(results: Results, stem: Path) -> Drawn:
     cycles = results.task(helix_key).spec.controller.cycles
 
     fig = Figure(figsize=(COLUMN, 5.3), layout="constrained")
-    top_fig, bottom_fig = fig.subfigures(2, 1, height_ratios=[1, 0.85])
+    top_fig, bottom_fig = fig.subfigures(2, 1, squeeze=False, height_ratios=[1, 0.85])[:, 0]
     top = top_fig.subplots()
     for i in range(p2.shape[1]):
         c = agent_color(i)
@@ -184,13 +184,12 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     ax.view_init(elev=25, azim=-50)
     panel(ax, "a")
     right = fig.add_subplot(1, 2, 2)
-    rates, devs = [], []
-    for variant, w in body:
-        k = results.run(variant).run_key
-        p = results.positions(k)
-        rates.append(w)
-        devs.append(float(np.linalg.norm(p - p[0], axis=-1).max()))
-    rates, devs = np.array(rates), np.array(devs)
+
+    def deviation(variant: str) -> float:
+        p = results.positions(results.run(variant).run_key)
+        return float(np.linalg.norm(p - p[0], axis=-1).max())
+
+    rates, devs = np.array([w for _, w in body]), np.array([deviation(v) for v, _ in body])
     right.loglog(rates, devs, "o", color="black", ms=5, label="largest distance from start (any agent)")
     ref = np.geomspace(rates.min() / 1.3, rates.max() * 1.3, 50)
     right.loglog(ref, devs[0] * rates[0] / ref, "--", color=VERMILLION, lw=1.0, label=r"$\propto 1/w$")

@@ -27,11 +27,11 @@ def by_agents(results: Results) -> pd.DataFrame:
     runs = results.select().copy()
     runs["ms_per_step"] = 1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1)
     rows = []
-    for n, group in runs.groupby("n_agents"):
+    for _, group in runs.groupby("n_agents"):
         done = group[group["status"] == "converged"]
         t = done["total_time"].to_numpy()
         rows.append({
-            "n_agents": int(n), "runs": len(group), "converged": len(done),
+            "n_agents": int(group["n_agents"].iloc[0]), "runs": len(group), "converged": len(done),
             "fraction": len(done) / len(group),
             "t_median": float(np.median(t)) if len(t) else np.nan,
             "t_low": float(np.quantile(t, 0.1)) if len(t) else np.nan,

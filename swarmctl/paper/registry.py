@@ -52,7 +52,7 @@ def _variants(variants: dict) -> str:
     return "variants=" + json.dumps(variants, separators=(", ", ": "))
 
 
-_QUICK_FIG7A = {f"lp_{n}": {"controller": {"rotations": n}} for n in (10, 20, 50, 100, 200, 500)}
+_QUICK_FIG7A: dict[str, dict] = {f"lp_{n}": {"controller": {"rotations": n}} for n in (10, 20, 50, 100, 200, 500)}
 _QUICK_FIG7A["optimal"] = {"controller": {"kind": "optimal"}}
 
 

@@ -94,7 +94,8 @@ def write_report(report: PaperReport) -> Path:
     ]
     for c in report.claims:
         lines.append(f"| {c.figure} | {_cell(c.statement)} | {_cell(c.measured)} | "
-                     f"{'pass' if c.passed else '**FAIL**'} | [png]({c.figure_png}) | [{c.recordings}]({c.recordings}) |")
+                     f"{'pass' if c.passed else '**FAIL**'} | [png]({c.figure_png}) | "
+                     f"[{c.recordings}]({c.recordings}) |")
     lines += ["", ("Recordings open with `rerun FILE.rrd`; each figure's results directory holds the Parquet datasets "
               "`runs/`, `steps/`, `trajectories/` and `manifest.json`, as `swarmctl run` writes them."), ""]
     if report.timings:

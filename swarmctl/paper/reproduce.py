@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from swarmctl.paper.registry import FIGURES, figure_names
 from swarmctl.paper.report import PaperReport, assemble
@@ -39,7 +40,8 @@ def evaluate(name: str, out_dir: str | Path) -> dict:
     """
     fig = FIGURES[name]
     out_dir = Path(out_dir)
-    result = {"name": name, "paths": [], "caption": None, "measurements": {}, "error": None, "failed_runs": []}
+    result: dict[str, Any] = {"name": name, "paths": [], "caption": None, "measurements": {}, "error": None,
+                              "failed_runs": []}
     try:
         results = Results.load(out_dir / name)
     except Exception as exc:  # noqa: BLE001 - reported in the report, not raised

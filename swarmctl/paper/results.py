@@ -45,23 +45,23 @@ class Results(LoadedResults):
 
     @cached_property
     def _steps_by_run(self) -> dict[str, pd.DataFrame]:
-        return {key: frame for key, frame in self.steps.groupby("run_key", sort=False)}
+        return {str(key): frame for key, frame in self.steps.groupby("run_key", sort=False)}
 
     @cached_property
     def _traj_by_run(self) -> dict[str, pd.DataFrame]:
         if self.trajectories is None:
             return {}
-        return {key: frame for key, frame in self.trajectories.groupby("run_key", sort=False)}
+        return {str(key): frame for key, frame in self.trajectories.groupby("run_key", sort=False)}
 
     @cached_property
     def _goals_by_run(self) -> dict[str, pd.DataFrame]:
         if self.goals is None:
             return {}
-        return {key: frame for key, frame in self.goals.groupby("run_key", sort=False)}
+        return {str(key): frame for key, frame in self.goals.groupby("run_key", sort=False)}
 
     @cached_property
-    def _run_rows(self) -> pd.DataFrame:
-        return self.runs.set_index("run_key")
+    def _run_rows(self) -> dict[str, dict]:
+        return {row["run_key"]: row for row in self.runs.to_dict("records")}
 
     def curve(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         """``(t, V)`` after each step of a run, step 0 first."""
@@ -135,7 +135,7 @@ class Results(LoadedResults):
         """Goal markers of a run (fixed targets, the origin), ``(k, dim)``; empty for meeting goals."""
         if self.goals is None:  # an older results directory: only the rebuilt goal knows them
             return np.asarray(self.problem(key).goal.markers, dtype=float)
-        dim = int(self._run_rows.loc[key, "dim"])
+        dim = int(self._run_rows[key]["dim"])
         frame = self._goals_by_run.get(key)
         if frame is not None and "kind" in frame:  # a meeting goal's meeting point is no fixed goal point
             frame = frame[frame["kind"] == "target"]
@@ -145,7 +145,7 @@ class Results(LoadedResults):
 
     def goal(self, key: str) -> Goal:
         """The run's goal ``V = 1/2 |C x - d|^2``; fixed-point goals from the goals table."""
-        row = self._run_rows.loc[key]
+        row = self._run_rows[key]
         if self.goals is not None and row["goal"] == "points":
             return Goal.points(self.goal_points(key))
         if row["goal"] == "origin":

@@ -35,8 +35,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -47,6 +48,9 @@ from swarmctl.core.swarm import check_agents
 from .linalg import SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import rv_matrix
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 # cvxpy.settings status words -> ours. cvxpy takes seconds to import: it is loaded with
 # the first cvxpy TimeLP, so that specs validate without it.
@@ -168,13 +172,14 @@ def _vertex(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     clipped = np.where(t > ZERO_FRACTION * t.max(), t, 0.0)
     support = np.flatnonzero(t > 1e-12 * t.max())
     result = linprog(np.ones(len(support)), A_eq=M[:, support], b_eq=b, bounds=(0, None), method="highs-ds")
-    if result.status != 0:
+    if result.status != 0 or result.x is None:
         return clipped
     vertex = np.zeros_like(t)
     vertex[support] = np.where(result.x > ZERO_FRACTION * result.x.max(initial=0.0), result.x, 0.0)
     # The interior point violates the equations a little, so it may be a little shorter
     # than the exact vertex: compare the equations first, the time only loosely.
-    exact = np.linalg.norm(M @ vertex - b) <= max(np.linalg.norm(M @ clipped - b), 1e-9 * max(1.0, np.linalg.norm(b)))
+    slack = max(float(np.linalg.norm(M @ clipped - b)), 1e-9 * max(1.0, float(np.linalg.norm(b))))
+    exact = float(np.linalg.norm(M @ vertex - b)) <= slack
     return vertex if exact and vertex.sum() <= clipped.sum() * (1 + 1e-5) else clipped
 
 
@@ -322,14 +327,14 @@ class TimeLP:
         """Solve for this ``M`` (rows, columns) and ``b`` (rows,); never raises for solver failures."""
         return self._solve(M, b, dict)
 
-    def _run_cvxpy(self, M: np.ndarray, b: np.ndarray) -> tuple[str, str, np.ndarray | None]:
+    def _run_cvxpy(self, problem: cp.Problem, M: np.ndarray, b: np.ndarray) -> tuple[str, str, np.ndarray | None]:
         self.matrix.value, self.rhs.value = M, b
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # "solution may be inaccurate": the status says so
             # No warm start: a solve then depends on (M, b) alone, not on what this problem
             # solved before, so a problem shared by many runs gives each the plan a fresh one would.
-            self.problem.solve(solver=self.solver, **{"warm_start": False, **self.options})
-        raw = self.problem.status
+            problem.solve(solver=self.solver, **{"warm_start": False, **self.options})
+        raw = problem.status
         return raw, _STATUS.get(raw, "solver_error"), self.t.value
 
     def _solve(self, M: np.ndarray, b: np.ndarray, context: Callable[[], dict]) -> LPSolution:
@@ -354,9 +359,9 @@ class TimeLP:
             # to add. Any other outcome goes the careful way, which also explains failures.
             try:
                 raw, status, t = self._highs.run(M, b, scale)
-            except Exception:  # reported by the careful way's own attempt
+            except Exception:  # noqa: BLE001 - reported by the careful way's own attempt below
                 status = "solver_error"
-            if status == "optimal" and np.isfinite(t).all():
+            if status == "optimal" and t is not None and np.isfinite(t).all():
                 vertex = _simplex_durations(t)
                 residual = _residual(M, b, vertex)
                 if residual <= exact:
@@ -373,8 +378,8 @@ class TimeLP:
             if self.problem is None:
                 raw, status, t = self._highs.run(M_solve, b_solve, scale)
             else:
-                raw, status, t = self._run_cvxpy(M_solve, b_solve)
-        except Exception as exc:  # cp.error.SolverError and anything a solver raises: data, not a crash
+                raw, status, t = self._run_cvxpy(self.problem, M_solve, b_solve)
+        except Exception as exc:  # noqa: BLE001 - cp.error.SolverError and anything a solver raises: data
             return LPSolution("solver_error", None, float("nan"),
                               f"{self.solver} failed: {type(exc).__name__}: {exc}", None,
                               time.perf_counter() - started)

@@ -213,7 +213,8 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
     ``mode='exact'`` reaches the goal or reports ``infeasible`` with the least-squares
     residual of the reachable set; ``mode='closest'`` reaches the least residual, in the
     least time. ``method='auto'`` uses the closed form when the goal fixes S (rank G = 9)
-    and when it is one vector equation (:func:`single_vector`), the SDP otherwise; ``method='sdp'`` always solves the SDP.
+    and when it is one vector equation (:func:`single_vector`), the SDP otherwise; ``method='sdp'``
+    always solves the SDP.
     ``solver`` is CLARABEL or SCS (the other is the fallback), or a :class:`TimeSDP` to reuse.
     With ``verify`` the plan is executed exactly from ``state`` and accepted only when the end
     residual is within ``ACCEPT_RTOL`` (else status ``solver_error``, no plan).
@@ -265,11 +266,11 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
         i, j = single.pair  # S (v_i - v_j) = x_j - x_i
         plan, circle = two_agent_meeting(state.positions[i], state.positions[j], state.thrust[i], state.thrust[j],
                                          state.orientation)
+        about = "" if circle is None else (f"; meeting circle centre {np.round(circle.centre, 6).tolist()}, "
+                                           f"radius {circle.radius:.6g} (point chosen by the least turn)")
         return done("optimal", "two_agent", plan, plan.total_time,
                     f"agents {i} and {j} meet fastest: T* = |x{i} - x{j}| / |v{i} - v{j}| = {plan.total_time:.9g}, "
-                    f"one segment; meeting circle centre {np.round(circle.centre, 6).tolist()}, radius "
-                    f"{circle.radius:.6g} (point chosen by the least turn)", circle=circle,
-                    S=plan.integrated_rotation)
+                    f"one segment{about}", circle=circle, S=plan.integrated_rotation)
     if single is not None:  # S u = w: |S u| <= T |u| on T conv SO(3), attained by one rotation
         T = float(np.linalg.norm(single.w) / np.linalg.norm(single.u))
         R = least_turn_rotation(single.u, single.w, state.orientation)
@@ -278,7 +279,7 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
                     f"one vector equation S u = w: T* = |w| / |u| = {T:.9g}, one segment (least turn)",
                     S=plan.integrated_rotation)
     solution = sdp.solve_map(G, target, reach.basis)
-    if not solution.ok:
+    if not solution.ok or solution.Y is None:
         return done("solver_error", "sdp", None, None, f"SDP failed: {solution.message}", solution.solver)
     plan = refine(gram_plan(solution.Y), G, target)
     return done(solution.status, "sdp", plan, solution.value,

@@ -78,8 +78,8 @@ def rotation_from_gram(Y: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class SDPSolution:
-    """One SDP solve: ``status`` in :data:`~swarmctl.theory.linalg.SOLVER_STATUSES`, ``Y`` (None without a solution), the
-    optimum ``value = tr Y`` (nan without), the ``solver`` that answered and why in words."""
+    """One SDP solve: ``status`` in :data:`~swarmctl.theory.linalg.SOLVER_STATUSES`, ``Y`` (None without a
+    solution), the optimum ``value = tr Y`` (nan without), the ``solver`` that answered and why in words."""
 
     status: str
     Y: np.ndarray | None
@@ -147,7 +147,7 @@ class TimeSDP:
                     # No warm start: the answer depends on (P, b) alone, not on earlier solves
                     # of this problem, which the controllers share across runs.
                     problem.solve(solver=solver, **{"warm_start": False, **self._options(solver)})
-            except Exception as exc:  # cp.error.SolverError and anything a solver raises: data
+            except Exception as exc:  # noqa: BLE001 - cp.error.SolverError and anything a solver raises: data
                 notes.append(f"{solver} failed: {type(exc).__name__}: {exc}")
                 continue
             status = _SOLVER_STATUS.get(problem.status, "solver_error")
@@ -175,7 +175,7 @@ class TimeSDP:
         if scale == 0.0:
             return SDPSolution("optimal", np.zeros((4, 4)), 0.0, "none", "nothing to move: Y = 0")
         solution = self.solve(P, rhs / scale)
-        if not solution.ok:
+        if not solution.ok or solution.Y is None:
             return solution
         return SDPSolution(solution.status, solution.Y * scale, solution.value * scale, solution.solver,
                            solution.message, solution.solve_seconds)
@@ -219,7 +219,7 @@ def refine(plan: SegmentPlan, G: np.ndarray, target: np.ndarray, iterations: int
         if best <= 1e-15 * max(1.0, float(np.linalg.norm(target))):
             break
         columns = []
-        for R, t in zip(rotations, durations):
+        for R, t in zip(rotations, durations, strict=True):
             columns += [G @ (t * (E @ R)).reshape(-1) for E in generators]
             columns.append(G @ R.reshape(-1))
         J = np.stack(columns, axis=1)
