@@ -85,7 +85,7 @@ def test_numerical_error_runs_are_done_at_the_next_invocation_and_reported_in_wo
     out = tmp_path / "x"
     spec = EXPERIMENTS / "greedy.yaml"
     first = subprocess.run([sys.executable, "-m", "swarmctl.cli", "run", str(spec), HUGE_POSITIONS, "--out", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           check=False, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert first.returncode == 1, first.stdout + first.stderr
     assert pd.read_parquet(out / "runs").status.tolist() == [NUMERICAL_ERROR] * 2
     # The fault is told once per run, in words; numpy's own warnings do not reach stderr.

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -22,7 +22,7 @@ from .paths import create_output_dir, output_dir
 from .progress import StepProgress, SweepProgress
 
 Overrides = Annotated[
-    Optional[list[str]],
+    list[str] | None,
     typer.Argument(help="Hydra-style overrides KEY.PATH=VALUE, e.g. `controller.tol=0.01 swarm.n=4`.",
                    show_default=False),
 ]
@@ -30,9 +30,9 @@ Overrides = Annotated[
 
 SpecArg = Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec: a YAML file, or the name of a "
                                          "shipped spec (`swarmctl list`).", show_default=False)]
-OutOption = Annotated[Optional[str], typer.Option("--out", metavar="DIR", help="Output directory [default: "
+OutOption = Annotated[str | None, typer.Option("--out", metavar="DIR", help="Output directory [default: "
                                                   "results/EXPERIMENT].", show_default=False)]
-RepetitionsOption = Annotated[Optional[int], typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
+RepetitionsOption = Annotated[int | None, typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
                                                           "point and variant (overrides the spec's repetitions).",
                                                           show_default=False)]
 
@@ -79,7 +79,7 @@ def run(
     out_dir: OutOption = None,
     repetitions: RepetitionsOption = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
-    scheduler: Annotated[Optional[str], typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
+    scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
                                                      "workers; an address (tcp://HOST:8786) uses a running "
                                                      "scheduler. Workers need the output directory on a shared "
                                                      "filesystem.", show_default=False)] = None,
@@ -160,7 +160,7 @@ def run(
         step_progress.close()
         err.print(interrupted_line(exc, spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed),
                   markup=False)
-        raise typer.Exit(130)
+        raise typer.Exit(130) from None
     finally:
         sweep_progress.close()
         step_progress.close()
@@ -298,7 +298,7 @@ def analyze_command(
 
 @app.command()
 def schema(
-    output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None,
+    output: Annotated[Path | None, typer.Option("--out", help="Write to this file instead of stdout.")] = None,
 ) -> None:
     """Print the JSON Schema of experiment specs (for editor completion and checks).
 
@@ -321,7 +321,7 @@ def schema(
                 from None
 
 
-from . import paper_commands, results_commands, spec_commands, view_command  # noqa: E402,F401
+from . import paper_commands, results_commands, spec_commands, view_command  # noqa: E402
 
 __all__ = ["app", "main", "paper_commands", "results_commands", "spec_commands", "view_command"]
 

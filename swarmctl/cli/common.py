@@ -26,8 +26,8 @@ def _no_type_for_flags() -> None:
     def display_type_rich(self, ctx):
         return None if getattr(self, "is_bool_flag", False) and self.is_flag else shown(self, ctx)
 
-    display_type_rich._swarmctl = True
-    option.display_type_rich = display_type_rich
+    display_type_rich._swarmctl = True  # type: ignore[attr-defined]  # marks the patch, read above
+    option.display_type_rich = display_type_rich  # type: ignore[union-attr]  # shown is not None: option exists
 
 
 _no_type_for_flags()

@@ -87,7 +87,8 @@ def show_document(results_dir: Path, experiment: str | None, view: str, frame) -
         columns, records = list(frame.column_names), [plain(row) for row in frame.to_pylist()]
     else:
         columns = [str(c) for c in frame.columns]
-        records = [dict(zip(columns, (plain(v) for v in row))) for row in frame.itertuples(index=False, name=None)]
+        records = [dict(zip(columns, (plain(v) for v in row), strict=True))
+                   for row in frame.itertuples(index=False, name=None)]
     for record in records:
         if record.get("variant") == "":  # the aggregates group a spec without variants under ""
             record["variant"] = None

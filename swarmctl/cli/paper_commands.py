@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -16,11 +16,11 @@ from .paths import create_output_dir, output_dir
 
 @app.command()
 def reproduce(
-    figures: Annotated[Optional[list[str]], typer.Argument(metavar="[FIGURE]...", help="Figures to reproduce "
+    figures: Annotated[list[str] | None, typer.Argument(metavar="[FIGURE]...", help="Figures to reproduce "
                                                            "(default: all), e.g. fig3 fig7d.", show_default=False)]
     = None,
     quick: Annotated[bool, typer.Option("--quick", help="Fewer Monte Carlo runs and a smaller N grid (CI).")] = False,
-    out_dir: Annotated[Optional[str], typer.Option("--out", help="Output directory [default: results/paper].",
+    out_dir: Annotated[str | None, typer.Option("--out", help="Output directory [default: results/paper].",
                                                    show_default=False)] = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but the report's path and errors.")]
@@ -36,9 +36,9 @@ def reproduce(
     """
     from swarmctl.paper.reproduce import reproduce as run_figures
 
-    out_dir = output_dir(out_dir, Path("results/paper"))
-    create_output_dir(out_dir)
-    report = run_figures(figures or None, quick=quick, out_dir=out_dir, jobs=jobs,
+    target = output_dir(out_dir, Path("results/paper"))
+    create_output_dir(target)
+    report = run_figures(figures or None, quick=quick, out_dir=target, jobs=jobs,
                          progress=None if quiet else (lambda line: out.print(line, markup=False)))
     _claims_summary(report)
 
@@ -69,9 +69,9 @@ def _claims_summary(report) -> None:
 def bench_command(
     quick: Annotated[bool, typer.Option("--quick", help="Tiny sizes, one repeat: checks that every benchmark "
                                         "runs (seconds); not numbers to quote.")] = False,
-    out_dir: Annotated[Optional[str], typer.Option("--out", help="Output directory [default: results/bench].",
+    out_dir: Annotated[str | None, typer.Option("--out", help="Output directory [default: results/bench].",
                                                    show_default=False)] = None,
-    only: Annotated[Optional[list[str]], typer.Option("--only", metavar="NAME", help="Run only this benchmark "
+    only: Annotated[list[str] | None, typer.Option("--only", metavar="NAME", help="Run only this benchmark "
                                                       "(repeat the option for more): step, blas, batch, "
                                                       "controllers, lp, startup.", show_default=False)] = None,
 ) -> None:
@@ -91,14 +91,14 @@ def bench_command(
     from swarmctl.bench.table import markdown_table
 
     names = check_names(only)
-    out_dir = output_dir(out_dir, Path("results/bench"))
-    create_output_dir(out_dir)
+    target = output_dir(out_dir, Path("results/bench"))
+    create_output_dir(target)
     command = " ".join(["swarmctl bench", *(["--quick"] if quick else []), *(f"--only {n}" for n in only or []),
-                        f"--out {out_dir}"])
+                        f"--out {target}"])
     facts = describe()
     for fact in facts:
         out.print(fact, markup=False)
-    rows, md, csv = run_and_write(names, quick, out_dir, command, facts,
+    rows, md, csv = run_and_write(names, quick, target, command, facts,
                                   progress=lambda line: err.print(f"bench {line}", markup=False))
     out.print(markdown_table(rows), markup=False)
     out.print(f"wrote {md} and {csv}", markup=False)

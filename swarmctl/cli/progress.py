@@ -7,8 +7,12 @@ nothing from them, however long a run takes.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from rich.console import Console
+
+if TYPE_CHECKING:
+    from rich.progress import Progress
 
 
 class StepProgress:
@@ -18,7 +22,7 @@ class StepProgress:
         self.total, self.label, self.console = total, label, console
         self.enabled = enabled and console.is_terminal
         self.start = time.perf_counter()
-        self.bar = None
+        self.bar: Progress | None = None
 
     def __call__(self, step: int, objective: float) -> None:
         if not self.enabled:
@@ -49,7 +53,7 @@ class SweepProgress:
     def __init__(self, label: str, enabled: bool, workers: int, console: Console):
         self.label, self.workers, self.console = label, workers, console
         self.enabled = enabled and console.is_terminal
-        self.bar = None
+        self.bar: Progress | None = None
         self.done = self.failed = self.skipped = self.todo = 0
 
     def start(self, todo: int, skipped: int) -> None:

@@ -9,6 +9,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from swarmctl.core.errors import SwarmctlError
+
 from .common import JsonOption, ResultsArg, app, out
 
 
@@ -78,6 +80,8 @@ def show(
     from swarmctl.io.verify import read_dataset
 
     dataset = read_dataset(results_dir, "runs")
+    if dataset is None:  # read_dataset refuses a directory without runs: never None for it
+        raise SwarmctlError(f"RESULTS_DIR: expected a results directory with a runs dataset, got {results_dir}")
     runs = dataset.to_pandas()
     every_run = runs_only or runs["repetition"].max() == 0
     if as_json:

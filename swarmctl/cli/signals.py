@@ -11,8 +11,8 @@ import contextlib
 import shlex
 import signal
 import threading
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 
 def _interrupt(signum, frame) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 from rich.table import Table
@@ -18,7 +18,7 @@ from .common import app, out
 
 @app.command("list")
 def list_specs(
-    directory: Annotated[Optional[Path], typer.Argument(help="A directory of specs [default: the specs shipped "
+    directory: Annotated[Path | None, typer.Argument(help="A directory of specs [default: the specs shipped "
                                                         "with swarmctl].", show_default=False)] = None,
 ) -> None:
     """List specs with their descriptions: the ones shipped with swarmctl (run them by name:
@@ -82,7 +82,7 @@ def init(
 
 @app.command()
 def describe(
-    dataset: Annotated[Optional[str], typer.Argument(help="runs, steps, trajectories, goals or agents "
+    dataset: Annotated[str | None, typer.Argument(help="runs, steps, trajectories, goals or agents "
                                                      "[default: all].",
                                                      show_default=False)] = None,
     markdown: Annotated[bool, typer.Option("--markdown", help="Print the dictionary as Markdown "

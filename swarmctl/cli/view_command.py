@@ -7,7 +7,7 @@ import os
 import subprocess
 import tempfile
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -32,11 +32,11 @@ def _grid_words(manifest: dict) -> dict[int, str]:
 def view(
     results_dir: Annotated[Path, typer.Argument(help="A results directory (what `swarmctl run` wrote).",
                                                 metavar="RESULTS_DIR")],
-    variant: Annotated[Optional[list[str]], typer.Option("--variant", help="Only this variant (repeatable).",
+    variant: Annotated[list[str] | None, typer.Option("--variant", help="Only this variant (repeatable).",
                                                          metavar="NAME")] = None,
-    run: Annotated[Optional[list[str]], typer.Option("--run", help="Only this run key (repeatable).",
+    run: Annotated[list[str] | None, typer.Option("--run", help="Only this run key (repeatable).",
                                                      metavar="KEY")] = None,
-    out_file: Annotated[Optional[Path], typer.Option("--out", help="Write one combined .rrd instead of opening "
+    out_file: Annotated[Path | None, typer.Option("--out", help="Write one combined .rrd instead of opening "
                                                      "the viewer.", metavar="FILE.rrd")] = None,
     web: Annotated[bool, typer.Option("--web", help="Open them in the web viewer (`rerun --web-viewer`): for a "
                                       "machine without a display.")] = False,
@@ -87,7 +87,7 @@ def view(
         if web:
             err.print("serving the web viewer (open the address rerun prints; Ctrl-C stops it)", markup=False)
         try:
-            code = subprocess.run(command).returncode
+            code = subprocess.run(command, check=False).returncode
         except KeyboardInterrupt:
             code = 0
     if code:

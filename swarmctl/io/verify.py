@@ -53,7 +53,8 @@ class Report:
 
 
 def rerun_hint(root: Path, manifest: dict) -> str:
-    spec = manifest.get("spec_source") if isinstance(manifest.get("spec_source"), str) else "SPEC"
+    source = manifest.get("spec_source")
+    spec = source if isinstance(source, str) else "SPEC"
     overrides = [o for o in manifest.get("overrides") or [] if isinstance(o, str)]
     return f"rerun swarmctl run {' '.join([spec, *overrides])} --out {root}"
 
@@ -233,6 +234,8 @@ def check_results(root: Path) -> CheckResult:
             what, _, fix = line.removeprefix(f"{path}: ").partition("; ")
             problems.append(Problem(path, what, fix, "manifest"))
         return CheckResult(root, problems, {})
+    if manifest is None:  # removed since it was seen above
+        raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json, got {root}")
     report = inspect(store, manifest)
     # a part and its run can be reported twice (a lost run listed per table): one line each
     problems = list({p.line(): p for p in report.problems}.values())
