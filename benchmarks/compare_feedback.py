@@ -33,9 +33,9 @@ def problem(seed: int):
 def main(count: int = 10) -> None:
     seeds = [s for s in range(500) if np.linalg.cond(problem(s)[0].thrust) < 10][:count]
     methods = {
-        "greedy (exact)": lambda: Greedy("exact"),
-        "greedy (nelder-mead)": lambda: Greedy("nelder-mead", mode=3),
-        "random (haar)": lambda: RandomRotation("haar"),
+        "greedy (exact)": lambda: Greedy.of(solver="exact"),
+        "greedy (nelder-mead)": lambda: Greedy.of(solver="nelder-mead", mode=3),
+        "random (haar)": lambda: RandomRotation.of(sampler="haar"),
         "lp_select": lambda: LPSelect(),
     }
     stop = StopRule(tol=1e-4, max_steps=20000, stall_steps=200)

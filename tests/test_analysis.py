@@ -69,7 +69,7 @@ def test_four_agent_meeting_point_is_where_greedy_meets(seed):
     x, v = sampling.normal(rng, 4, 3, 5.0), sampling.sphere(rng, 4, 3)
     assert np.linalg.cond(theory.meeting_matrix(v)) < 15  # well-conditioned seed
     point = theory.four_agent_meeting_point(x, v)
-    result = simulate(SwarmState.create(x, v), Goal.meet_mean(4), Greedy(solver="exact"),
+    result = simulate(SwarmState.create(x, v), Goal.meet_mean(4), Greedy.of(solver="exact"),
                       StopRule(tol=1e-12, max_steps=50_000), np.random.default_rng(0))
     assert result.status == "converged"
     end = result.positions[-1]

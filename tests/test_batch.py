@@ -138,17 +138,17 @@ def test_identical_inputs_needs_equal_inputs_and_no_randomness():
                                          3))
     assert identical_inputs(problems("paper/fig7c.yaml", ["noise.position_sigma=0"], 3))
     assert identical_inputs(problems("paper/fig7c.yaml", ["noise.position_sigma=0"], 1))
-    assert not draws_randomness(Greedy("exact"), (ThrustPerturbation(0.0), PositionNoise(0.0)))
-    assert draws_randomness(Greedy("nelder-mead"))
+    assert not draws_randomness(Greedy.of(solver="exact"), (ThrustPerturbation(0.0), PositionNoise(0.0)))
+    assert draws_randomness(Greedy.of(solver="nelder-mead"))
     assert draws_randomness(RandomRotation())
-    assert draws_randomness(Greedy("exact"), (PositionNoise(0.1),))
+    assert draws_randomness(Greedy.of(solver="exact"), (PositionNoise(0.1),))
 
 
 def test_supports_batch():
-    assert supports_batch(Greedy("exact"), (ThrustPerturbation(0.1), PositionNoise(0.1)))
-    assert supports_batch(RandomRotation("euler-xyx"))
-    assert not supports_batch(Greedy("nelder-mead"))
-    assert not supports_batch(Greedy("exact"), (lambda state, rng: state,))
+    assert supports_batch(Greedy.of(solver="exact"), (ThrustPerturbation(0.1), PositionNoise(0.1)))
+    assert supports_batch(RandomRotation.of(sampler="euler-xyx"))
+    assert not supports_batch(Greedy.of(solver="nelder-mead"))
+    assert not supports_batch(Greedy.of(solver="exact"), (lambda state, rng: state,))
     assert not supports_batch(problems("paper/fig7b.yaml:lp_select", [], 1)[0].controller)
 
 

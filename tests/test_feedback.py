@@ -35,16 +35,16 @@ def run(controller, seed, tol=1e-4, max_steps=20000, stall_steps=200):
                           rng=100 + seed)
 
 
-@pytest.mark.parametrize("controller", [RandomRotation("haar"), RandomRotation("euler-xyx"),
-                                        Greedy("nelder-mead", mode=1), Greedy("nelder-mead", mode=2),
-                                        Greedy("nelder-mead", mode=3), Greedy("exact")],
+@pytest.mark.parametrize("controller", [RandomRotation.of(sampler="haar"), RandomRotation.of(sampler="euler-xyx"),
+                                        Greedy.of(solver="nelder-mead", mode=1), Greedy.of(solver="nelder-mead", mode=2),
+                                        Greedy.of(solver="nelder-mead", mode=3), Greedy.of(solver="exact")],
                          ids=["random-haar", "random-euler", "nm-1", "nm-2", "nm-3", "exact"])
 def test_every_method_decreases_the_objective_monotonically(controller):
     result = run(controller, seed=well_conditioned(1)[0], tol=1e-3, max_steps=3000)
     assert np.all(np.diff(result.objective) <= 1e-12 * result.objective[0])
     # Mode 1 (one angle per step, about x or y in turn) is a weak search that may stall
     # early; the others get close to the goal.
-    assert result.final_objective < (0.5 if controller.name == "greedy" and controller.mode == 1 else 0.01) \
+    assert result.final_objective < (0.5 if controller.name == "greedy" and controller.config.mode == 1 else 0.01) \
         * result.initial_objective
     assert all(is_rotation(R, atol=1e-12) for R in result.orientation)
 
@@ -53,8 +53,8 @@ def test_random_rotations_need_clearly_more_time_than_greedy():
     # Paper Fig. 7b: "method (i) takes about twice as long to converge".
     random_time, greedy_time = [], []
     for seed in well_conditioned(10):
-        r = run(RandomRotation("haar"), seed)
-        g = run(Greedy("exact"), seed)
+        r = run(RandomRotation.of(sampler="haar"), seed)
+        g = run(Greedy.of(solver="exact"), seed)
         assert r.status == "converged" and g.status == "converged", (seed, r.message, g.message)
         random_time.append(r.total_time)
         greedy_time.append(g.total_time)
@@ -66,7 +66,7 @@ def test_random_rotations_need_clearly_more_time_than_greedy():
 
 def test_exact_rate_beats_nelder_mead_at_every_visited_state():
     state, goal = problem(well_conditioned(3)[2])
-    nm = Greedy("nelder-mead", mode=3)
+    nm = Greedy.of(solver="nelder-mead", mode=3)
     result = simulate(state, goal, nm, StopRule(tol=1e-3, max_steps=300), np.random.default_rng(0))
     thrust = state.thrust
     checked = 0
@@ -83,7 +83,7 @@ def test_exact_rate_beats_nelder_mead_at_every_visited_state():
 
 def test_nelder_mead_mode_1_alternates_x_and_y():
     state, goal = problem(2)
-    controller = Greedy("nelder-mead", mode=1)
+    controller = Greedy.of(solver="nelder-mead", mode=1)
     controller.reset(state, goal, np.random.default_rng(0))
     first = state.orientation.T @ controller(state, goal)[0].orientation  # the increment
     second = state.orientation.T @ controller(state, goal)[0].orientation
@@ -93,7 +93,7 @@ def test_nelder_mead_mode_1_alternates_x_and_y():
 
 
 def test_feedback_controllers_are_deterministic():
-    for make in (lambda: RandomRotation("haar"), lambda: Greedy("nelder-mead", mode=3)):
+    for make in (lambda: RandomRotation.of(sampler="haar"), lambda: Greedy.of(solver="nelder-mead", mode=3)):
         a = run(make(), seed=4, tol=1e-2, max_steps=100)
         b = run(make(), seed=4, tol=1e-2, max_steps=100)
         np.testing.assert_array_equal(a.positions, b.positions)
@@ -102,8 +102,8 @@ def test_feedback_controllers_are_deterministic():
 
 def test_bad_arguments_are_rejected():
     with pytest.raises(ValueError, match="solver"):
-        Greedy("fminsearch")
+        Greedy.of(solver="fminsearch")
     with pytest.raises(ValueError, match="mode"):
-        Greedy("nelder-mead", mode=4)
+        Greedy.of(solver="nelder-mead", mode=4)
     with pytest.raises(ValueError, match="sampler"):
-        RandomRotation("sobol")
+        RandomRotation.of(sampler="sobol")

@@ -127,8 +127,8 @@ def test_orbit_metrics_do_not_depend_on_the_recorded_frames():
     state = octant_state(np.random.default_rng(2), 4, 3)
     goal = Goal.points(state.positions)
     stop = StopRule(tol=0.0, max_steps=10_000)
-    full = run_controller(state, goal, Orbit(cycles=2, rate=3.0), stop, rng=0)
-    bare = simulate(state, goal, Orbit(cycles=2, rate=3.0), stop, np.random.default_rng(0), recorders=())
+    full = run_controller(state, goal, Orbit.of(cycles=2, rate=3.0), stop, rng=0)
+    bare = simulate(state, goal, Orbit.of(cycles=2, rate=3.0), stop, np.random.default_rng(0), recorders=())
     assert bare.metrics == full.metrics
     distance = np.linalg.norm(full.positions - full.positions[0], axis=-1)
     assert full.metrics["max_deviation"] == pytest.approx(distance.max(), rel=0, abs=0)

@@ -91,7 +91,7 @@ def test_displacement_matrix_columns_and_rank():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_lp_plan_reaches_the_goals(seed, n, thrust):
     state, goal = problem(seed, n, thrust)
-    controller = LPPlan(rotations=200)
+    controller = LPPlan.of(rotations=200)
     result = run(state, goal, controller, rng=seed)
     solution = controller.solution
     assert solution.status == "optimal", solution.message
@@ -123,7 +123,7 @@ def test_lp_plan_reaches_the_goals(seed, n, thrust):
 @pytest.mark.parametrize("kind", ["chain", "haar"])
 def test_other_samplers_reach_the_goals(kind):
     state, goal = problem(5, 3)
-    result = run(state, goal, LPPlan(sampler=kind, rotations=201))
+    result = run(state, goal, LPPlan.of(sampler=kind, rotations=201))
     assert result.status == "converged"
     assert result.metrics["residual"] <= 1e-8
 
@@ -157,7 +157,7 @@ def meeting_point(x0, V):
 def test_four_agents_meet_at_the_eq_26_point(thrust):
     state, _ = problem(3, 4, thrust)
     goal = Goal.meet_mean(4)
-    result = run(state, goal, LPPlan(sampler="haar", rotations=2000))
+    result = run(state, goal, LPPlan.of(sampler="haar", rotations=2000))
     assert result.status == "converged", result.message
     assert result.metrics["solver_status"] == "optimal"
     assert result.metrics["segments"] <= 9
@@ -168,8 +168,8 @@ def test_four_agents_meet_at_the_eq_26_point(thrust):
 
 def test_segment_order_changes_the_path_not_the_end():
     state, goal = problem(4, 3)
-    solved = run(state, goal, LPPlan(order="solved"), rng=9)
-    ordered = LPPlan(order="sorted")
+    solved = run(state, goal, LPPlan.of(order="solved"), rng=9)
+    ordered = LPPlan.of(order="sorted")
     by_length = run(state, goal, ordered, rng=9)
     assert solved.steps == by_length.steps >= 3
     np.testing.assert_allclose(solved.positions[-1], by_length.positions[-1], atol=1e-9)
@@ -248,12 +248,12 @@ def test_solver_statuses_are_mapped(monkeypatch, raw, expected):
 
 
 def test_planner_rejects_bad_arguments_and_planar_swarms():
-    with pytest.raises(ValueError, match=r"order.*'solved', 'sorted'"):
-        LPPlan(order="random")
-    with pytest.raises(ValueError, match=r"kind.*'haar'"):
-        LPPlan(sampler="quaternion")
+    with pytest.raises(ValueError, match=r"order\n.*'solved' or 'sorted'"):
+        LPPlan.of(order="random")
+    with pytest.raises(ValueError, match=r"sampler\n.*'haar'"):
+        LPPlan.of(sampler="quaternion")
     with pytest.raises(ValueError, match="rotations"):
-        LPPlan(rotations=0)
+        LPPlan.of(rotations=0)
     planar = SwarmState.create(np.zeros((2, 2)), np.eye(2))
     with pytest.raises(ValueError, match="3D"):
         LPPlan().reset(planar, Goal.origin(2, dim=2), np.random.default_rng(0))

@@ -132,9 +132,9 @@ def test_highs_builds_no_cvxpy_problem(monkeypatch):
 def test_runs_share_one_compiled_lp_and_get_the_same_plans(built_cvxpy_problems, monkeypatch):
     state, goal = problem(2, 3)
     built = built_cvxpy_problems
-    first = LPPlan(rotations=120)
+    first = LPPlan.of(rotations=120)
     a = run(state, goal, first, rng=5)
-    second = LPPlan(rotations=120)  # a new controller per run, as the experiment builds them
+    second = LPPlan.of(rotations=120)  # a new controller per run, as the experiment builds them
     b = run(state, goal, second, rng=5)
     lps = [p for p in built if p is first.lp.problem]
     assert len(lps) == 1 and second.lp is first.lp  # one compiled LP for both runs

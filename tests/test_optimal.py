@@ -31,7 +31,7 @@ STOP = StopRule(tol=1e-12)  # every run here stops at V <= 1e-12
 def executed(state, goal, plan):
     """Positions after the simulator played ``plan`` back from ``state``."""
     stop = StopRule(tol=0.0, max_steps=plan.segments + 1)
-    return run_controller(state, goal, PlanPlayback(plan), stop, rng=0).positions[-1]
+    return run_controller(state, goal, PlanPlayback().start(plan), stop, rng=0).positions[-1]
 
 
 def problem(seed: int, n: int = 3, thrust: str | None = None):
@@ -195,7 +195,7 @@ def test_t_star_bounds_the_lp_for_every_n(seed, lps):
 
 def test_lp_reports_optimal_time_and_ratio():
     state, goal = problem(6)
-    result = run(state, goal, LPPlan(rotations=200))
+    result = run(state, goal, LPPlan.of(rotations=200))
     T_star = theory.minimum_time(square_S(state, goal))
     assert result.metrics["optimal_time"] == pytest.approx(T_star, rel=1e-12)
     assert result.metrics["time_ratio"] == pytest.approx(result.metrics["plan_duration"] / T_star, rel=1e-12)
@@ -349,7 +349,7 @@ def test_more_than_three_agents_are_infeasible_with_the_least_squares_residual()
 def test_closest_mode_reaches_the_least_residual_in_least_time(n):
     state, goal = problem(10, n)
     floor = np.sqrt(2 * objective_floor(state, goal)[0])
-    controller = OptimalPlan(mode="closest")
+    controller = OptimalPlan.of(mode="closest")
     result = run(state, goal, controller)
     solution = controller.solution
     assert solution.status == "optimal" and solution.method == "closed_form", solution.message
@@ -371,7 +371,7 @@ def test_parallel_thrusts_are_infeasible_with_reason():
     assert result.status == "infeasible"
     assert "linearly dependent" in result.message and "2 independent thrust vectors" in result.message
     assert result.metrics["residual"] == pytest.approx(np.sqrt(2 * objective_floor(parallel, goal)[0]), rel=1e-9)
-    closest = run(parallel, goal, OptimalPlan(mode="closest"))
+    closest = run(parallel, goal, OptimalPlan.of(mode="closest"))
     assert closest.metrics["solver_status"] == "optimal"
     assert closest.metrics["residual"] == pytest.approx(result.metrics["residual"], rel=1e-7)
     assert closest.metrics["segments"] <= 4
@@ -382,7 +382,7 @@ def test_identical_thrusts_never_meet():
     state = SwarmState.create([[0.0, 0, 0], [1.0, 0, 0]], V)
     result = run(state, Goal.meet_mean(2), OptimalPlan())
     assert result.status == "infeasible" and "controls 0" in result.message
-    closest = run(state, Goal.meet_mean(2), OptimalPlan(mode="closest"))
+    closest = run(state, Goal.meet_mean(2), OptimalPlan.of(mode="closest"))
     assert closest.steps == 0 and closest.metrics["optimal_time"] == 0.0
     with pytest.raises(ValueError, match="never meet"):
         theory.two_agent_meeting(*state.positions, *V)
@@ -397,10 +397,10 @@ def test_goals_equal_to_starts_are_an_empty_plan():
 
 
 def test_bad_arguments_are_clear_errors():
-    with pytest.raises(ValueError, match=r"mode.*'exact', 'closest'"):
-        OptimalPlan(mode="fastest")
-    with pytest.raises(ValueError, match=r"solver.*'CLARABEL', 'SCS'"):
-        OptimalPlan(solver="MOSEK")
+    with pytest.raises(ValueError, match=r"mode\n.*'exact' or 'closest'"):
+        OptimalPlan.of(mode="fastest")
+    with pytest.raises(ValueError, match=r"solver\n.*'CLARABEL' or 'SCS'"):
+        OptimalPlan.of(solver="MOSEK")
     planar = SwarmState.create(np.zeros((2, 2)), np.eye(2))
     with pytest.raises(ValueError, match="3D"):
         OptimalPlan().reset(planar, Goal.origin(2, dim=2), np.random.default_rng(0))

@@ -41,7 +41,7 @@ def helix(theta, v):
 def test_single_axis_is_a_helix_with_drift_2pi_vx_over_w(rate):
     state = swarm(1)
     cycles, substeps = 3, 8
-    result = run(state, Orbit("single-axis", axis="x", rate=rate, cycles=cycles, substeps=substeps))
+    result = run(state, Orbit.of(sequence="single-axis", axis="x", rate=rate, cycles=cycles, substeps=substeps))
     assert result.steps == cycles * substeps
     shift = np.zeros_like(state.positions)
     shift[:, 0] = 2 * PI * state.thrust[:, 0] / rate
@@ -56,7 +56,7 @@ def test_single_axis_is_a_helix_with_drift_2pi_vx_over_w(rate):
 def test_single_axis_about_world_axis_drifts_along_world_axis():
     R0 = rotations.haar(np.random.default_rng(5))
     state = swarm(2, orientation=R0)
-    result = run(state, Orbit("single-axis", axis="y", rate=2.0, frame="world", substeps=4))
+    result = run(state, Orbit.of(sequence="single-axis", axis="y", rate=2.0, frame="world", substeps=4))
     w0 = state.world_thrust()
     expected = state.positions + np.outer(2 * PI * w0[:, 1] / 2.0, Y)
     np.testing.assert_allclose(result.positions[-1], expected, rtol=0, atol=1e-12)
@@ -69,7 +69,7 @@ def test_eq7_closes_in_both_frames(frame, cycles):
     R0 = rotations.haar(np.random.default_rng(11))
     for orientation in (None, R0):
         state = swarm(3, orientation=orientation)
-        orbit = Orbit("eq7", rate=1.5, cycles=cycles, frame=frame, substeps=6)
+        orbit = Orbit.of(sequence="eq7", rate=1.5, cycles=cycles, frame=frame, substeps=6)
         result = run(state, orbit)
         assert result.steps == cycles * 8 * 6
         np.testing.assert_allclose(result.positions[-1], state.positions, rtol=0, atol=1e-10)
@@ -82,15 +82,15 @@ def test_eq7_closes_in_both_frames(frame, cycles):
 
 
 def test_eq7_final_orientation_is_identity():
-    result = run(swarm(4), Orbit("eq7", cycles=2))
+    result = run(swarm(4), Orbit.of(sequence="eq7", cycles=2))
     np.testing.assert_allclose(result.orientation[-1], np.eye(3), rtol=0, atol=1e-12)
 
 
 def test_eq7_waypoints_in_body_frame_differ_from_world_frame():
     """Both close, but through different paths (docs/errata.md, eq. 8)."""
     state = swarm(6)
-    body = run(state, Orbit("eq7", frame="body", substeps=1))
-    world = run(state, Orbit("eq7", frame="world", substeps=1))
+    body = run(state, Orbit.of(sequence="eq7", frame="body", substeps=1))
+    world = run(state, Orbit.of(sequence="eq7", frame="world", substeps=1))
     assert np.abs(body.positions[1:-1] - world.positions[1:-1]).max() > 0.1
 
 
@@ -98,7 +98,7 @@ def test_max_deviation_scales_as_one_over_rate():
     state = swarm(7)
     values = []
     for rate in (0.5, 1.0, 2.0, 4.0):
-        result = run(state, Orbit("eq7", rate=rate, cycles=1, substeps=12))
+        result = run(state, Orbit.of(sequence="eq7", rate=rate, cycles=1, substeps=12))
         values.append(result.metrics["max_deviation_x_rate"])
         np.testing.assert_allclose(result.metrics["max_deviation"] * rate, values[-1], rtol=1e-15)
     np.testing.assert_allclose(values, values[0], rtol=1e-9)
@@ -112,20 +112,20 @@ def test_max_deviation_scales_as_one_over_rate():
 ])
 def test_bad_arguments_raise_naming_them(kwargs, name):
     with pytest.raises(ValueError, match=name):
-        Orbit(**kwargs)
+        Orbit.of(**kwargs)
 
 
 def test_recorded_substeps_lie_on_the_exact_path():
     state = swarm(8, n=4)
     rate, substeps = 2.0, 16
     # Single axis about local x from R = I: the paper's helix at every sub-revolution.
-    result = run(state, Orbit("single-axis", axis="x", rate=rate, substeps=substeps))
+    result = run(state, Orbit.of(sequence="single-axis", axis="x", rate=rate, substeps=substeps))
     for m in (1, 5, 11):
         theta = 2 * PI * m / substeps
         expected = state.positions + np.array([helix(theta, v) for v in state.thrust]) / rate
         np.testing.assert_allclose(result.positions[m], expected, rtol=0, atol=1e-12)
     # Eq. (7), inside the third revolution: the model's closed form for the partial angle.
-    result = run(state, Orbit("eq7", rate=rate, substeps=substeps))
+    result = run(state, Orbit.of(sequence="eq7", rate=rate, substeps=substeps))
     m = 2 * substeps + 5
     partial = state.revolve(X, rate, PI).revolve(Y, rate, -PI).revolve(X, rate, -PI * 5 / substeps)
     np.testing.assert_allclose(result.positions[m], partial.positions, rtol=0, atol=1e-12)
@@ -136,7 +136,7 @@ def test_recorded_substeps_lie_on_the_exact_path():
 def test_planar_single_axis_circles_of_radius_v_over_w():
     state = swarm(9, n=5, dim=2)
     rate = 2.5
-    result = run(state, Orbit("single-axis", axis="z", rate=rate, cycles=2, substeps=16))
+    result = run(state, Orbit.of(sequence="single-axis", axis="z", rate=rate, cycles=2, substeps=16))
     speeds = np.linalg.norm(state.thrust, axis=1)
     # Each agent circles the centre x0 + J v / w (J the quarter turn) at radius |v| / w.
     centres = state.positions + state.thrust @ np.array([[0.0, -1.0], [1.0, 0.0]]).T / rate
@@ -152,22 +152,22 @@ def test_planar_single_axis_circles_of_radius_v_over_w():
 def test_planar_rejects_3d_sequences_at_reset(kwargs):
     state = swarm(10, n=2, dim=2)
     with pytest.raises(ValueError, match="planar"):
-        run(state, Orbit(**kwargs))
+        run(state, Orbit.of(**kwargs))
 
 
 def test_report_message_and_truncated_run():
     state = swarm(12, n=3)
-    result = run(state, Orbit("eq7", rate=2.0, cycles=3))
+    result = run(state, Orbit.of(sequence="eq7", rate=2.0, cycles=3))
     assert result.message.startswith("eq7 orbit, 3 cycles at rate 2 (body axes): drift per cycle ")
     assert "max deviation" in result.message and "x rate =" in result.message
     # Cut short after one and a half cycles: only the completed cycle counts.
-    short = simulate(state, Goal.points(state.positions), Orbit("eq7", rate=2.0, cycles=3, substeps=2),
+    short = simulate(state, Goal.points(state.positions), Orbit.of(sequence="eq7", rate=2.0, cycles=3, substeps=2),
                      StopRule(max_steps=24), np.random.default_rng(0))
     assert short.status == "max_steps"
     assert "1 cycle of 3 planned" in short.message
     assert short.metrics["drift_per_cycle"] < 1e-10
     # A helix cut short after 2 of 5 cycles still drifts 2 pi |v_x| / w per completed cycle.
-    helix_run = simulate(state, Goal.points(state.positions), Orbit("single-axis", rate=2.0, cycles=5, substeps=4),
+    helix_run = simulate(state, Goal.points(state.positions), Orbit.of(sequence="single-axis", rate=2.0, cycles=5, substeps=4),
                          StopRule(max_steps=10), np.random.default_rng(0))
     assert "2 cycles of 5 planned" in helix_run.message
     np.testing.assert_allclose(helix_run.metrics["drift_per_cycle"], np.max(PI * np.abs(state.thrust[:, 0])),

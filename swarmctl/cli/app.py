@@ -378,15 +378,25 @@ def analyze_command(
 @app.command()
 def schema(
     output: Annotated[Optional[Path], typer.Option("--out", help="Write to this file instead of stdout.")] = None,
+    spec_path: Annotated[Optional[Path], typer.Option("--spec", metavar="SPEC", help="Also list the controllers of "
+                                                      "the plugins this spec names (its `plugins` key).",
+                                                      show_default=False)] = None,
 ) -> None:
-    """Print the JSON Schema of experiment specs (for editor completion and checks).
+    """Print the JSON Schema of experiment specs (for editor completion and checks), with the
+    controllers of installed plugins and, with `--spec`, of the plugins a spec names.
 
     Example: `swarmctl schema --out swarmctl.schema.json`
     """
+    from swarmctl.experiment.loader import load_plugins
+    from swarmctl.experiment.source import read_yaml
     from swarmctl.experiment.spec import ExperimentSpec
 
     if output is not None and output.is_dir():
         _bad_input([f"--out: expected a file to write the schema to, got the directory {output}"])
+    try:
+        load_plugins(read_yaml(_spec_file(spec_path)) if spec_path is not None else None)
+    except SpecError as exc:
+        _bad_input(exc.lines)
     text = json.dumps(ExperimentSpec.model_json_schema(), indent=2) + "\n"
     if output is None:
         sys.stdout.write(text)

@@ -84,11 +84,13 @@ def show(
     import pandas as pd
 
     from swarmctl.experiment.aggregate import aggregate, group_columns
-    from swarmctl.io.store import Damaged, Refused
+    from swarmctl.experiment.plugins import declare_recorded
+    from swarmctl.io.store import Damaged, Refused, ResultsDir
     from swarmctl.io.verify import read_dataset
 
     try:
         dataset = read_dataset(results_dir, "runs")
+        declare_recorded(ResultsDir(results_dir).manifest())  # plugins' metrics are no swept parameters
         runs = dataset.to_pandas()
     except Refused as exc:
         _bad_input([str(exc)])

@@ -20,13 +20,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, Callable, ClassVar, Mapping, Self
 
 import numpy as np
 
 from swarmctl.core.commands import Command
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
+
+from .settings import ControllerSettings
+
+#: The fields every controller's settings share: its run's stop rule, not its options.
+STOP_FIELDS = frozenset(ControllerSettings.model_fields)
 
 #: A problem with a controller's use: the spec key it belongs to and what is wrong.
 SettingsProblem = tuple[tuple[str, ...], str]
@@ -62,6 +67,11 @@ def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_dura
 class Controller(ABC):
     """What every controller implements: ``name``, :meth:`reset` and :meth:`__call__`.
 
+    A registered kind declares ``Settings``, its settings model (its section of the spec),
+    and is built from a validated instance of it, ``config``: ``Greedy(GreedySettings(...))``,
+    or ``Greedy.of(solver="exact")``, which validates its keyword arguments through the model.
+    Every option is a field of the model, and nowhere else.
+
     Declared here with their defaults, so nothing is looked up by ``getattr``:
 
     * ``open_loop`` (False): a plan that runs to its end, never stopped early;
@@ -78,6 +88,23 @@ class Controller(ABC):
     title: ClassVar[str] = "this controller"
     #: Why it needs the dimensions it needs, for messages, e.g. "it samples 3D rotations".
     dims_reason: ClassVar[str] = ""
+    #: The settings model of this kind; None for a controller made in code only (a test's).
+    Settings: ClassVar[type[ControllerSettings] | None] = None
+    config: ControllerSettings | None = None
+
+    def __init__(self, config: ControllerSettings | None = None):
+        """``config``: this kind's validated settings (the model's defaults when None)."""
+        if config is None and self.Settings is not None:
+            config = self.Settings(kind=self.name)
+        if self.Settings is not None and not isinstance(config, self.Settings):
+            raise TypeError(f"Expected {self.Settings.__name__} for {type(self).__name__}, got {type(config).__name__}")
+        self.config = config
+
+    @classmethod
+    def of(cls, **options: Any) -> Self:
+        """This controller with ``options`` validated by its ``Settings`` (a pydantic
+        ValidationError, a ValueError, names a bad one): ``LPPlan.of(rotations=50)``."""
+        return cls(cls.Settings(kind=cls.name, **options))
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -95,8 +122,9 @@ class Controller(ABC):
         return []
 
     def settings(self) -> dict[str, Any]:
-        """This controller's settings as plain data, for :meth:`problems`."""
-        return {}
+        """This controller's options as plain data, as in its spec section without the stop rule
+        (``ControllerSettings``' fields), for :meth:`problems`."""
+        return {} if self.config is None else self.config.model_dump(mode="json", exclude=STOP_FIELDS)
 
     def check(self, state: SwarmState, goal: Goal) -> None:
         """Raise ValueError with the first of :meth:`problems` for this state and goal."""

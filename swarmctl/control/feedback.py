@@ -5,14 +5,14 @@ All of them choose a rotation R and hold it for the step that minimizes V along
 (the paper's Fig. 7b compares them):
 
 * ``RandomRotation``: a random increment (Haar, or XYX angles uniform on [0, 2 pi]);
-* ``Greedy(solver="exact")``: eq. (33) solved globally. Maximizing the rate of
+* ``Greedy.of(solver="exact")``: eq. (33) solved globally. Maximizing the rate of
   decrease ``sum_i r_i . R v_i`` over R in SO(d) is Wahba's problem: with
   ``M = sum_i r_i v_i^T = U S W^T`` the optimum is ``U diag(1, .., det(U W^T)) W^T``
   (``docs/greedy.md``), one 3x3 SVD per step. Every rotation is reachable through XYX
   angles, so this is the exact minimizer that the paper's search approximates. For
   goals where ``|C R V|`` depends on R (coordinate masks) it is the steepest rate,
   and eq. (31) then gives the exact step along it;
-* ``Greedy(solver="nelder-mead", mode=1|2|3)``: the faithful reproduction of the
+* ``Greedy.of(solver="nelder-mead", mode=1|2|3)``: the faithful reproduction of the
   reference code: ``fminsearch`` (scipy's Nelder–Mead, same default tolerances) over
   the angles of ``Rx`` or ``Ry`` alternating (mode 1), ``Rx Ry`` (2) or
   ``Rx Ry Rx`` (3), from a random start in [-pi, pi]^k. The step follows the
@@ -145,13 +145,8 @@ class Greedy(Controller):
 
     name = "greedy"
     title = "greedy feedback"
-
-    def __init__(self, solver: str = "exact", mode: int = 3):
-        if solver not in GreedySolver.__args__:
-            raise ValueError(f"Expected solver 'exact' or 'nelder-mead', got {solver!r}")
-        if mode not in (1, 2, 3):
-            raise ValueError(f"Expected mode 1, 2 or 3, got {mode!r}")
-        self.solver, self.mode = solver, mode
+    Settings = GreedySettings
+    config: GreedySettings
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -160,11 +155,8 @@ class Greedy(Controller):
                      "got 'nelder-mead' (it searches XYX angles)")]
         return super().problems(n_agents, dim, goal_kind, settings)
 
-    def settings(self) -> dict[str, Any]:
-        return {"solver": self.solver, "mode": self.mode}
-
     def warm_up(self) -> None:
-        if self.solver == "nelder-mead":
+        if self.config.solver == "nelder-mead":
             import scipy.optimize  # noqa: F401 - a quarter of a second, once per process
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
@@ -174,7 +166,7 @@ class Greedy(Controller):
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         residual = goal.residual(state.positions)
-        if self.solver == "exact":
+        if self.config.solver == "exact":
             target = best_rotation(residual, state.thrust)
         else:
             target = state.orientation @ self._search(residual, state)
@@ -184,24 +176,24 @@ class Greedy(Controller):
     def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
                      rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """The exact solver's targets for a batch (:data:`BatchChoice`); it draws nothing."""
-        if self.solver != "exact":
-            raise ValueError(f"Expected solver 'exact' for a batched greedy step, got {self.solver!r}")
+        if self.config.solver != "exact":
+            raise ValueError(f"Expected solver 'exact' for a batched greedy step, got {self.config.solver!r}")
         return best_rotations(goals.residual(positions), thrust)
 
     def _search(self, residual: np.ndarray, state: SwarmState) -> np.ndarray:
         """Nelder–Mead on the angles of this step's increment (minimizes V-dot, eq. 33)."""
         # sum_i r_i . R0 dR v_i = tr(dR^T (R0^T M)) with M = sum_i r_i v_i^T
         P = require_finite(state.orientation.T @ (residual.T @ state.thrust), WAHBA, CAUSE)
-        step = self.step
+        step, mode = self.step, self.config.mode
 
         def vdot(angles: np.ndarray) -> float:
-            return -float(np.sum(_increment(self.mode, step, angles) * P))
+            return -float(np.sum(_increment(mode, step, angles) * P))
 
-        start = self.rng.uniform(-np.pi, np.pi, size=self.mode)
+        start = self.rng.uniform(-np.pi, np.pi, size=mode)
         from scipy.optimize import minimize  # a quarter of a second to import: only for this solver
 
         best = minimize(vdot, start, method="Nelder-Mead")
-        return _increment(self.mode, step, best.x)
+        return _increment(mode, step, best.x)
 
 
 class RandomRotation(Controller):
@@ -212,30 +204,24 @@ class RandomRotation(Controller):
     title = "random-rotation feedback"
     dims = (3,)
     dims_reason = "it samples 3D rotations"
-
-    def __init__(self, sampler: str = "haar"):
-        if sampler not in RandomSampler.__args__:
-            raise ValueError(f"Expected sampler 'haar' or 'euler-xyx', got {sampler!r}")
-        self.sampler = sampler
+    Settings = RandomSettings
+    config: RandomSettings
 
     def warm_up(self) -> None:
         rotation_class()  # scipy's Rotation draws the Haar samples
-
-    def settings(self) -> dict[str, Any]:
-        return {"sampler": self.sampler}
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
         self.rng = rng
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
-        increment = sample_rotations(self.sampler, 1, self.rng)[0]
+        increment = sample_rotations(self.config.sampler, 1, self.rng)[0]
         return _hold(state, goal, state.orientation @ increment)
 
     def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
                      rngs: Sequence[np.random.Generator]) -> np.ndarray:
         """Each run's random increment from its own generator (:data:`BatchChoice`)."""
-        return orientation @ random_increments(self.sampler, rngs)
+        return orientation @ random_increments(self.config.sampler, rngs)
 
 
 #: A controller's rotation choice for a batch: ``(goals, positions, thrust, orientation, rngs)
@@ -247,12 +233,12 @@ BatchChoice = Callable[[GoalBatch, np.ndarray, np.ndarray, np.ndarray, Sequence[
 def batch_choice(controller: Controller) -> BatchChoice | None:
     """The batched rotation choice of ``controller``, or None where it has none (the
     Nelder–Mead search, every other kind, subclasses that may choose otherwise)."""
-    if type(controller) is Greedy and controller.solver == "exact":
+    if type(controller) is Greedy and controller.config.solver == "exact":
         return controller.choose_batch
     if type(controller) is RandomRotation:
         return controller.choose_batch
     return None
 
 
-register(ControllerKind("greedy", Greedy, GreedySettings, lambda s: Greedy(solver=s.solver, mode=s.mode)))
-register(ControllerKind("random", RandomRotation, RandomSettings, lambda s: RandomRotation(sampler=s.sampler)))
+register(ControllerKind(Greedy))
+register(ControllerKind(RandomRotation))

@@ -17,7 +17,7 @@ import numpy as np
 from pydantic import Field
 
 from swarmctl.core.goals import Goal
-from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
+from swarmctl.core.rotation_sampling import RotationSampler, sample_rotations
 from swarmctl.core.swarm import SwarmState
 from swarmctl.theory.planner import optimal_time
 from swarmctl.theory.reachability import rv_rank
@@ -28,8 +28,6 @@ from .compiled import time_lp, time_sdp
 from .playback import PlanPlayback
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
-
-ORDERS = ("solved", "sorted")
 
 
 class LPSettings(ControllerSettings):
@@ -58,15 +56,8 @@ class LPPlan(PlanPlayback):
     name = "lp"
     title = "the LP planner"
     dims_reason = "it samples 3D rotations"
-
-    def __init__(self, sampler: str = "euler-xyx", rotations: int = 200, order: str = "solved"):
-        super().__init__()
-        check_kind(sampler)
-        if isinstance(rotations, bool) or not isinstance(rotations, (int, np.integer)) or rotations < 1:
-            raise ValueError(f"Expected rotations to be an integer >= 1, got {rotations!r}")
-        if order not in ORDERS:
-            raise ValueError(f"Expected order to be one of {', '.join(map(repr, ORDERS))}, got {order!r}")
-        self.sampler, self.rotations, self.order = sampler, int(rotations), order
+    Settings = LPSettings
+    config: LPSettings
 
     def warm_up(self) -> None:
         import cvxpy  # noqa: F401 - seconds, once per process
@@ -75,14 +66,15 @@ class LPPlan(PlanPlayback):
         self.check(state, goal)
         self.goal = goal
         started = time.perf_counter()
-        self.candidates = sample_rotations(self.sampler, self.rotations, rng)
-        self.lp = time_lp(goal.rows, self.rotations)
+        rotations = self.config.rotations
+        self.candidates = sample_rotations(self.config.sampler, rotations, rng)
+        self.lp = time_lp(goal.rows, rotations)
         self.solution = self.lp.solve_goal(goal, state.positions, state.thrust, self.candidates)
         self.plan_seconds = time.perf_counter() - started
         self.controllable_dof = rv_rank(state.thrust, self.candidates)
         self.optimal_time = optimal_time(state, goal, time_sdp())  # where the closed form does not apply
         plan = self.solution.plan(self.candidates)
-        self.start(plan.longest_first() if self.order == "sorted" else plan)
+        self.start(plan.longest_first() if self.config.order == "sorted" else plan)
 
     def report(self, result) -> ControllerReport:
         solution = self.solution
@@ -101,11 +93,10 @@ class LPPlan(PlanPlayback):
             ok=solution.ok, status=solution.status, failure=f"LP {solution.status}: {solution.message}",
             metrics=metrics, plan_duration=solution.total_time, optimal_time=self.optimal_time,
             describe=lambda: (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
-                              f"from {self.rotations} {self.sampler} candidates, plan duration "
+                              f"from {self.config.rotations} {self.config.sampler} candidates, plan duration "
                               f"{solution.total_time:.6g}, residual |C x - d| = {residual:.3g}"))
 
 
 register(ControllerKind(
-    "lp", LPPlan, LPSettings, lambda s: LPPlan(sampler=s.sampler, rotations=s.rotations, order=s.order),
-    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL, m.LP_SOLVES, m.PLAN_SECONDS,
+    LPPlan, metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL, m.LP_SOLVES, m.PLAN_SECONDS,
              m.CONTROLLABLE_DOF, m.OPTIMAL_TIME, m.TIME_RATIO)))

@@ -23,7 +23,7 @@ from pydantic import Field
 from swarmctl.core.commands import Command, Hold
 from swarmctl.core.goals import Goal
 from swarmctl.core.numerics import CAUSE, NumericalError, require_finite
-from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
+from swarmctl.core.rotation_sampling import RotationSampler, sample_rotations
 from swarmctl.core.swarm import SwarmState
 from swarmctl.theory.reachability import goal_map
 
@@ -32,14 +32,6 @@ from .base import Controller, ControllerReport
 from .compiled import time_lp
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
-
-LP_SOLVERS = ("HIGHS", "CLARABEL")
-
-
-def _count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"Expected {name} to be an integer >= 1, got {value!r}")
-    return int(value)
 
 
 class LPSelectSettings(ControllerSettings):
@@ -64,21 +56,11 @@ class LPSelect(Controller):
     title = "LP-selected rotations"
     dims = (3,)
     dims_reason = "it samples 3D rotations"
-
-    def __init__(self, sampler: str = "chain", candidates: int = 51, min_step: float = 0.02,
-                 max_resolves: int = 1, first_candidates: int = 201, lp_solver: str = "HIGHS"):
-        check_kind(sampler)
-        if not min_step >= 0:  # inf re-solves every step (the reference's LP_mode = 1)
-            raise ValueError(f"Expected min_step >= 0 (inf: re-solve every step), got {min_step}")
-        if lp_solver not in LP_SOLVERS:
-            raise ValueError(f"Expected lp_solver to be one of {', '.join(map(repr, LP_SOLVERS))}, got {lp_solver!r}")
-        self.sampler, self.lp_solver = sampler, lp_solver
-        self.candidates, self.first_candidates = _count("candidates", candidates), _count("first_candidates",
-                                                                                          first_candidates)
-        self.min_step, self.max_resolves = float(min_step), _count("max_resolves", max_resolves)
+    Settings = LPSelectSettings
+    config: LPSelectSettings
 
     def warm_up(self) -> None:
-        if self.lp_solver == "HIGHS":
+        if self.config.lp_solver == "HIGHS":
             import highspy  # noqa: F401
         else:
             import cvxpy  # noqa: F401 - seconds, once per process
@@ -89,13 +71,13 @@ class LPSelect(Controller):
         self.lp_solves = self.fallbacks = 0
         self.plan_seconds = 0.0
         self._thrust = None
-        self._resolve(state, goal, self.first_candidates)  # the open-loop LP from the start
+        self._resolve(state, goal, self.config.first_candidates)  # the open-loop LP from the start
 
     def _resolve(self, state: SwarmState, goal: Goal, count: int) -> float:
         """Solve from ``state`` over ``count`` fresh candidates; return the LP's total time (inf if none)."""
         started = time.perf_counter()
-        candidates = sample_rotations(self.sampler, count, self.rng)
-        self.lp = time_lp(goal.rows, count, self.lp_solver)
+        candidates = sample_rotations(self.config.sampler, count, self.rng)
+        self.lp = time_lp(goal.rows, count, self.config.lp_solver)
         solution = self.lp.solve_goal(goal, state.positions, state.thrust, candidates, G=self._goal_map(state, goal))
         self.lp_solves += 1
         if solution.ok and solution.segments > 0:
@@ -133,12 +115,13 @@ class LPSelect(Controller):
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         best, tau = self._best(state, goal)
-        for _ in range(self.max_resolves):
-            if tau >= self.min_step:
+        min_step = self.config.min_step
+        for _ in range(self.config.max_resolves):
+            if tau >= min_step:
                 break
-            total = self._resolve(state, goal, self.candidates)
+            total = self._resolve(state, goal, self.config.candidates)
             best, tau = self._best(state, goal)
-            if total < self.min_step:
+            if total < min_step:
                 # The whole minimum-time plan from here is shorter than min_step, so no hold
                 # can be expected to reach it (for goals with |C R V| independent of R, as
                 # for fixed points with equal speeds, tau <= |e| / |C w| <= minimum time):
@@ -150,8 +133,4 @@ class LPSelect(Controller):
         return ControllerReport(metrics={"lp_solves": self.lp_solves, "plan_seconds": self.plan_seconds})
 
 
-register(ControllerKind(
-    "lp_select", LPSelect, LPSelectSettings,
-    lambda s: LPSelect(sampler=s.sampler, candidates=s.candidates, min_step=s.min_step, max_resolves=s.max_resolves,
-                       first_candidates=s.first_candidates, lp_solver=s.lp_solver),
-    metrics=(m.LP_SOLVES, m.PLAN_SECONDS)))
+register(ControllerKind(LPSelect, metrics=(m.LP_SOLVES, m.PLAN_SECONDS)))

@@ -33,9 +33,7 @@ from .base import Controller, ControllerReport, SettingsProblem
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
-SEQUENCES = ("single-axis", "eq7")
 AXIS_VECTORS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
-FRAMES = ("body", "world")
 
 #: Eq. (7) as successive revolutions, left to right: (axis name, signed angle).
 EQ7 = (("x", np.pi), ("y", -np.pi), ("x", -np.pi), ("y", np.pi),
@@ -67,41 +65,20 @@ class Orbit(Controller):
     name = "orbit"
     title = "the orbit"
     open_loop = True
-
-    def __init__(self, sequence: str = "eq7", axis: str = "x", rate: float = 1.0, cycles: int = 1,
-                 frame: str = "body", substeps: int = 16):
-        if sequence not in SEQUENCES:
-            raise ValueError(f"Expected sequence to be one of {list(SEQUENCES)}, got {sequence!r}")
-        if axis not in AXIS_VECTORS:
-            raise ValueError(f"Expected axis to be one of {list(AXIS_VECTORS)}, got {axis!r}")
-        if frame not in FRAMES:
-            raise ValueError(f"Expected frame to be one of {list(FRAMES)}, got {frame!r}")
-        if isinstance(rate, bool) or not isinstance(rate, (int, float, np.integer, np.floating)) \
-                or not np.isfinite(rate) or not rate > 0:
-            raise ValueError(f"Expected rate > 0 and finite, got {rate!r}")
-        for label, value in (("cycles", cycles), ("substeps", substeps)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"Expected {label} to be an integer >= 1, got {value!r}")
-        self.sequence = sequence
-        self.axis = axis
-        self.rate = float(rate)
-        self.cycles = int(cycles)
-        self.frame = frame
-        self.substeps = int(substeps)
-        self._plan: list[tuple[np.ndarray, float]] = []
-        self._next = 0
+    Settings = OrbitSettings
+    config: OrbitSettings
 
     # --- the plan ---------------------------------------------------------------
 
     def revolutions(self) -> list[tuple[str, float]]:
         """One cycle as ``(axis name, signed angle)`` revolutions."""
-        if self.sequence == "single-axis":
-            return [(self.axis, 2.0 * np.pi)]
+        if self.config.sequence == "single-axis":
+            return [(self.config.axis, 2.0 * np.pi)]
         return list(EQ7)
 
     @property
     def steps_per_cycle(self) -> int:
-        return len(self.revolutions()) * self.substeps
+        return len(self.revolutions()) * self.config.substeps
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -111,14 +88,11 @@ class Orbit(Controller):
                      f"(swarm.dim = 2), got {sequence} about {axis}")]
         return super().problems(n_agents, dim, goal_kind, settings)
 
-    def settings(self) -> dict[str, Any]:
-        return {"sequence": self.sequence, "axis": self.axis}
-
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
-        cycle = [(AXIS_VECTORS[name], angle / self.substeps)
-                 for name, angle in self.revolutions() for _ in range(self.substeps)]
-        self._plan = cycle * self.cycles
+        substeps = self.config.substeps
+        cycle = [(AXIS_VECTORS[name], angle / substeps) for name, angle in self.revolutions() for _ in range(substeps)]
+        self._plan = cycle * self.config.cycles
         self._next = 0
         self._start = state.positions
         self._deviation = 0.0  # the largest distance from the start over the states seen
@@ -137,7 +111,7 @@ class Orbit(Controller):
             return []
         axis, angle = self._plan[self._next]
         self._next += 1
-        return [Revolve(axis.copy(), self.rate, angle, self.frame)]
+        return [Revolve(axis.copy(), self.config.rate, angle, self.config.frame)]
 
     # --- what the run showed ----------------------------------------------------
 
@@ -150,25 +124,23 @@ class Orbit(Controller):
         it is the sampled maximum of the continuous path.
         """
         self._observe(result.steps, result.final.positions)  # the loop may stop before asking again
-        completed = min(result.steps // self.steps_per_cycle, self.cycles)
+        c = self.config
+        completed = min(result.steps // self.steps_per_cycle, c.cycles)
         drift = self._cycle_drift[completed] / completed if completed else None
         max_deviation = self._deviation
         metrics = {
             "drift_per_cycle": drift,
             "max_deviation": max_deviation,
-            "max_deviation_x_rate": max_deviation * self.rate,
+            "max_deviation_x_rate": max_deviation * c.rate,
         }
-        what = f"{self.sequence} orbit" if self.sequence == "eq7" else f"single-axis orbit about {self.axis}"
+        what = f"{c.sequence} orbit" if c.sequence == "eq7" else f"single-axis orbit about {c.axis}"
         cycles = f"{completed} cycle{'s' if completed != 1 else ''}"
-        if completed != self.cycles:
-            cycles += f" of {self.cycles} planned"
+        if completed != c.cycles:
+            cycles += f" of {c.cycles} planned"
         drift_words = f"drift per cycle {drift:.2g}" if drift is not None else "no complete cycle"
-        message = (f"{what}, {cycles} at rate {self.rate:g} ({self.frame} axes): {drift_words}, "
-                   f"max deviation {max_deviation:.3g} (x rate = {max_deviation * self.rate:.3g})")
+        message = (f"{what}, {cycles} at rate {c.rate:g} ({c.frame} axes): {drift_words}, "
+                   f"max deviation {max_deviation:.3g} (x rate = {max_deviation * c.rate:.3g})")
         return ControllerReport(status=None, message=message, metrics=metrics)
 
 
-register(ControllerKind(
-    "orbit", Orbit, OrbitSettings,
-    lambda s: Orbit(sequence=s.sequence, axis=s.axis, rate=s.rate, cycles=s.cycles, frame=s.frame, substeps=s.substeps),
-    metrics=(m.DRIFT_PER_CYCLE, m.MAX_DEVIATION, m.MAX_DEVIATION_X_RATE)))
+register(ControllerKind(Orbit, metrics=(m.DRIFT_PER_CYCLE, m.MAX_DEVIATION, m.MAX_DEVIATION_X_RATE)))

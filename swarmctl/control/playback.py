@@ -21,8 +21,8 @@ from .base import Controller
 class PlanPlayback(Controller):
     """Plays ``self.plan`` back; subclasses set it in :meth:`reset` (and call :meth:`start`).
 
-    Used as is, ``PlanPlayback(plan)`` replays a given plan (e.g. to simulate a plan
-    from the theory layer).
+    Used as is, ``PlanPlayback().start(plan)`` replays a given plan (e.g. to simulate a
+    plan from the theory layer).
     """
 
     name: ClassVar[str] = "playback"
@@ -30,14 +30,13 @@ class PlanPlayback(Controller):
     dims: ClassVar[tuple[int, ...]] = (3,)
     title: ClassVar[str] = "plan playback"
     dims_reason: ClassVar[str] = "it plays 3D rotations back"
+    plan: SegmentPlan = EMPTY_PLAN
+    _next = 0
 
-    def __init__(self, plan: SegmentPlan = EMPTY_PLAN):
-        self.plan = plan
-        self._next = 0
-
-    def start(self, plan: SegmentPlan) -> None:
+    def start(self, plan: SegmentPlan) -> PlanPlayback:
         """Play ``plan`` from its first segment."""
         self.plan, self._next = plan, 0
+        return self
 
     def reset(self, state: SwarmState, goal: Goal, rng) -> None:
         self.check(state, goal)

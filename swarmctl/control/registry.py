@@ -1,17 +1,17 @@
-"""Every controller kind, found by its spec name: settings model, factory, rules and metrics.
+"""Every controller kind, found by its spec name: controller class, settings model, rules and metrics.
 
 A controller is one module plus one registration. The module defines the controller
-class, its settings model and, at the bottom, ``register(ControllerKind(...))``; its
-name goes into :data:`BUILTIN` below. Everything else (the spec's ``controller``
-union, its cross-field rules, the runner's factory, the runs table's metric columns,
-``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
+class with its settings model (``Settings``) and, at the bottom, ``register(ControllerKind(...))``;
+a built-in one's name goes into :data:`BUILTIN` below, a plugin's import registers it
+(:mod:`swarmctl.experiment.plugins`). Everything else (the spec's ``controller`` union, its
+cross-field rules, the runner's factory ``controller(settings)``, the runs table's metric
+columns, ``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
 """
 
 from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
-from typing import Callable
 
 from .base import Controller
 from .metrics import SHARED, Metric
@@ -24,15 +24,20 @@ BUILTIN = ("feedback", "lp_plan", "lp_select", "orbit", "steer", "time_optimal")
 
 @dataclass(frozen=True)
 class ControllerKind:
-    """One controller kind: the spec's ``controller.kind`` value ``kind``, the ``controller``
-    class (its rules are :meth:`Controller.problems`), its ``settings`` model, ``build``
-    (validated settings -> a fresh controller) and the ``metrics`` its reports may hold."""
+    """One controller kind: the ``controller`` class (its ``name`` is the spec's ``controller.kind``,
+    its rules are :meth:`Controller.problems`, ``controller(settings)`` makes a fresh one from its
+    validated ``Settings``) and the ``metrics`` its reports may hold."""
 
-    kind: str
     controller: type[Controller]
-    settings: type[ControllerSettings]
-    build: Callable[[ControllerSettings], Controller]
     metrics: tuple[Metric, ...] = ()
+
+    @property
+    def kind(self) -> str:
+        return self.controller.name
+
+    @property
+    def settings(self) -> type[ControllerSettings]:
+        return self.controller.Settings
 
 
 _KINDS: dict[str, ControllerKind] = {}
@@ -40,12 +45,15 @@ _loaded = False
 
 
 def register(entry: ControllerKind) -> ControllerKind:
-    """Add a controller kind; its ``kind`` must be new and match its settings' ``kind`` literal."""
+    """Add a controller kind; its ``name`` must be new and be its ``Settings``' ``kind`` literal."""
     if entry.kind in _KINDS and _KINDS[entry.kind] != entry:
         raise ValueError(f"Expected a new controller kind, got {entry.kind!r} twice")
-    literal = entry.settings.model_fields["kind"].annotation.__args__
+    settings = entry.settings
+    valid = isinstance(settings, type) and issubclass(settings, ControllerSettings) and "kind" in settings.model_fields
+    literal = getattr(settings.model_fields["kind"].annotation, "__args__", None) if valid else None
     if literal != (entry.kind,):
-        raise ValueError(f"Expected {entry.settings.__name__}.kind to be Literal[{entry.kind!r}], got {literal}")
+        raise ValueError(f"Expected {entry.controller.__name__}.Settings, a ControllerSettings with kind: "
+                         f"Literal[{entry.kind!r}], got {getattr(entry.settings, '__name__', None)} (kind {literal})")
     _KINDS[entry.kind] = entry
     return entry
 
@@ -75,9 +83,20 @@ def kind(name: str) -> ControllerKind:
     return known[name]
 
 
+_RECORDED: dict[str, Metric] = {}
+
+
+def declare(found: list[Metric]) -> None:
+    """Metrics of kinds that are not loaded here: a results directory's plugins, as its manifest
+    declares them, so that their columns are typed without importing the plugins' code."""
+    _RECORDED.update({m.name: m for m in found})
+
+
 def metrics() -> dict[str, Metric]:
-    """Every metric a registered controller may report, shared ones first, in column order."""
+    """Every metric a registered (or :func:`declare`-d) controller may report, shared ones first,
+    in column order."""
     declared = {m.name: m for entry in kinds().values() for m in entry.metrics}
+    declared.update({name: m for name, m in _RECORDED.items() if name not in declared})
     ordered = {m.name: m for m in SHARED if m.name in declared}
     for name, metric in declared.items():
         ordered.setdefault(name, metric)

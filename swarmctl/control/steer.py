@@ -38,10 +38,7 @@ class SteerOne(Controller):
     name = "steer"
     title = "the steer controller"
     open_loop = True
-
-    def __init__(self):
-        self._plan: list[Command] = []
-        self._done = False
+    Settings = SteerSettings
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -79,5 +76,4 @@ class SteerOne(Controller):
                                "residual": float(np.sqrt(2.0 * result.final_objective))})
 
 
-register(ControllerKind("steer", SteerOne, SteerSettings, lambda s: SteerOne(),
-                        metrics=(m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL)))
+register(ControllerKind(SteerOne, metrics=(m.SEGMENTS, m.PLAN_DURATION, m.RESIDUAL)))

@@ -18,7 +18,7 @@ from pydantic import Field
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.theory.plan import EMPTY_PLAN
-from swarmctl.theory.planner import MODES, solve
+from swarmctl.theory.planner import solve
 
 from . import metrics as m
 from .base import ControllerReport, plan_report
@@ -50,13 +50,8 @@ class OptimalPlan(PlanPlayback):
     name = "optimal"
     title = "the optimal planner"
     dims_reason = "it plans 3D rotations"
-
-    def __init__(self, mode: str = "exact", solver: str = "CLARABEL"):
-        super().__init__()
-        if mode not in MODES:
-            raise ValueError(f"Expected mode to be one of {', '.join(map(repr, MODES))}, got {mode!r}")
-        self.mode = mode
-        self.sdp = time_sdp(solver)  # checks the solver; one cvxpy problem per shape, shared by every run
+    Settings = OptimalSettings
+    config: OptimalSettings
 
     def warm_up(self) -> None:
         import cvxpy  # noqa: F401 - seconds, once per process
@@ -65,7 +60,8 @@ class OptimalPlan(PlanPlayback):
         self.check(state, goal)
         self.goal = goal
         started = time.perf_counter()
-        self.solution = solve(state, goal, self.mode, self.sdp)
+        # One cvxpy problem per shape and solver, shared by every run of the process.
+        self.solution = solve(state, goal, self.config.mode, time_sdp(self.config.solver))
         self.plan_seconds = time.perf_counter() - started
         self.start(self.solution.plan if self.solution.ok else EMPTY_PLAN)
 
@@ -91,6 +87,5 @@ class OptimalPlan(PlanPlayback):
 
 
 register(ControllerKind(
-    "optimal", OptimalPlan, OptimalSettings, lambda s: OptimalPlan(mode=s.mode, solver=s.solver),
-    metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.OPTIMAL_TIME, m.PLAN_DURATION, m.RESIDUAL, m.PLAN_SECONDS,
+    OptimalPlan, metrics=(m.SOLVER_STATUS, m.SEGMENTS, m.OPTIMAL_TIME, m.PLAN_DURATION, m.RESIDUAL, m.PLAN_SECONDS,
              m.TIME_RATIO)))

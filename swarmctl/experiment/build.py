@@ -112,7 +112,7 @@ def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> RunInput
         disturbances.append(ThrustPerturbation(spec.noise.thrust_sigma))
     if spec.noise.position_sigma > 0:
         disturbances.append(PositionNoise(spec.noise.position_sigma))
-    return RunInputs(SwarmState.create(positions, thrust), goal, registry.kind(c.kind).build(c), stop, control,
+    return RunInputs(SwarmState.create(positions, thrust), goal, registry.kind(c.kind).controller(c), stop, control,
                    tuple(disturbances), noise)
 
 

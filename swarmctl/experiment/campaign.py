@@ -26,6 +26,7 @@ from swarmctl.io.records import output_failure
 from swarmctl.io.store import Damaged, ResultsDir
 from swarmctl.io.verify import inspect, refuse_foreign
 
+from . import plugins
 from .batching import batches, run_batch
 from .build import RunOutcome, execute
 from .changes import describe_changes
@@ -54,7 +55,14 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
     """A task as plain data, to send to a worker process or a Dask worker."""
     return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant, "grid_index": task.grid_index,
             "repetition": task.repetition, "params": task.params, "record": task.record,
-            "spec": task.spec.model_dump(mode="json")}
+            "spec": task.spec.model_dump(mode="json"), "plugins": [p.manifest() for p in plugins.used(task.spec)]}
+
+
+def run_group(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
+    """What a worker executes: :func:`~swarmctl.experiment.batching.run_batch`, once the plugins
+    of the jobs' spec are loaded (a fresh process has none)."""
+    plugins.load_recorded(jobs[0]["plugins"])
+    return run_batch(jobs, on_step)
 
 
 def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
@@ -309,7 +317,7 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         try:
             for group in batches(todo, worker_count(executor)):
                 jobs = [payload(task, out_dir, spec_hash) for task in group]
-                future = executor.submit(run_batch, jobs, inline) if inline else executor.submit(run_batch, jobs)
+                future = executor.submit(run_group, jobs, inline) if inline else executor.submit(run_group, jobs)
                 future.add_done_callback(lambda f, group=group: finished(group, f))
                 futures.append(future)
             for _ in futures:  # not wait(futures): a future's waiters wake before its callbacks have run
@@ -365,6 +373,7 @@ def compact_results(out_dir: Path) -> tuple[int, int]:
     manifest = store.manifest() if out_dir.is_dir() else None
     if manifest is None:
         raise NotResults(f"RESULTS_DIR: expected a results directory with manifest.json, got {out_dir}")
+    plugins.declare_recorded(manifest)  # the columns of their metrics
     with store.lock():
         refuse_foreign(out_dir)
         keys = manifest["run_keys"]
@@ -398,6 +407,7 @@ def _manifest(plan: RunPlan, base: dict, first: dict | None, started_at: datetim
         "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
                  "variants": list(plan.spec.variants) or None},
         "run_keys": [t.key for t in plan.tasks],
+        "plugins": list({p.module: p.manifest() for t in plan.tasks for p in plugins.used(t.spec)}.values()),
         "plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
                   "params": t.params} for t in plan.tasks],
         "notes": list(plan.notes),

@@ -18,6 +18,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from .overrides import apply_overrides
+from .plugins import load_spec_plugins
 from .source import RawSpec, SpecError, describe_value, key_of, read_yaml, shown
 from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
 
@@ -219,7 +220,11 @@ def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
 
 
 def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, str]]]:
-    """Validate; return the spec or the problems as (key path, message) pairs."""
+    """Validate; return the spec or the problems as (key path, message) pairs. The plugins it
+    names are loaded first: their controller kinds are among those its controller may be."""
+    problems = load_spec_plugins(raw.data, raw.folder)
+    if problems:
+        return None, problems
     try:
         return ExperimentSpec.model_validate(raw.data), []
     except ValidationError as exc:
@@ -241,6 +246,13 @@ def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, st
 def _format(raw: RawSpec, problems: list[tuple[tuple, str]], prefix: tuple = ()) -> list[str]:
     return [f"{raw.where(loc)}: {shown('.'.join(map(str, prefix + loc))) or '(top level)'}: {shown(msg, 2000)}"
             for loc, msg in problems]
+
+
+def load_plugins(raw: RawSpec | None) -> None:
+    """Load the installed plugins and those ``raw`` names (for ``swarmctl schema``); SpecError if one fails."""
+    problems = load_spec_plugins(raw.data if raw else {}, raw.folder if raw else None)
+    if problems:
+        raise SpecError(_format(raw, problems))
 
 
 def _merge(base: Any, patch: Any, path: tuple = ()) -> Any:
@@ -277,7 +289,7 @@ def _variant_raw(raw: RawSpec, name: str) -> RawSpec:
     lines.update({k[2:]: v for k, v in raw.lines.items() if k[:2] == prefix and len(k) > 2})
     overridden = {k: v for k, v in raw.overridden.items() if k[:1] != ("variants",)}
     overridden.update({k[2:]: v for k, v in raw.overridden.items() if k[:2] == prefix and len(k) > 2})
-    return RawSpec(_merge(base, raw.data["variants"][name]), raw.source, lines, overridden)
+    return RawSpec(_merge(base, raw.data["variants"][name]), raw.source, lines, overridden, raw.folder)
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,7 @@ class RawSpec:
     source: str
     lines: dict  # key path (as text) -> line in the file
     overridden: dict  # key path (as text) -> the override text that set it
+    folder: Path | None = None  # the spec file's folder, where its plugins are looked for first
 
     def where(self, loc: tuple) -> str:
         """``file:line`` of the deepest known prefix of ``loc``, or the override that set or created it."""
@@ -221,7 +222,7 @@ def read_yaml(path: str | Path) -> RawSpec:
     _lines(node, (), lines, problems, source)
     if problems:
         raise SpecError(problems)
-    return RawSpec(data, source, lines, {})
+    return RawSpec(data, source, lines, {}, path.parent)
 
 
 _KINDS = ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),

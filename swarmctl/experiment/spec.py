@@ -14,6 +14,7 @@ import hashlib
 import json
 import math
 import re
+import typing
 from typing import Annotated, Any, Literal, Union
 
 from pydantic import (
@@ -24,6 +25,7 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic.fields import FieldInfo
 
 from swarmctl.control import registry
 from swarmctl.core.strict import StrictModel
@@ -202,12 +204,12 @@ GoalSection = Annotated[
 
 # --- controllers ------------------------------------------------------------------
 
-# One settings model per registered controller kind (swarmctl.control.registry), told
-# apart by ``kind``.
-ControllerSection = Annotated[
-    Union[tuple(entry.settings for entry in registry.kinds().values())],
-    Field(discriminator="kind"),
-]
+def _controller_section(models: tuple) -> Any:
+    """One settings model per registered controller kind (swarmctl.control.registry), told apart by ``kind``."""
+    return Annotated[Union[models], Field(discriminator="kind")]
+
+
+ControllerSection = _controller_section(tuple(entry.settings for entry in registry.kinds().values()))
 
 
 class NoiseSpec(StrictModel):
@@ -288,6 +290,11 @@ class ExperimentSpec(StrictModel):
 
     experiment: str = Field(description="name; outputs go to results/<experiment>/")
     description: str = ""
+    plugins: list[str] = Field(
+        default_factory=list, exclude_if=lambda names: not names,
+        description="modules that register controller kinds of their own, imported before the controller section "
+        "is read: NAME.py (or the package NAME/) next to the spec first, else NAME on the Python path "
+        "(docs/adding-a-controller.md)")
     seed: int = Field(0, ge=0, lt=SEED_BOUND, description="root seed of the run's numpy Generator")
     problem_seed: int | None = Field(
         None, ge=0, lt=SEED_BOUND, description="when set, the initial conditions (positions, thrust, goal targets) of "
@@ -385,6 +392,14 @@ class ExperimentSpec(StrictModel):
         identified by their run keys)."""
         data = self.model_dump(mode="json", exclude={"sweep", "repetitions", "limits"})
         return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+
+
+def refresh() -> None:
+    """Rebuild :class:`ExperimentSpec` when plugins registered controller kinds since it was built."""
+    models = tuple(entry.settings for entry in registry.kinds().values())
+    if models != typing.get_args(ExperimentSpec.model_fields["controller"].annotation):
+        ExperimentSpec.model_fields["controller"] = FieldInfo.from_annotation(_controller_section(models))
+        ExperimentSpec.model_rebuild(force=True)
 
 
 def _thrust_length(row: list) -> float | None:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import plugins
 from .grid import axis_values
 from .loader import Experiment, validate_experiment
 from .overrides import apply_overrides, parse_key, set_path
@@ -68,17 +69,20 @@ class RunPlan:
 
 
 def run_key(spec: ExperimentSpec, grid_index: int = 0, repetition: int = 0, variant: str | None = None) -> str:
-    """Hash (16 hex digits) of the resolved run spec, its seed material and its variant name
-    (two variants may resolve to the same config at some grid point; they stay two runs)."""
-    payload = json.dumps({"spec": json.loads(spec.canonical_json()), "seed": spec.seed,
-                          "spawn_key": [grid_index, repetition], "variant": variant},
-                         sort_keys=True, separators=(",", ":"))
+    """Hash (16 hex digits) of the resolved run spec, its seed material, its variant name (two
+    variants may resolve to the same config at some grid point; they stay two runs) and the
+    versions of the plugins it uses (other plugin code makes another run)."""
+    data = {"spec": json.loads(spec.canonical_json()), "seed": spec.seed, "spawn_key": [grid_index, repetition],
+            "variant": variant}
+    if used := plugins.used(spec):
+        data["plugins"] = {p.module: p.version for p in used}
+    payload = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-#: Top-level keys that are not run parameters: names, the grid, and what has a fixed
+#: Top-level keys that are not run parameters: names, code, the grid, and what has a fixed
 #: runs-table column of its own (``seed``).
-_NOT_VALUES = ("experiment", "description", "variants", "sweep", "repetitions", "limits", "seed")
+_NOT_VALUES = ("experiment", "description", "plugins", "variants", "sweep", "repetitions", "limits", "seed")
 
 
 def resolved_values(spec: ExperimentSpec) -> dict[str, Any]:
@@ -128,7 +132,7 @@ def _point_raw(raw: RawSpec, point: dict[str, Any]) -> RawSpec:
         elif sweep_key in raw.lines:
             lines[text] = raw.lines[sweep_key]
             overridden.pop(text, None)
-    return RawSpec(data, raw.source, lines, overridden)
+    return RawSpec(data, raw.source, lines, overridden, raw.folder)
 
 
 def expand(raw: RawSpec) -> RunPlan:

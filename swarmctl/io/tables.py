@@ -8,6 +8,7 @@ pyarrow, polars and DuckDB read the same typed, snake_case columns.
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator, Mapping
 from datetime import datetime
 
 import numpy as np
@@ -91,13 +92,26 @@ AGENTS_SCHEMA = _schema(
 
 _ARROW = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64()}
 
+class _Metrics(Mapping[str, tuple[pa.DataType, str]]):
+    """Metric name -> (Arrow type, description), read from the registry at each use, so the
+    kinds of plugins loaded after this module was imported have their columns too."""
+
+    def __getitem__(self, name: str) -> tuple[pa.DataType, str]:
+        metric = registry.metrics()[name]
+        return _ARROW[metric.dtype], metric.description
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(registry.metrics())
+
+    def __len__(self) -> int:
+        return len(registry.metrics())
+
+
 #: Run-level numbers that controllers report (``ControllerReport.metrics``), as each
 #: registered controller declares them (:mod:`swarmctl.control.metrics`). A runs table
 #: carries the metric columns of the controllers it holds, after the fixed columns, in
 #: this order.
-METRICS: dict[str, tuple[pa.DataType, str]] = {
-    name: (_ARROW[metric.dtype], metric.description) for name, metric in registry.metrics().items()
-}
+METRICS: Mapping[str, tuple[pa.DataType, str]] = _Metrics()
 
 #: Columns that depend on the wall clock and so differ between identical runs.
 WALL_CLOCK_COLUMNS = ("wall_seconds", "started_at") + WALL_CLOCK

@@ -54,7 +54,7 @@ def supports_batch(controller: Controller, disturbances: Sequence[Disturbance] =
 def draws_randomness(controller: Controller, disturbances: Sequence[Disturbance] = ()) -> bool:
     """Whether a run of these consumes random numbers; True unless known not to (the exact
     greedy draws nothing, a disturbance with sigma = 0 draws nothing)."""
-    quiet_controller = type(controller) is Greedy and controller.solver == "exact"
+    quiet_controller = type(controller) is Greedy and controller.config.solver == "exact"
     quiet_noise = all(type(d) in BATCH_DISTURBANCES and d.sigma == 0 for d in disturbances)
     return not (quiet_controller and quiet_noise)
 
