@@ -10,7 +10,6 @@ import json
 import re
 import sys
 import types
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +87,7 @@ def test_the_example_runs_through_swarmctl_run_and_is_the_exact_greedy_at_fracti
     (entry,) = manifest["plugins"]
     file = example.parent / "nudge.py"
     assert entry == {"module": "nudge", "version": "sha256:" + hashlib.sha256(file.read_bytes()).hexdigest(),
-                     "kinds": ["nudge"], "from": str(file.resolve()),
+                     "kinds": ["nudge"], "origin": str(file.resolve()),
                      "metrics": [{"name": "holds", "dtype": "int64", "description": "holds the damped greedy made"}]}
     assert manifest["spec"]["plugins"] == ["nudge"]
 
@@ -125,16 +124,15 @@ def test_a_plugin_that_is_missing_or_broken_is_one_line(example, tmp_path):
                            "or on the Python path, got none named 'nudhe'",
         "plugins=[nudge,boom]": f"plugins.1: expected module boom ({(folder / 'boom.py').resolve()}) to import, got "
                                 f"RuntimeError: no such model ({(folder / 'boom.py').resolve()}:3)",
-        "plugins=[quiet]": "plugins.0: expected module quiet (", "plugins=[3]": "plugins.0: expected a module name "
-                           "such as my_controllers, got 3",
+        "plugins=[quiet]": "plugins.0: expected module quiet to register a controller kind (register(ControllerKind("
+                           f"...)) at its import), got none from {(folder / 'quiet.py').resolve()}",
+        "plugins=[3]": "plugins.0: expected a module name such as my_controllers, got 3",
         "plugins=nudge": "plugins: expected a list of module names, got 'nudge'",
     }
     for override, line in cases.items():
         result = invoke("run", example, override, "--out", tmp_path / "out", allow_traceback=False)
         assert result.exit_code == 2 and len(result.stderr.splitlines()) == 1, result.output
         assert line in result.stderr, result.stderr
-    assert "to register a controller kind (register(ControllerKind(...))), got none" in \
-        invoke("run", example, "plugins=[quiet]").stderr
     assert not (tmp_path / "out").exists()
 
 
@@ -193,9 +191,9 @@ def test_an_entry_point_registers_its_kinds_without_a_plugins_key(example, tmp_p
     assert result.exit_code == 0, result.output
     (entry,) = json.loads((out / "manifest.json").read_text())["plugins"]
     assert entry["module"] == "nudge_package" and entry["version"] == "1.2.0" and entry["kinds"] == ["nudge"]
-    assert entry["from"] == "entry point nudge = nudge_package of swarmctl.controllers (nudge-package)"
+    assert entry["origin"] == "entry point nudge = nudge_package of swarmctl.controllers (nudge-package)"
     key = runs(out)["run_key"].iloc[0]
-    plugins._LOADED["nudge_package"] = replace(plugins._LOADED["nudge_package"], version="1.3.0")  # upgraded
+    plugins._LOADED["nudge_package"] = {**plugins._LOADED["nudge_package"], "version": "1.3.0"}  # upgraded
     assert load_plan(example, ["plugins=[]", "controller.max_steps=20"]).tasks[0].key != key
 
 
@@ -223,6 +221,7 @@ def test_workers_load_the_same_plugin(example, tmp_path, how):
     assert invoke("run", example, *grid, "--out", inline).exit_code == 0
     result = invoke("run", example, *grid, "--out", other, *how)
     assert result.exit_code == 0, result.output
-    assert (other / "steps" / "part-00000.parquet").read_bytes() == (inline / "steps" / "part-00000.parquet").read_bytes()
+    steps = "steps/part-00000.parquet"
+    assert (other / steps).read_bytes() == (inline / steps).read_bytes()
     columns = ["run_key", "status", "steps", "final_objective", "holds"]
     pd.testing.assert_frame_equal(runs(other)[columns], runs(inline)[columns])

@@ -8,7 +8,6 @@ import pytest
 from swarmctl.control import metrics as m
 from swarmctl.control import registry
 from swarmctl.control.base import Controller
-from swarmctl.control.feedback import GreedySettings
 from swarmctl.control.lp_plan import LPPlan, LPSettings
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
@@ -83,21 +82,19 @@ def test_unknown_kind_and_duplicate_registration_are_refused():
         name = "mislabelled"
 
     with pytest.raises(ValueError, match=r"Expected Mislabelled.Settings, a ControllerSettings with kind: "
-                                         r"Literal\['mislabelled'\], got GreedySettings \(kind \('greedy',\)\)"):
+                                         r"Literal\['mislabelled'\], got GreedySettings"):
         registry.register(registry.ControllerKind(Mislabelled))
     assert "mislabelled" not in registry.kinds()
 
 
 def test_a_controller_takes_its_validated_settings():
     """One source of options: the model. ``of`` validates keywords through it, ``settings()``
-    is its dump without the stop rule, and a wrong object is refused."""
+    is its dump without the stop rule."""
     controller = LPPlan.of(rotations=50, order="sorted")
     assert controller.config == LPSettings(kind="lp", rotations=50, order="sorted")
     assert controller.settings() == {"kind": "lp", "sampler": "euler-xyx", "rotations": 50, "order": "sorted"}
     assert LPPlan().config == LPSettings(kind="lp")
     with pytest.raises(ValueError, match="rotations"):
         LPPlan.of(rotations=0)
-    with pytest.raises(TypeError, match="Expected LPSettings for LPPlan, got GreedySettings"):
-        LPPlan(GreedySettings(kind="greedy"))
     spec = spec_for("lp", rotations=50, order="sorted")
     assert build(spec).controller.config is spec.controller

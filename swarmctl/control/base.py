@@ -31,7 +31,7 @@ from swarmctl.core.swarm import SwarmState
 from .settings import ControllerSettings
 
 #: The fields every controller's settings share: its run's stop rule, not its options.
-STOP_FIELDS = frozenset(ControllerSettings.model_fields)
+STOP_FIELDS = set(ControllerSettings.model_fields)
 
 #: A problem with a controller's use: the spec key it belongs to and what is wrong.
 SettingsProblem = tuple[tuple[str, ...], str]
@@ -67,10 +67,9 @@ def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_dura
 class Controller(ABC):
     """What every controller implements: ``name``, :meth:`reset` and :meth:`__call__`.
 
-    A registered kind declares ``Settings``, its settings model (its section of the spec),
-    and is built from a validated instance of it, ``config``: ``Greedy(GreedySettings(...))``,
-    or ``Greedy.of(solver="exact")``, which validates its keyword arguments through the model.
-    Every option is a field of the model, and nowhere else.
+    A kind's options are the fields of its ``Settings`` model (its spec section), and nowhere
+    else: it is built from a validated instance, ``config`` (``Greedy(GreedySettings(...))``, or
+    ``Greedy.of(solver="exact")``, which validates keywords through the model).
 
     Declared here with their defaults, so nothing is looked up by ``getattr``:
 
@@ -93,18 +92,14 @@ class Controller(ABC):
     config: ControllerSettings | None = None
 
     def __init__(self, config: ControllerSettings | None = None):
-        """``config``: this kind's validated settings (the model's defaults when None)."""
-        if config is None and self.Settings is not None:
-            config = self.Settings(kind=self.name)
-        if self.Settings is not None and not isinstance(config, self.Settings):
-            raise TypeError(f"Expected {self.Settings.__name__} for {type(self).__name__}, got {type(config).__name__}")
-        self.config = config
+        self.config = config if config is not None or self.Settings is None else self.of().config
 
     @classmethod
     def of(cls, **options: Any) -> Self:
-        """This controller with ``options`` validated by its ``Settings`` (a pydantic
-        ValidationError, a ValueError, names a bad one): ``LPPlan.of(rotations=50)``."""
-        return cls(cls.Settings(kind=cls.name, **options))
+        """With ``options`` validated by ``Settings`` (a ValidationError names a bad one)."""
+        if cls.Settings is None:
+            raise TypeError(f"Expected a controller with a Settings model, got {cls.__name__}")
+        return cls(cls.Settings.model_validate({"kind": cls.name, **options}))
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:

@@ -1,17 +1,16 @@
-"""Every controller kind, found by its spec name: controller class, settings model, rules and metrics.
+"""Every controller kind, found by its spec name: class, settings model, rules and metrics.
 
-A controller is one module plus one registration. The module defines the controller
-class with its settings model (``Settings``) and, at the bottom, ``register(ControllerKind(...))``;
-a built-in one's name goes into :data:`BUILTIN` below, a plugin's import registers it
-(:mod:`swarmctl.experiment.plugins`). Everything else (the spec's ``controller`` union, its
-cross-field rules, the runner's factory ``controller(settings)``, the runs table's metric
-columns, ``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
+A controller is a class with its settings model (``Settings``) and ``register(ControllerKind(...))``
+in its module, whose name goes into :data:`BUILTIN` below (or a plugin's, :mod:`swarmctl.experiment.plugins`).
+Everything else (the spec's ``controller`` union, its cross-field rules, the runner's factory,
+the runs table's metric columns, ``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
 """
 
 from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
+from typing import get_args
 
 from .base import Controller
 from .metrics import SHARED, Metric
@@ -24,9 +23,8 @@ BUILTIN = ("feedback", "lp_plan", "lp_select", "orbit", "steer", "time_optimal")
 
 @dataclass(frozen=True)
 class ControllerKind:
-    """One controller kind: the ``controller`` class (its ``name`` is the spec's ``controller.kind``,
-    its rules are :meth:`Controller.problems`, ``controller(settings)`` makes a fresh one from its
-    validated ``Settings``) and the ``metrics`` its reports may hold."""
+    """One controller kind: the ``controller`` class (its ``name`` is the spec's ``controller.kind``;
+    ``controller(settings)`` makes one from its validated ``Settings``) and the ``metrics`` it may report."""
 
     controller: type[Controller]
     metrics: tuple[Metric, ...] = ()
@@ -36,7 +34,7 @@ class ControllerKind:
         return self.controller.name
 
     @property
-    def settings(self) -> type[ControllerSettings]:
+    def settings(self) -> type[ControllerSettings] | None:
         return self.controller.Settings
 
 
@@ -48,12 +46,11 @@ def register(entry: ControllerKind) -> ControllerKind:
     """Add a controller kind; its ``name`` must be new and be its ``Settings``' ``kind`` literal."""
     if entry.kind in _KINDS and _KINDS[entry.kind] != entry:
         raise ValueError(f"Expected a new controller kind, got {entry.kind!r} twice")
-    settings = entry.settings
-    valid = isinstance(settings, type) and issubclass(settings, ControllerSettings) and "kind" in settings.model_fields
-    literal = getattr(settings.model_fields["kind"].annotation, "__args__", None) if valid else None
-    if literal != (entry.kind,):
+    model = entry.settings
+    if not (isinstance(model, type) and issubclass(model, ControllerSettings)) or \
+            get_args(getattr(model.model_fields.get("kind"), "annotation", None)) != (entry.kind,):
         raise ValueError(f"Expected {entry.controller.__name__}.Settings, a ControllerSettings with kind: "
-                         f"Literal[{entry.kind!r}], got {getattr(entry.settings, '__name__', None)} (kind {literal})")
+                         f"Literal[{entry.kind!r}], got {getattr(model, '__name__', model)}")
     _KINDS[entry.kind] = entry
     return entry
 
@@ -87,14 +84,12 @@ _RECORDED: dict[str, Metric] = {}
 
 
 def declare(found: list[Metric]) -> None:
-    """Metrics of kinds that are not loaded here: a results directory's plugins, as its manifest
-    declares them, so that their columns are typed without importing the plugins' code."""
+    """Metrics of plugins not loaded here, as a results directory's manifest declares them."""
     _RECORDED.update({m.name: m for m in found})
 
 
 def metrics() -> dict[str, Metric]:
-    """Every metric a registered (or :func:`declare`-d) controller may report, shared ones first,
-    in column order."""
+    """Every metric a registered (or declared) controller may report, shared ones first, in column order."""
     declared = {m.name: m for entry in kinds().values() for m in entry.metrics}
     declared.update({name: m for name, m in _RECORDED.items() if name not in declared})
     ordered = {m.name: m for m in SHARED if m.name in declared}

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from swarmctl.control import registry
-from swarmctl.control.base import Controller
+from swarmctl.control.base import STOP_FIELDS, Controller
 from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
 from swarmctl.core.goals import Goal
 from swarmctl.core.sampling import VECTOR_SAMPLERS
@@ -105,8 +105,7 @@ def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> RunInput
         thrust = spec.swarm.speed * _directions(thrust)
     goal = _goal(spec, initial, positions)
     c = spec.controller
-    stop = StopRule(tol=c.tol, max_steps=c.max_steps, max_time=c.max_time,
-                    stall_steps=c.stall_steps, stall_rtol=c.stall_rtol)
+    stop = StopRule(**c.model_dump(include=STOP_FIELDS))
     disturbances: list[Disturbance] = []
     if spec.noise.thrust_sigma > 0:
         disturbances.append(ThrustPerturbation(spec.noise.thrust_sigma))

@@ -55,12 +55,11 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
     """A task as plain data, to send to a worker process or a Dask worker."""
     return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant, "grid_index": task.grid_index,
             "repetition": task.repetition, "params": task.params, "record": task.record,
-            "spec": task.spec.model_dump(mode="json"), "plugins": [p.manifest() for p in plugins.used(task.spec)]}
+            "spec": task.spec.model_dump(mode="json"), "plugins": plugins.used(task.spec)}
 
 
 def run_group(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """What a worker executes: :func:`~swarmctl.experiment.batching.run_batch`, once the plugins
-    of the jobs' spec are loaded (a fresh process has none)."""
+    """What a worker executes: ``run_batch``, once the jobs' plugins are loaded (a fresh process has none)."""
     plugins.load_recorded(jobs[0]["plugins"])
     return run_batch(jobs, on_step)
 
@@ -407,7 +406,7 @@ def _manifest(plan: RunPlan, base: dict, first: dict | None, started_at: datetim
         "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
                  "variants": list(plan.spec.variants) or None},
         "run_keys": [t.key for t in plan.tasks],
-        "plugins": list({p.module: p.manifest() for t in plan.tasks for p in plugins.used(t.spec)}.values()),
+        "plugins": list({p["module"]: p for t in plan.tasks for p in plugins.used(t.spec)}.values()),
         "plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
                   "params": t.params} for t in plan.tasks],
         "notes": list(plan.notes),

@@ -220,8 +220,8 @@ def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
 
 
 def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, str]]]:
-    """Validate; return the spec or the problems as (key path, message) pairs. The plugins it
-    names are loaded first: their controller kinds are among those its controller may be."""
+    """Validate (its plugins first: their kinds are in its ``controller`` union); the spec or the
+    problems as (key path, message) pairs."""
     problems = load_spec_plugins(raw.data, raw.folder)
     if problems:
         return None, problems

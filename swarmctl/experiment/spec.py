@@ -14,8 +14,7 @@ import hashlib
 import json
 import math
 import re
-import typing
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Union, get_args
 
 from pydantic import (
     BaseModel,
@@ -204,12 +203,13 @@ GoalSection = Annotated[
 
 # --- controllers ------------------------------------------------------------------
 
-def _controller_section(models: tuple) -> Any:
+
+def _controller_section() -> Any:
     """One settings model per registered controller kind (swarmctl.control.registry), told apart by ``kind``."""
-    return Annotated[Union[models], Field(discriminator="kind")]
+    return Annotated[Union[tuple(entry.settings for entry in registry.kinds().values())], Field(discriminator="kind")]
 
 
-ControllerSection = _controller_section(tuple(entry.settings for entry in registry.kinds().values()))
+ControllerSection = _controller_section()
 
 
 class NoiseSpec(StrictModel):
@@ -290,11 +290,8 @@ class ExperimentSpec(StrictModel):
 
     experiment: str = Field(description="name; outputs go to results/<experiment>/")
     description: str = ""
-    plugins: list[str] = Field(
-        default_factory=list, exclude_if=lambda names: not names,
-        description="modules that register controller kinds of their own, imported before the controller section "
-        "is read: NAME.py (or the package NAME/) next to the spec first, else NAME on the Python path "
-        "(docs/adding-a-controller.md)")
+    plugins: list[str] = Field(default_factory=list, exclude_if=lambda names: not names, description="modules that "
+                               "register controller kinds: NAME.py next to the spec, else on the Python path")
     seed: int = Field(0, ge=0, lt=SEED_BOUND, description="root seed of the run's numpy Generator")
     problem_seed: int | None = Field(
         None, ge=0, lt=SEED_BOUND, description="when set, the initial conditions (positions, thrust, goal targets) of "
@@ -397,8 +394,8 @@ class ExperimentSpec(StrictModel):
 def refresh() -> None:
     """Rebuild :class:`ExperimentSpec` when plugins registered controller kinds since it was built."""
     models = tuple(entry.settings for entry in registry.kinds().values())
-    if models != typing.get_args(ExperimentSpec.model_fields["controller"].annotation):
-        ExperimentSpec.model_fields["controller"] = FieldInfo.from_annotation(_controller_section(models))
+    if models != get_args(ExperimentSpec.model_fields["controller"].annotation):
+        ExperimentSpec.model_fields["controller"] = FieldInfo.from_annotation(_controller_section())
         ExperimentSpec.model_rebuild(force=True)
 
 

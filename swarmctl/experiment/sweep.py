@@ -75,7 +75,7 @@ def run_key(spec: ExperimentSpec, grid_index: int = 0, repetition: int = 0, vari
     data = {"spec": json.loads(spec.canonical_json()), "seed": spec.seed, "spawn_key": [grid_index, repetition],
             "variant": variant}
     if used := plugins.used(spec):
-        data["plugins"] = {p.module: p.version for p in used}
+        data["plugins"] = {p["module"]: p["version"] for p in used}
     payload = json.dumps(data, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 

@@ -92,9 +92,9 @@ AGENTS_SCHEMA = _schema(
 
 _ARROW = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64()}
 
+
 class _Metrics(Mapping[str, tuple[pa.DataType, str]]):
-    """Metric name -> (Arrow type, description), read from the registry at each use, so the
-    kinds of plugins loaded after this module was imported have their columns too."""
+    """Name -> (Arrow type, description), read from the registry at each use (plugins load later)."""
 
     def __getitem__(self, name: str) -> tuple[pa.DataType, str]:
         metric = registry.metrics()[name]
