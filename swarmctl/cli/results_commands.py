@@ -77,11 +77,14 @@ def show(
     import pandas as pd
 
     from swarmctl.experiment.aggregate import aggregate, group_columns
+    from swarmctl.experiment.plugins import declare_recorded
+    from swarmctl.io.store import ResultsDir
     from swarmctl.io.verify import read_dataset
 
     dataset = read_dataset(results_dir, "runs")
     if dataset is None:  # read_dataset refuses a directory without runs: never None for it
         raise SwarmctlError(f"RESULTS_DIR: expected a results directory with a runs dataset, got {results_dir}")
+    declare_recorded(ResultsDir(results_dir).manifest())  # plugins' metrics are no swept parameters
     runs = dataset.to_pandas()
     every_run = runs_only or runs["repetition"].max() == 0
     if as_json:

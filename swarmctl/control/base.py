@@ -20,13 +20,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, Callable, ClassVar, Mapping, Self
 
 import numpy as np
 
 from swarmctl.core.commands import Command
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
+
+from .settings import ControllerSettings
+
+#: The fields every controller's settings share: its run's stop rule, not its options.
+STOP_FIELDS = set(ControllerSettings.model_fields)
 
 #: A problem with a controller's use: the spec key it belongs to and what is wrong.
 SettingsProblem = tuple[tuple[str, ...], str]
@@ -62,6 +67,10 @@ def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_dura
 class Controller(ABC):
     """What every controller implements: ``name``, :meth:`reset` and :meth:`__call__`.
 
+    A kind's options are the fields of its ``Settings`` model (its spec section), and nowhere
+    else: it is built from a validated instance, ``config`` (``Greedy(GreedySettings(...))``, or
+    ``Greedy.of(solver="exact")``, which validates keywords through the model).
+
     Declared here with their defaults, so nothing is looked up by ``getattr``:
 
     * ``open_loop`` (False): a plan that runs to its end, never stopped early;
@@ -78,6 +87,19 @@ class Controller(ABC):
     title: ClassVar[str] = "this controller"
     #: Why it needs the dimensions it needs, for messages, e.g. "it samples 3D rotations".
     dims_reason: ClassVar[str] = ""
+    #: The settings model of this kind; None for a controller made in code only (a test's).
+    Settings: ClassVar[type[ControllerSettings] | None] = None
+    config: ControllerSettings | None = None
+
+    def __init__(self, config: ControllerSettings | None = None):
+        self.config = config if config is not None or self.Settings is None else self.of().config
+
+    @classmethod
+    def of(cls, **options: Any) -> Self:
+        """With ``options`` validated by ``Settings`` (a ValidationError names a bad one)."""
+        if cls.Settings is None:
+            raise TypeError(f"Expected a controller with a Settings model, got {cls.__name__}")
+        return cls(cls.Settings.model_validate({"kind": cls.name, **options}))
 
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -95,8 +117,9 @@ class Controller(ABC):
         return []
 
     def settings(self) -> dict[str, Any]:
-        """This controller's settings as plain data, for :meth:`problems`."""
-        return {}
+        """This controller's options as plain data, as in its spec section without the stop rule
+        (``ControllerSettings``' fields), for :meth:`problems`."""
+        return {} if self.config is None else self.config.model_dump(mode="json", exclude=STOP_FIELDS)
 
     def check(self, state: SwarmState, goal: Goal) -> None:
         """Raise ValueError with the first of :meth:`problems` for this state and goal."""

@@ -1,17 +1,16 @@
-"""Every controller kind, found by its spec name: settings model, factory, rules and metrics.
+"""Every controller kind, found by its spec name: class, settings model, rules and metrics.
 
-A controller is one module plus one registration. The module defines the controller
-class, its settings model and, at the bottom, ``register(ControllerKind(...))``; its
-name goes into :data:`BUILTIN` below. Everything else (the spec's ``controller``
-union, its cross-field rules, the runner's factory, the runs table's metric columns,
-``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
+A controller is a class with its settings model (``Settings``) and ``register(ControllerKind(...))``
+in its module, whose name goes into :data:`BUILTIN` below (or a plugin's, :mod:`swarmctl.experiment.plugins`).
+Everything else (the spec's ``controller`` union, its cross-field rules, the runner's factory,
+the runs table's metric columns, ``swarmctl schema``) is read from here. See ``docs/adding-a-controller.md``.
 """
 
 from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
-from typing import Callable
+from typing import get_args
 
 from .base import Controller
 from .metrics import SHARED, Metric
@@ -24,15 +23,19 @@ BUILTIN = ("feedback", "lp_plan", "lp_select", "orbit", "steer", "time_optimal")
 
 @dataclass(frozen=True)
 class ControllerKind:
-    """One controller kind: the spec's ``controller.kind`` value ``kind``, the ``controller``
-    class (its rules are :meth:`Controller.problems`), its ``settings`` model, ``build``
-    (validated settings -> a fresh controller) and the ``metrics`` its reports may hold."""
+    """One controller kind: the ``controller`` class (its ``name`` is the spec's ``controller.kind``;
+    ``controller(settings)`` makes one from its validated ``Settings``) and the ``metrics`` it may report."""
 
-    kind: str
     controller: type[Controller]
-    settings: type[ControllerSettings]
-    build: Callable[[ControllerSettings], Controller]
     metrics: tuple[Metric, ...] = ()
+
+    @property
+    def kind(self) -> str:
+        return self.controller.name
+
+    @property
+    def settings(self) -> type[ControllerSettings] | None:
+        return self.controller.Settings
 
 
 _KINDS: dict[str, ControllerKind] = {}
@@ -40,12 +43,14 @@ _loaded = False
 
 
 def register(entry: ControllerKind) -> ControllerKind:
-    """Add a controller kind; its ``kind`` must be new and match its settings' ``kind`` literal."""
+    """Add a controller kind; its ``name`` must be new and be its ``Settings``' ``kind`` literal."""
     if entry.kind in _KINDS and _KINDS[entry.kind] != entry:
         raise ValueError(f"Expected a new controller kind, got {entry.kind!r} twice")
-    literal = entry.settings.model_fields["kind"].annotation.__args__
-    if literal != (entry.kind,):
-        raise ValueError(f"Expected {entry.settings.__name__}.kind to be Literal[{entry.kind!r}], got {literal}")
+    model = entry.settings
+    if not (isinstance(model, type) and issubclass(model, ControllerSettings)) or \
+            get_args(getattr(model.model_fields.get("kind"), "annotation", None)) != (entry.kind,):
+        raise ValueError(f"Expected {entry.controller.__name__}.Settings, a ControllerSettings with kind: "
+                         f"Literal[{entry.kind!r}], got {getattr(model, '__name__', model)}")
     _KINDS[entry.kind] = entry
     return entry
 
@@ -75,9 +80,18 @@ def kind(name: str) -> ControllerKind:
     return known[name]
 
 
+_RECORDED: dict[str, Metric] = {}
+
+
+def declare(found: list[Metric]) -> None:
+    """Metrics of plugins not loaded here, as a results directory's manifest declares them."""
+    _RECORDED.update({m.name: m for m in found})
+
+
 def metrics() -> dict[str, Metric]:
-    """Every metric a registered controller may report, shared ones first, in column order."""
+    """Every metric a registered (or declared) controller may report, shared ones first, in column order."""
     declared = {m.name: m for entry in kinds().values() for m in entry.metrics}
+    declared.update({name: m for name, m in _RECORDED.items() if name not in declared})
     ordered = {m.name: m for m in SHARED if m.name in declared}
     for name, metric in declared.items():
         ordered.setdefault(name, metric)

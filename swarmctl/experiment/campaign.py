@@ -28,6 +28,7 @@ from swarmctl.io.store import Damaged, Refused, ResultsDir
 from swarmctl.io.verify import inspect, refuse_foreign
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
+from . import plugins
 from .batching import batches, run_batch
 from .build import RunOutcome, execute
 from .changes import describe_changes
@@ -56,7 +57,13 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
     """A task as plain data, to send to a worker process or a Dask worker."""
     return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant, "grid_index": task.grid_index,
             "repetition": task.repetition, "params": task.params, "record": task.record,
-            "spec": task.spec.model_dump(mode="json")}
+            "spec": task.spec.model_dump(mode="json"), "plugins": plugins.used(task.spec)}
+
+
+def run_group(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
+    """What a worker executes: ``run_batch``, once the jobs' plugins are loaded (a fresh process has none)."""
+    plugins.load_recorded(jobs[0]["plugins"])
+    return run_batch(jobs, on_step)
 
 
 def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
@@ -318,7 +325,7 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         try:
             for group in batches(todo, worker_count(executor)):
                 jobs = [payload(task, out_dir, spec_hash) for task in group]
-                future = executor.submit(run_batch, jobs, inline) if inline else executor.submit(run_batch, jobs)
+                future = executor.submit(run_group, jobs, inline) if inline else executor.submit(run_group, jobs)
                 future.add_done_callback(lambda f, group=group: finished(group, f))
                 futures.append(future)
             for _ in futures:  # not wait(futures): a future's waiters wake before its callbacks have run
@@ -370,6 +377,7 @@ def compact_results(out_dir: Path) -> tuple[int, int]:
     manifest = store.manifest() if out_dir.is_dir() else None
     if manifest is None:
         raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json, got {out_dir}")
+    plugins.declare_recorded(manifest)  # the columns of their metrics
     with store.lock():
         refuse_foreign(out_dir)
         keys = manifest["run_keys"]
@@ -403,6 +411,7 @@ def _manifest(plan: RunPlan, base: dict, first: dict | None, started_at: datetim
         "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
                  "variants": list(plan.spec.variants) or None},
         "run_keys": [t.key for t in plan.tasks],
+        "plugins": list({p["module"]: p for t in plan.tasks for p in plugins.used(t.spec)}.values()),
         "plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
                   "params": t.params} for t in plan.tasks],
         "notes": list(plan.notes),
