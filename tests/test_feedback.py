@@ -36,7 +36,8 @@ def run(controller, seed, tol=1e-4, max_steps=20000, stall_steps=200):
 
 
 @pytest.mark.parametrize("controller", [RandomRotation.of(sampler="haar"), RandomRotation.of(sampler="euler-xyx"),
-                                        Greedy.of(solver="nelder-mead", mode=1), Greedy.of(solver="nelder-mead", mode=2),
+                                        Greedy.of(solver="nelder-mead", mode=1),
+                                        Greedy.of(solver="nelder-mead", mode=2),
                                         Greedy.of(solver="nelder-mead", mode=3), Greedy.of(solver="exact")],
                          ids=["random-haar", "random-euler", "nm-1", "nm-2", "nm-3", "exact"])
 def test_every_method_decreases_the_objective_monotonically(controller):

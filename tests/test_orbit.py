@@ -167,8 +167,9 @@ def test_report_message_and_truncated_run():
     assert "1 cycle of 3 planned" in short.message
     assert short.metrics["drift_per_cycle"] < 1e-10
     # A helix cut short after 2 of 5 cycles still drifts 2 pi |v_x| / w per completed cycle.
-    helix_run = simulate(state, Goal.points(state.positions), Orbit.of(sequence="single-axis", rate=2.0, cycles=5, substeps=4),
-                         StopRule(max_steps=10), np.random.default_rng(0))
+    cut_short = Orbit.of(sequence="single-axis", rate=2.0, cycles=5, substeps=4)
+    helix_run = simulate(state, Goal.points(state.positions), cut_short, StopRule(max_steps=10),
+                         np.random.default_rng(0))
     assert "2 cycles of 5 planned" in helix_run.message
     np.testing.assert_allclose(helix_run.metrics["drift_per_cycle"], np.max(PI * np.abs(state.thrust[:, 0])),
                                rtol=1e-12)

@@ -82,8 +82,8 @@ def test_web_runs_the_web_viewer(results, monkeypatch):
     import swarmctl.cli.view_command as view
 
     seen = []
-    monkeypatch.setattr(view.subprocess, "run", lambda command, check: seen.append(command) or subprocess.CompletedProcess(
-        command, 0))
+    monkeypatch.setattr(view.subprocess, "run",
+                        lambda command, check: seen.append(command) or subprocess.CompletedProcess(command, 0))
     assert invoke("view", results, "--web", "--run", _keys(results)[0]).exit_code == 0
     (command,) = seen
     assert command[1] == "--web-viewer" and command[2].endswith(".rrd")

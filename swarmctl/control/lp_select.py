@@ -70,7 +70,7 @@ class LPSelect(Controller):
         self.rng = rng
         self.lp_solves = self.fallbacks = 0
         self.plan_seconds = 0.0
-        self._thrust = None
+        self._thrust: np.ndarray | None = None
         self._resolve(state, goal, self.config.first_candidates)  # the open-loop LP from the start
 
     def _resolve(self, state: SwarmState, goal: Goal, count: int) -> float:

@@ -19,7 +19,8 @@ model's exact closed form (``SwarmState.revolve``), never an Euler step.
 
 from __future__ import annotations
 
-from typing import Any, Literal, Mapping
+from collections.abc import Mapping
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
@@ -81,7 +82,8 @@ class Orbit(Controller):
         return len(self.revolutions()) * self.config.substeps
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None,
+                 settings: Mapping[str, Any]) -> list[SettingsProblem]:
         sequence, axis = settings.get("sequence", "eq7"), settings.get("axis", "x")
         if dim == 2 and (sequence != "single-axis" or axis != "z"):
             return [(("controller", "sequence"), "expected sequence single-axis about axis z for a planar swarm "

@@ -11,13 +11,14 @@ In the plane the rotation is ``rot2`` by the signed angle from ``w`` to ``vhat``
 
 from __future__ import annotations
 
-from typing import Any, Literal, Mapping
+from collections.abc import Mapping
+from typing import Any, Literal
 
 import numpy as np
 
 from swarmctl.core.commands import Command, Rotate, Translate
 from swarmctl.core.goals import Goal
-from swarmctl.core.rotations import aligning_rotation
+from swarmctl.core.rotations import Frame, aligning_rotation
 from swarmctl.core.swarm import SwarmState
 
 from . import metrics as m
@@ -41,7 +42,8 @@ class SteerOne(Controller):
     Settings = SteerSettings
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None,
+                 settings: Mapping[str, Any]) -> list[SettingsProblem]:
         found = super().problems(n_agents, dim, goal_kind, settings)
         if n_agents != 1:
             found.append((("swarm", "n"), f"expected 1 agent for the steer controller (eq. 4-6), got {n_agents}"))
@@ -56,13 +58,15 @@ class SteerOne(Controller):
         offset = target - state.positions[0]
         distance = float(np.linalg.norm(offset))
         self._done = False
+        self._plan: list[Command] = []
+        self._duration = 0.0
         if distance == 0.0:
-            self._plan = []
             return
         w = state.world_thrust()[0]
         dR = aligning_rotation(w, offset)
-        frame = "world" if state.dim == 3 else "body"  # in the plane both frames agree
-        self._plan = [Rotate(dR, frame=frame), Translate(distance / float(np.linalg.norm(state.thrust[0])))]
+        frame: Frame = "world" if state.dim == 3 else "body"  # in the plane both frames agree
+        self._duration = distance / float(np.linalg.norm(state.thrust[0]))
+        self._plan = [Rotate(dR, frame=frame), Translate(self._duration)]
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         if self._done:
@@ -71,8 +75,7 @@ class SteerOne(Controller):
         return list(self._plan)
 
     def report(self, result) -> ControllerReport:
-        duration = float(self._plan[1].duration) if self._plan else 0.0
-        return ControllerReport(metrics={"segments": 1 if duration > 0 else 0, "plan_duration": duration,
+        return ControllerReport(metrics={"segments": 1 if self._duration > 0 else 0, "plan_duration": self._duration,
                                "residual": float(np.sqrt(2.0 * result.final_objective))})
 
 

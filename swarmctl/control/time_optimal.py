@@ -63,7 +63,8 @@ class OptimalPlan(PlanPlayback):
         # One cvxpy problem per shape and solver, shared by every run of the process.
         self.solution = solve(state, goal, self.config.mode, time_sdp(self.config.solver))
         self.plan_seconds = time.perf_counter() - started
-        self.start(self.solution.plan if self.solution.ok else EMPTY_PLAN)
+        plan = self.solution.plan  # None exactly when not solution.ok
+        self.start(plan if plan is not None else EMPTY_PLAN)
 
     def report(self, result) -> ControllerReport:
         solution = self.solution

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import inspect
 import re
 import typing
 from dataclasses import dataclass
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ValidationError
+from pydantic_core import ErrorDetails
 
 from .overrides import apply_overrides
 from .plugins import load_spec_plugins
@@ -87,8 +89,8 @@ def _models(data: Any, path: tuple) -> list[type[BaseModel]]:
         node = node.get(part) if isinstance(node, dict) else None
         if isinstance(node, dict):
             tag = node.get("kind", node.get("sample"))
-            tagged = [m for m in candidates if any(
-                tag in typing.get_args(m.model_fields[f].annotation) for f in ("kind", "sample") if f in m.model_fields)]
+            tagged = [m for m in candidates if any(tag in typing.get_args(m.model_fields[f].annotation)
+                                                   for f in ("kind", "sample") if f in m.model_fields)]
             candidates = tagged or candidates
         models = candidates
     return models
@@ -105,7 +107,7 @@ def _allowed_keys(data: Any, path: tuple) -> list[str]:
 def _owner(model: type[BaseModel], field: str) -> type | None:
     """The class that declares ``field`` (a base class shared by several kinds, or the kind itself)."""
     for cls in model.__mro__:
-        if field in cls.__dict__.get("__annotations__", {}):
+        if field in inspect.get_annotations(cls):
             return cls
     return None
 
@@ -148,7 +150,7 @@ def _mapping_hint(raw: RawSpec, loc: tuple, given: Any) -> str:
     return ""
 
 
-def _message(error: dict, raw: RawSpec) -> tuple[tuple, str]:
+def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
     """(clean key path, 'expected ..., got ...') for one pydantic error."""
     loc = _clean_loc(raw.data, tuple(error["loc"]))
     kind = error["type"]
@@ -228,7 +230,7 @@ def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, st
     try:
         return ExperimentSpec.model_validate(raw.data), []
     except ValidationError as exc:
-        problems: list[tuple[tuple, str]] = []
+        problems = []
         consistency_checked = False
         for error in exc.errors():
             original = error.get("ctx", {}).get("error")
@@ -250,7 +252,10 @@ def _format(raw: RawSpec, problems: list[tuple[tuple, str]], prefix: tuple = ())
 
 def load_plugins(raw: RawSpec | None) -> None:
     """Load the installed plugins and those ``raw`` names (for ``swarmctl schema``); SpecError if one fails."""
-    problems = load_spec_plugins(raw.data if raw else {}, raw.folder if raw else None)
+    if raw is None:
+        load_spec_plugins({}, None)  # the installed ones only: a failing entry point raises SpecError itself
+        return
+    problems = load_spec_plugins(raw.data, raw.folder)
     if problems:
         raise SpecError(_format(raw, problems))
 
@@ -274,7 +279,7 @@ def _merge(base: Any, patch: Any, path: tuple = ()) -> Any:
                 for part in reversed(path):
                     probe = {part: probe}
                 probes.append(_models(probe, path))
-            shared = _shared_keys(*probes, tag)
+            shared = _shared_keys(probes[0], probes[1], tag)
             merged = {k: v for k, v in merged.items() if k in shared}
     for key, value in patch.items():
         merged[key] = _merge(merged[key], value, path + (key,)) if key in merged else copy.deepcopy(value)
@@ -303,12 +308,12 @@ class Experiment:
 def validate_experiment(raw: RawSpec) -> Experiment:
     """Validate a raw spec and each of its variants; raise SpecError with one line per problem."""
     spec, problems = _problems(raw)
-    if problems:
+    if spec is None:
         raise SpecError(_format(raw, problems))
     if not spec.variants:
         return Experiment(spec, [(None, spec)])
     lines: list[str] = []
-    runs = []
+    runs: list[tuple[str | None, ExperimentSpec]] = []
     for name, patch in spec.variants.items():
         if "variants" in patch:
             lines.append(f"{raw.where(('variants', name, 'variants'))}: variants.{name}.variants: "
@@ -316,7 +321,7 @@ def validate_experiment(raw: RawSpec) -> Experiment:
             continue
         merged = _variant_raw(raw, name)
         variant, problems = _problems(merged)
-        if problems:
+        if variant is None:
             # Keys the variant set are named under variants.NAME; the others as in the base.
             patch_keys = _flat_keys(patch)
             for loc, msg in problems:

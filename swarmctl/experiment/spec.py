@@ -14,7 +14,7 @@ import hashlib
 import json
 import math
 import re
-from typing import Annotated, Any, Literal, Union, get_args
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args
 
 from pydantic import (
     BaseModel,
@@ -27,6 +27,7 @@ from pydantic import (
 from pydantic.fields import FieldInfo
 
 from swarmctl.control import registry
+from swarmctl.control.settings import ControllerSettings
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.strict import StrictModel
 
@@ -73,7 +74,7 @@ class SphereSampler(StrictModel):
 
 
 Sampler = Annotated[
-    Union[NormalSampler, UniformSampler, PositiveOctantSampler, SphereSampler],
+    NormalSampler | UniformSampler | PositiveOctantSampler | SphereSampler,
     Field(discriminator="sample"),
 ]
 
@@ -89,7 +90,7 @@ def _vector_kind(value: Any) -> str | None:
 
 
 Vectors = Annotated[
-    Union[Annotated[ExplicitVectors, Tag("explicit")], Annotated[Sampler, Tag("sampler")]],
+    Annotated[ExplicitVectors, Tag("explicit")] | Annotated[Sampler, Tag("sampler")],
     Discriminator(
         _vector_kind,
         custom_error_type="vectors_type",
@@ -197,7 +198,7 @@ class CoordinatesGoal(StrictModel):
 
 
 GoalSection = Annotated[
-    Union[PointsGoal, OriginGoal, MeanGoal, AgentGoal, CoordinatesGoal, StartGoal, PairGoal],
+    PointsGoal | OriginGoal | MeanGoal | AgentGoal | CoordinatesGoal | StartGoal | PairGoal,
     Field(discriminator="kind"),
 ]
 
@@ -207,10 +208,18 @@ GoalSection = Annotated[
 
 def _controller_section() -> Any:
     """One settings model per registered controller kind (swarmctl.control.registry), told apart by ``kind``."""
-    return Annotated[Union[tuple(entry.settings for entry in registry.kinds().values())], Field(discriminator="kind")]
+    # Union over a tuple built at run time: ruff's X | Y rewrite of it is no expression.
+    kinds = tuple(entry.settings for entry in registry.kinds().values())
+    return Annotated[Union[kinds], Field(discriminator="kind")]  # noqa: UP007
 
 
-ControllerSection = _controller_section()
+if TYPE_CHECKING:
+    class ControllerSection(ControllerSettings):
+        """What mypy knows of the union built at run time: every member is a ControllerSettings with a kind."""
+
+        kind: str
+else:
+    ControllerSection = _controller_section()
 
 
 class NoiseSpec(StrictModel):
@@ -241,7 +250,7 @@ class RecordSpec(StrictModel):
     """What is written besides the runs and steps tables."""
 
     trajectories: bool = Field(True, description="write the per-agent trajectories table")
-    every: Union[Literal["auto"], int] = Field(
+    every: Literal["auto"] | int = Field(
         "auto", description="trajectories of every k-th step (and the last); auto: every step unless "
         f"(max_steps + 1) x n exceeds {TRAJECTORY_ROWS:,} rows, then the smallest stride that fits")
     rerun: Literal["first", "all", "none"] = Field(
@@ -357,7 +366,8 @@ class ExperimentSpec(StrictModel):
 
     def _limit_problems(self) -> list[tuple[tuple, str]]:
         """Counts from the definitions (axis bounds, not their values), so nothing huge is ever made."""
-        limits, problems = self.limits, []
+        limits = self.limits
+        problems: list[tuple[tuple, str]] = []
         if self.swarm.n > limits.agents:
             problems.append((("swarm", "n"), f"expected at most {limits.agents} agents (raise limits.agents to "
                              f"allow more), got {self.swarm.n}"))
