@@ -311,7 +311,6 @@ class TimeLP:
             raise ValueError(f"Expected rows >= 1 and columns >= 1, got rows={rows}, columns={columns}")
         self.rows, self.columns = int(rows), int(columns)
         self.solver, self.options = solver, options
-        self.solves = 0
         self.problem = None  # the cvxpy problem; None for HIGHS
         if solver == "HIGHS":
             self._highs = _HighsLP(self.rows, self.columns, options)
@@ -346,7 +345,6 @@ class TimeLP:
                              f"got {M.shape} and {b.shape}")
         if not (np.isfinite(M).all() and np.isfinite(b).all()):
             raise ValueError("Expected finite M and b, got NaN or inf")
-        self.solves += 1
         started = time.perf_counter()
         scale = math.sqrt(float(b @ b))
         if scale == 0.0:

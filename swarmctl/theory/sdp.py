@@ -108,7 +108,6 @@ class TimeSDP:
             raise ValueError(f"Expected solver to be one of {', '.join(map(repr, SOLVERS))}, got {solver!r}")
         self.solver, self.options = solver, options
         self._problems: dict[int, tuple] = {}  # rows -> (problem, P, b, Y)
-        self.solves = 0
 
     def _problem(self, rows: int):
         if rows not in self._problems:
@@ -137,7 +136,6 @@ class TimeSDP:
                              f"got {P.shape} and {b.shape}")
         problem, P_par, b_par, Y = self._problem(P.shape[0])
         P_par.value, b_par.value = P, b
-        self.solves += 1
         started = time.perf_counter()
         notes = []
         for solver in (self.solver, *(s for s in SOLVERS if s != self.solver)):
