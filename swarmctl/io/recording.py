@@ -1,51 +1,8 @@
 """Write one run as a Rerun recording (``.rrd``), for scrubbing through it in the viewer.
 
-Layout of a recording (application id ``swarmctl``, recording id = the run key, recording name
-``EXPERIMENT [VARIANT] grid G rep R``; the property ``swarmctl`` holds experiment, variant,
-grid_index, repetition and run_key; docs/recordings.md):
-
-* ``world/agents``  -- ``Points3D``, every agent in one entity, one row per recorded step;
-  agent ``i`` is labelled ``agent i`` and keeps the colour ``PALETTE[i % 10]``.
-* ``world/trails``  -- ``LineStrips3D``, one strip per agent for each piece of the path, logged
-  at the piece's last step (at most ``TRAIL_POINTS`` points per agent in ``TRAIL_PIECES`` pieces):
-  the default blueprint shows this entity over ``(-inf, cursor]``, so the trail grows with time,
-  up to the end of the last piece before the cursor.
-* ``world/thrust``  -- ``Arrows3D`` from each agent along its world-frame thrust, at most
-  ``ARROW_FRAMES`` evenly spaced recorded steps (the rest would repeat the agents' positions).
-* ``world/body``    -- the shared rotation ``R(t)`` as the body frame at the origin:
-  ``Transform3D`` (quaternion) every step, static ``TransformAxes3D`` (red x, green y, blue z).
-* ``world/goals``   -- static ``Points3D`` of the goal markers (absent when there are none).
-* ``world/meeting`` -- ``Points3D``, a meeting goal's running meeting point (the mean of the
-  agents, agent k, the pair's midpoint) per recorded step; ``world/meeting_final``: static, the
-  final meeting point (of the whole final state).
-* ``objective``     -- ``Scalars``, the objective V after each step (linear).
-* ``objective_log/log10_V`` -- ``Scalars``, log10(V) (Rerun 0.41 has no log axis; V <= 0 gives
-  NaN, a gap); ``objective_log/log10_tol`` -- the controller's tol as a constant grey line (absent
-  for tol 0 or unknown).
-* ``tau``           -- ``Scalars``, the actuation time each step used (0 at step 0).
-* ``control/angle`` -- ``Scalars``, the angle (rad) of the rotation each step commanded,
-  ``R_k R_{k-1}^T``; ``control/axis``: its world-frame unit axis as three series x, y, z.
-* ``error/agents`` -- ``Scalars``, one series per agent (named ``agent i``, in its colour): its
-  distance to where the goal wants it (its target, the running mean, agent k, its pair partner)
-  per recorded step, for at most ``recording_views.ERROR_AGENTS`` (50) evenly spaced shown agents.
-* ``run/summary``   -- static markdown ``TextDocument``: experiment, run key, status, message,
-  what is shown.
-* ``run/warnings``  -- ``TextLog`` (WARN), only when the ``t`` timeline had to be clipped.
-
-A large swarm is shown by a sample: at most ``RECORDING_AGENTS`` (1,000) evenly spaced agents,
-every k-th step so that the recording holds at most ``RECORDING_POINTS`` (2,000,000)
-agent-frames (``swarmctl.experiment.spec``); the summary says which. The objective, tau, the
-body frame and the commanded rotation are logged for every step.
-
-Timelines: ``step`` (sequence; row ``k`` is the state after ``k`` control steps) and
-``t`` (duration, the accumulated actuation time in seconds). Rerun stores durations as
-int64 nanoseconds, so ``t`` holds at most ``T_MAX`` (9.2e9 s, about 290 years): a later or
-non-finite time (a ``numerical_error`` run) is clipped to it there, with a warning in
-``run/warnings`` and in the summary; ``step`` and the summary keep the exact values. Planar
-runs are drawn in the ``z = 0`` plane. The default blueprint (``recording_blueprint``) puts the
-3D view of ``world`` on the left and, on the right, the objective (log10) with tol, the per-agent
-errors, tau beside the rotation angle, and tabs for the summary, the linear objective and the
-rotation axis.
+docs/recordings.md is the reference for what a recording holds: its naming, entities and timelines,
+the sample shown of a large swarm, the ``t`` timeline clipped to ``T_MAX`` and the default layout
+(``recording_blueprint``). Planar runs are drawn in the ``z = 0`` plane.
 """
 
 from __future__ import annotations

@@ -1,34 +1,10 @@
 """A results directory that survives crashes, resumes, and is read as one dataset.
 
-Layout of ``results/<experiment>/``::
-
-    manifest.json                    the plan: resolved spec, grid, every run; first provenance
-    history.jsonl                    one line per ``swarmctl run`` here (appended)
-    checksums.json                   SHA-256 and size of each dataset file, written by compaction
-    runs/part-00000.parquet          one row per run of the plan (a Parquet dataset:
-    steps/part-00000.parquet           pandas.read_parquet("results/x/runs") reads it whole)
-    trajectories/part-00000.parquet
-    goals/part-00000.parquet         the goal points of each run (targets, a meeting goal's meeting point)
-    agents/part-00000.parquet        one row per run and agent: final position, target, distance, path
-    recordings/<run_key>.rrd
-    parts/<run_key>/record.json      a run's record; written last, so it marks the run done
-    parts/<run_key>/steps.parquet    a run's tables until they are compacted into the datasets
-    parts/<run_key>/trajectories.parquet
-    .lock                            held while a swarmctl process works here (never opened
-                                       through a symbolic link)
-
-Every file is written under a dot-name in its own directory and renamed into place
-(dot-files are ignored by Parquet dataset readers), so a reader never sees half a
-file, and ``kill -9`` at any moment leaves only complete runs and stray temporaries,
-which the next run removes (only the names it writes, where it writes them). A run
-is done when its ``record.json`` exists and says so; the datasets are rebuilt from
-the records and parts (``swarmctl compact``), with steps and trajectories first and
-the runs table last. Each dataset file is re-read and checked before it is renamed into place
-and the parts are deleted only after that (``swarmctl.io.checksums``, ``swarmctl.io.verify``).
-
-Only the names above are swarmctl's: ``clear`` (``--force``) removes those and nothing else,
-the readers read ``DATASET/part-00000.parquet``, never the folder, and a folder of a dataset
-that holds another file (which ``pandas.read_parquet(DIR)`` would merge in) is refused.
+Its layout, which names are swarmctl's (``clear`` removes those and nothing else) and how
+compaction replaces a dataset are docs/results-layout.md. Every file is written under a dot-name
+and renamed into place (``swarmctl.io.atomic``), so ``kill -9`` at any moment leaves only complete
+runs and stray temporaries, which the next run removes (only the names it writes, where it writes
+them: ``_TEMPORARIES``). A run is done when its ``record.json`` exists and says so.
 """
 
 from __future__ import annotations

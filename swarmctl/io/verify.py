@@ -1,13 +1,8 @@
 """Is a results directory what swarmctl wrote? (``swarmctl check``, and ``run``/``compact`` before they trust it.)
 
-:func:`inspect` reads the manifest's plan, every run record, every part file of a run with a
-record and every dataset file, and compares them: each record valid, each dataset file readable
-with its schema (``swarmctl.io.tables``) and the SHA-256 compaction recorded
-(``checksums.json``), the runs table listing the plan's runs that have records, and the rows of
-each done run either in its part files or in the datasets. Each problem is a line with the path
-and what to do. A run whose record is damaged or whose rows are gone is *lost*: ``swarmctl run``
-computes it again, ``swarmctl compact`` refuses until it has. A file in a dataset folder that
-swarmctl did not write is *foreign*: readers of the folder would merge it in.
+What is checked, and what each command does about it, is docs/results-layout.md. Each problem is a line
+with the path and what to do. A run whose record is damaged or whose rows are gone is *lost*; a file in a
+dataset folder that swarmctl did not write is *foreign*: readers of the folder would merge it in.
 """
 
 from __future__ import annotations

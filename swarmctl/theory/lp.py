@@ -7,27 +7,11 @@ the paper's ``R_v`` of eq. (14). For a goal ``V(x) = 1/2 |C x - d|^2`` the LP is
 
     minimize sum_j t_j   subject to   (C A) t = d - C x0,   t >= 0.
 
-:class:`TimeLP` solves it with one of two back ends:
-
-* ``solver="HIGHS"``: HiGHS' dual simplex called directly through ``highspy`` (the model
-  passed as arrays, no modelling layer). It returns a vertex, and a solve of the 9 x 51
-  LP of the LP-selected feedback costs 1.4 ms on the development machine, against 10 ms
-  through cvxpy, whose parameter stuffing, not the solver, is most of each solve
-  (``docs/methods.md``).
-* any cvxpy solver name (default ``CLARABEL``): the cvxpy problem is built once per
-  shape, with ``cp.Parameter`` s for the constraint matrix and the right-hand side (DPP),
-  so re-solves skip the compilation.
-
-Solver outcomes are data (:class:`LPSolution`), never exceptions; an infeasible LP
-says why with a rank analysis (at most ``rank R_v <= 9`` position equations are
-controllable by one shared rotation, §III-C; ``docs/reachability.md``).
-
-Interior-point solvers (Clarabel) return a point in the relative interior of the
-optimal face, with tiny, sometimes negative, durations where a vertex has zeros and
-equality residuals of about 1e-8 relative. :func:`polish` turns it into a basic
-solution (at most ``rank(C A)`` non-zero durations) that solves the equations to
-round-off, without increasing the total time; on a simplex vertex it only corrects the
-equations by least squares on the support.
+:class:`TimeLP` solves it with HiGHS' simplex (``solver="HIGHS"``) or any cvxpy solver; the two
+back ends, their costs and why outcomes are data are docs/methods.md. Interior-point solvers
+(Clarabel) return a point in the relative interior of the optimal face, with tiny, sometimes
+negative, durations and equality residuals of about 1e-8 relative: :func:`polish` turns it into
+a basic solution without increasing the total time.
 """
 
 from __future__ import annotations

@@ -1,30 +1,11 @@
-"""The minimum-time open-loop planner, beyond the paper (``docs/minimum-time.md``).
+"""The minimum-time open-loop planner, beyond the paper (``docs/minimum-time.md``, which derives it).
 
-Whatever the commands, agent i ends at ``x_i + S v_i`` with the integrated rotation
-``S = sum_j t_j R_j`` (body thrust ``v_i``, absolute orientations ``R_j``). The
-integrated rotations of total time T are ``T conv SO(3)``, and ``conv SO(3)`` is the set
-of matrices whose singular values satisfy ``s1 + s2 - sign(det) s3 <= 1``. So the least
-total time that realizes S is
-
-    T*(S) = s1 + s2 - sign(det S) s3        (s1 >= s2 >= s3 >= 0)
-
-and no plan of any number of segments, the paper's LP over any candidate set included,
-takes less. What is here:
-
-* :func:`minimum_time` and :func:`tetrahedron_plan`, the closed form: special SVD
-  ``S = U diag(s~) W^T`` (U, W in SO(3), ``s~3 = sign(det S) s3``); ``s~ / T*`` lies on the
-  face of the tetrahedron with vertices (1,1,1), (1,-1,-1), (-1,1,-1) (the fourth,
-  (-1,-1,1), has weight 0), so ``S = sum_k t_k U diag(d_k) W^T`` with
-  ``t = ((s1 + s2) / 2, (s1 - s~3) / 2, (s2 - s~3) / 2)``: at most three rotations.
-  It applies whenever the goal fixes S (:func:`goal_map` of rank 9): three agents with
-  independent thrusts (``S = (Xhat - X) V^{-1}`` in the column convention), four agents
-  meeting (eq. 26), nine independent coordinate targets.
-* any other linear goal on S: the SDP of :mod:`swarmctl.theory.sdp`, at most four rotations;
-* two agents meeting: ``T* = |x1 - x2| / |v1 - v2|`` with one segment
-  (:func:`swarmctl.theory.meeting.two_agent_meeting`);
-* :func:`solve`: all of it for a state and a goal, with the ``exact`` and ``closest``
-  modes, solver statuses as data, and every plan executed exactly from the start state
-  (:meth:`SegmentPlan.final_state`) before it is accepted.
+Agent i ends at ``x_i + S v_i`` with the integrated rotation ``S = sum_j t_j R_j``, and the least
+total time that realizes S is ``T*(S) = s1 + s2 - sign(det S) s3``. What is here: the closed form
+(:func:`minimum_time`, :func:`tetrahedron_plan`) for goals that fix S; one vector equation
+``S u = w`` and two agents meeting, one segment each; the SDP of :mod:`swarmctl.theory.sdp` for any
+other linear goal; and :func:`solve`, all of it for a state and a goal, with the ``exact`` and
+``closest`` modes, solver statuses as data and every plan executed exactly before it is accepted.
 
 Quaternions are scalar-last ``(x, y, z, w)`` as in ``scipy.spatial.transform`` and
 :mod:`swarmctl.core.rotations`. ``vec`` of a 3x3 matrix is row-major (``S.reshape(-1)``).
