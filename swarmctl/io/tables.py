@@ -1,4 +1,4 @@
-"""The three Parquet tables: runs, steps and trajectories.
+"""The Parquet tables: runs, steps, trajectories, goals and agents.
 
 The schemas below are the documentation: every column has a fixed Arrow type and a
 description stored in the file's field metadata, so ``pandas.read_parquet``,
@@ -257,25 +257,19 @@ def steps_table(run_key: str, result: RunResult) -> pa.Table:
     return pa.Table.from_arrays(columns, schema=STEPS_SCHEMA)
 
 
-def _frame_columns(run_key: str, step: np.ndarray, agent: np.ndarray, positions: np.ndarray,
-                   thrust: np.ndarray) -> list[pa.Array]:
-    positions, thrust = _pad3(positions), _pad3(thrust)
-    return [
-        pa.array([run_key] * len(step), pa.string()),
-        pa.array(step),
-        pa.array(agent),
-        *(pa.array(np.ascontiguousarray(positions[:, j])) for j in range(3)),
-        *(pa.array(np.ascontiguousarray(thrust[:, j])) for j in range(3)),
-    ]
+def _xyz(array: np.ndarray) -> list[pa.Array]:
+    """The x, y, z columns of ``(rows, 3)`` (planar rows get z = 0: every table has x, y, z)."""
+    array = _pad3(array)
+    return [pa.array(np.ascontiguousarray(array[:, j])) for j in range(3)]
 
 
 def frames_table(run_key: str, steps: np.ndarray, agents: np.ndarray, positions: np.ndarray,
                  thrust: np.ndarray) -> pa.Table:
     """Trajectory rows of frames ``(k, m, d)`` taken after ``steps`` ``(k,)`` of the agents ``agents`` ``(m,)``."""
     k, m = positions.shape[:2]
-    columns = _frame_columns(run_key, np.repeat(np.asarray(steps, dtype=np.int64), m),
-                             np.tile(np.asarray(agents, dtype=np.int64), k), positions.reshape(k * m, -1),
-                             thrust.reshape(k * m, -1))
+    columns = [pa.array([run_key] * (k * m), pa.string()), pa.array(np.repeat(np.asarray(steps, dtype=np.int64), m)),
+               pa.array(np.tile(np.asarray(agents, dtype=np.int64), k)), *_xyz(positions.reshape(k * m, -1)),
+               *_xyz(thrust.reshape(k * m, -1))]
     return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
 
 
@@ -300,13 +294,12 @@ def agents_table(run_key: str, result: RunResult, goal: Goal) -> pa.Table:
         speed = np.sqrt((np.asarray(result.final.thrust, dtype=float) ** 2).sum(axis=1))
         path = speed * (result.total_time if np.isfinite(result.total_time) else np.nan)
     n = len(final)
-    final3, targets3 = _pad3(final), _pad3(targets)
+    targets3 = _pad3(targets)
 
     def column(values: np.ndarray) -> pa.Array:
         return pa.array(np.ascontiguousarray(values), mask=np.isnan(values))
 
-    columns = [pa.array([run_key] * n, pa.string()), pa.array(np.arange(n, dtype=np.int64)),
-               *(pa.array(np.ascontiguousarray(final3[:, j])) for j in range(3)),
+    columns = [pa.array([run_key] * n, pa.string()), pa.array(np.arange(n, dtype=np.int64)), *_xyz(final),
                *(column(targets3[:, j]) for j in range(3)), column(distance), column(path)]
     return pa.Table.from_arrays(columns, schema=AGENTS_SCHEMA)
 
@@ -323,10 +316,6 @@ def goals_table(run_key: str, result: RunResult, goal: Goal | None = None) -> pa
             markers = np.vstack([markers, _pad3(meeting[None, :])])
             kinds.append("meeting_point")
     k = len(markers)
-    columns = [
-        pa.array([run_key] * k, pa.string()),
-        pa.array(np.arange(k, dtype=np.int64)),
-        *(pa.array(np.ascontiguousarray(markers[:, j])) for j in range(3)),
-        pa.array(kinds, pa.string()),
-    ]
+    columns = [pa.array([run_key] * k, pa.string()), pa.array(np.arange(k, dtype=np.int64)), *_xyz(markers),
+               pa.array(kinds, pa.string())]
     return pa.Table.from_arrays(columns, schema=GOALS_SCHEMA)
