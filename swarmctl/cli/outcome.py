@@ -4,6 +4,7 @@ it found and repaired by running the damaged runs again."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from rich.console import Console
@@ -21,10 +22,8 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
     from swarmctl.sim.stop import NUMERICAL_ERROR
 
     faulty = [r for r in summary.executed if r["status"] == NUMERICAL_ERROR]
-    for line in summary.recomputed[:10]:
-        err.print(f"warning: {line}", markup=False)
-    if len(summary.recomputed) > 10:
-        err.print(f"warning: ... and {len(summary.recomputed) - 10} more damaged files or runs", markup=False)
+    _first_ten(err, [f"warning: {line}" for line in summary.recomputed],
+               lambda more: f"warning: ... and {more} more damaged files or runs")
     before = summary.failed_before
     if not quiet:
         if not summary.executed and not before:
@@ -49,14 +48,16 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
                 out.print(f"view: rerun {target / 'recordings'}/*.rrd", markup=False)
     failed = [(r, "failed") for r in summary.failed] + [(r, "failed before (--retry-failed runs it again)")
                                                         for r in before]
-    for record, how in failed[:10]:
-        err.print(f"error: run {record['run_key']} {how}: {record['message']} (traceback in "
-                  f"{target}/parts/{record['run_key']}/record.json)", markup=False)
-    if len(failed) > 10:
-        err.print(f"error: ... and {plural(len(failed) - 10, 'more failed run')}", markup=False)
+    _first_ten(err, [f"error: run {record['run_key']} {how}: {record['message']} (traceback in "
+                     f"{target}/parts/{record['run_key']}/record.json)" for record, how in failed],
+               lambda more: f"error: ... and {plural(more, 'more failed run')}")
     faulty += summary.faulty_before
-    for record in faulty[:10]:
-        err.print(f"error: run {record['run_key']} stopped on a numerical error: {record['message']}", markup=False)
-    if len(faulty) > 10:
-        err.print(f"error: ... and {len(faulty) - 10} more runs with status {NUMERICAL_ERROR}", markup=False)
+    _first_ten(err, [f"error: run {r['run_key']} stopped on a numerical error: {r['message']}" for r in faulty],
+               lambda more: f"error: ... and {more} more runs with status {NUMERICAL_ERROR}")
     return 1 if failed or faulty else 0
+
+
+def _first_ten(console: Console, lines: list[str], rest: Callable[[int], str]) -> None:
+    """The first ten lines, then one line for the rest: a run of thousands prints a screenful."""
+    for line in lines[:10] + ([rest(len(lines) - 10)] if len(lines) > 10 else []):
+        console.print(line, markup=False)
