@@ -88,7 +88,7 @@ def _models(data: Any, path: tuple) -> list[type[BaseModel]]:
                 candidates.extend(_model_members(model.model_fields[part].annotation))
         node = node.get(part) if isinstance(node, dict) else None
         if isinstance(node, dict):
-            tag = node.get("kind", node.get("sample"))
+            tag = _tag(node)
             tagged = [m for m in candidates if any(tag in typing.get_args(m.model_fields[f].annotation)
                                                    for f in ("kind", "sample") if f in m.model_fields)]
             candidates = tagged or candidates
@@ -150,6 +150,13 @@ def _mapping_hint(raw: RawSpec, loc: tuple, given: Any) -> str:
     return ""
 
 
+#: pydantic error types -> what was expected (the rest need their context, in _message).
+_EXPECTED = {"invalid_key": "a string key", "float_type": "a number", "float_parsing": "a number",
+             "int_type": "an integer", "int_parsing": "an integer", "int_from_float": "an integer",
+             "bool_type": "true or false", "bool_parsing": "true or false", "string_type": "a string",
+             "list_type": "a list"}
+
+
 def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
     """(clean key path, 'expected ..., got ...') for one pydantic error."""
     loc = _clean_loc(raw.data, tuple(error["loc"]))
@@ -178,20 +185,10 @@ def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
             tags = _tags(raw.data, loc, key)
             return loc + (key,), f"required key is missing (expected one of {', '.join(map(repr, tags))})"
         return loc, f"expected a mapping with key {key}, got {describe_value(given)}{_mapping_hint(raw, loc, given)}"
-    if kind == "invalid_key":
-        return loc, f"expected a string key, got {describe_value(given)}"
     if kind == "finite_number":
         return loc, f"expected a finite number, got {given!r}"
-    if kind in ("float_type", "float_parsing"):
-        return loc, f"expected a number, got {describe_value(given)}"
-    if kind in ("int_type", "int_parsing", "int_from_float"):
-        return loc, f"expected an integer, got {describe_value(given)}"
-    if kind in ("bool_type", "bool_parsing"):
-        return loc, f"expected true or false, got {describe_value(given)}"
-    if kind in ("string_type",):
-        return loc, f"expected a string, got {describe_value(given)}"
-    if kind in ("list_type",):
-        return loc, f"expected a list, got {describe_value(given)}"
+    if kind in _EXPECTED:
+        return loc, f"expected {_EXPECTED[kind]}, got {describe_value(given)}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
         return loc, f"expected a mapping, got {describe_value(given)}{_mapping_hint(raw, loc, given)}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
@@ -346,16 +343,11 @@ def _flat_keys(data: Any, path: tuple = ()) -> list[tuple]:
     return keys
 
 
-def validate(raw: RawSpec) -> ExperimentSpec:
-    """Validate a raw spec (and its variants); raise SpecError with one line per problem."""
-    return validate_experiment(raw).spec
-
-
 def load_experiment(path: str | Path, overrides: list[str] | None = None) -> Experiment:
     """Read, override and validate a spec file and its variants."""
     return validate_experiment(apply_overrides(read_yaml(path), list(overrides or [])))
 
 
 def load(path: str | Path, overrides: list[str] | None = None) -> ExperimentSpec:
-    """Read, override and validate a spec file."""
-    return validate(apply_overrides(read_yaml(path), list(overrides or [])))
+    """Read, override and validate a spec file (and its variants)."""
+    return load_experiment(path, overrides).spec
