@@ -451,6 +451,10 @@ def _controller_problems(n: int, dim: int, goal: Any, controller: dict) -> list[
     return entry.controller.problems(n, dim, goal_kind, controller)
 
 
+def _agent_problem(loc: tuple, agent: int, n: int) -> tuple[tuple, str]:
+    return loc, f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"
+
+
 def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: dict | None = None
                          ) -> list[tuple[tuple, str]]:
     """Problems between fields: row counts and lengths against ``swarm.n`` and ``swarm.dim``,
@@ -468,15 +472,13 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
         problems += _row_problems(("goal", "targets"), goal.get("targets"), n, dim, thrust=False)
     if kind == "pair" and isinstance(goal.get("agents"), (list, tuple)):
         agents = list(goal["agents"])
-        for i, agent in enumerate(agents):
-            if isinstance(agent, int) and not 0 <= agent < n:
-                problems.append((("goal", "agents", i), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), "
-                                 f"got {agent}"))
+        problems += [_agent_problem(("goal", "agents", i), agent, n) for i, agent in enumerate(agents)
+                     if isinstance(agent, int) and not 0 <= agent < n]
         if len(agents) == 2 and agents[0] == agents[1]:
             problems.append((("goal", "agents"), f"expected two different agents, got {agents}"))
     agent = goal.get("agent")
     if kind == "agent" and isinstance(agent, int) and agent >= n:
-        problems.append((("goal", "agent"), f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+        problems.append(_agent_problem(("goal", "agent"), agent, n))
     if kind == "coordinates" and isinstance(goal.get("targets"), list):
         seen = set()
         for i, target in enumerate(goal["targets"]):
@@ -486,8 +488,7 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
             if not (isinstance(agent, int) and isinstance(axis, str)):
                 continue  # a list or mapping here is a type error, reported by the model (and unhashable)
             if agent >= n:
-                problems.append((("goal", "targets", i, "agent"),
-                                 f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"))
+                problems.append(_agent_problem(("goal", "targets", i, "agent"), agent, n))
             if axis in AXIS_INDEX and AXIS_INDEX[axis] >= dim:
                 problems.append((("goal", "targets", i, "axis"),
                                  f"expected axis x or y for a planar swarm (swarm.dim = 2), got {axis!r}"))
