@@ -15,6 +15,7 @@ import fcntl
 import json
 import os
 import re
+from collections import Counter
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -194,12 +195,7 @@ class ResultsDir:
 
     def records(self, keys: list[str]) -> dict[str, dict]:
         """The valid records of those runs that have one (a damaged record is not "done")."""
-        found = {}
-        for key in keys:
-            record = self.record(key)
-            if record is not None:
-                found[key] = record
-        return found
+        return {key: record for key in keys if (record := self.record(key)) is not None}
 
     def clear(self) -> None:
         """Remove every output of an earlier experiment (``--force``): only the names swarmctl
@@ -321,10 +317,7 @@ class ResultsDir:
     @staticmethod
     def _write_table(tmp: Path, table: pa.Table) -> dict[str, int]:
         pq.write_table(table, tmp, **parquet_options(table.schema))
-        counts: dict[str, int] = {}
-        for key in table["run_key"].to_pylist():
-            counts[key] = counts.get(key, 0) + 1
-        return counts
+        return dict(Counter(table["run_key"].to_pylist()))
 
     def _concatenate(self, tmp: Path, name: str, schema: pa.Schema, keys: list[str], old: Path,
                      old_keys: set[str]) -> dict[str, int]:
