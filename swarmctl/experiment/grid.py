@@ -101,6 +101,5 @@ class LimitsSpec(StrictModel):
     agents: int = Field(10_000_000, ge=1, description="most agents (swarm.n) of one run")
 
 
-
 def count_text(count: int | float) -> str:
     return "more than 10^308" if count == math.inf else str(count)

@@ -10,7 +10,6 @@ its measurement. The claims' statements and which check belongs to which figure 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,20 +61,14 @@ def _fmt(x: float, digits: int = 4) -> str:
     return f"{x:.{digits}g}"
 
 
-def _monotone(results: Results, keys: Iterable[str]) -> tuple[float, int]:
-    """Largest step-to-step increase of V relative to V0 over runs, and the number of runs."""
-    worst, count = -math.inf, 0
+def _monotone_measurement(results: Results, keys: list[str]) -> Measurement:
+    """The largest step-to-step increase of V relative to V0 over the runs ``keys``.
+    Pass: no step raises V by more than 1e-12 V0 (round-off), in any run."""
+    worst, count = -math.inf, len(keys)
     for key in keys:
         _, v = results.curve(key)
         if len(v) > 1:
             worst = max(worst, float(np.max(np.diff(v)) / v[0]))
-        count += 1
-    return worst, count
-
-
-def _monotone_measurement(results: Results, keys: list[str]) -> Measurement:
-    # Pass: no step raises V by more than 1e-12 V0 (round-off), in any run.
-    worst, count = _monotone(results, keys)
     verdict = "V never rises" if worst <= 1e-12 else "V rises"
     return Measurement(f"over {count} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
                        worst <= 1e-12, worst)
@@ -388,7 +381,6 @@ def check_fig7d(r: Results) -> dict[str, Measurement]:
             f"{_fmt(done['total_time'].mean(), 4)} +- {_fmt(done['total_time'].std(ddof=1), 3)}",
             fraction == 1.0, fraction),
     }
-
 
 
 def check_scaling(r: Results) -> dict[str, Measurement]:

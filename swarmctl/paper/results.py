@@ -2,7 +2,7 @@
 
 Everything comes from what ``swarmctl run`` (or ``swarmctl reproduce``) wrote: the
 Parquet datasets ``runs/``, ``steps/``, ``trajectories/`` and ``goals/``, and
-``manifest.json`` (the layout is in :mod:`swarmctl.io.store`). A run's start state is
+``manifest.json`` (the layout is docs/results-layout.md). A run's start state is
 its step-0 row (positions and world thrust in ``trajectories/``, the orientation as the
 steps table's quaternion) and a fixed-point goal is its rows in ``goals/``. Only what no
 table records is rebuilt from the manifest's resolved spec and the run's seed material
@@ -43,21 +43,21 @@ class Results(LoadedResults):
             raise ResultsError(f"{self.path}: no run of variant {variant!r}, repetition {repetition}")
         return runs.iloc[0]
 
+    @staticmethod
+    def _by_run(table: pd.DataFrame | None) -> dict[str, pd.DataFrame]:
+        return {} if table is None else {str(key): frame for key, frame in table.groupby("run_key", sort=False)}
+
     @cached_property
     def _steps_by_run(self) -> dict[str, pd.DataFrame]:
-        return {str(key): frame for key, frame in self.steps.groupby("run_key", sort=False)}
+        return self._by_run(self.steps)
 
     @cached_property
     def _traj_by_run(self) -> dict[str, pd.DataFrame]:
-        if self.trajectories is None:
-            return {}
-        return {str(key): frame for key, frame in self.trajectories.groupby("run_key", sort=False)}
+        return self._by_run(self.trajectories)
 
     @cached_property
     def _goals_by_run(self) -> dict[str, pd.DataFrame]:
-        if self.goals is None:
-            return {}
-        return {str(key): frame for key, frame in self.goals.groupby("run_key", sort=False)}
+        return self._by_run(self.goals)
 
     @cached_property
     def _run_rows(self) -> dict[str, dict]:
@@ -180,7 +180,6 @@ def time_grid(results: Results, keys: list[str], points: int = 600) -> np.ndarra
     return np.linspace(0.0, end, points)
 
 
-
 def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
     """``(variant, rate, frame)`` of the eq. (7) runs."""
     out = []
@@ -190,17 +189,14 @@ def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
     return sorted(out, key=lambda v: (v[2], v[1]))
 
 
-
 def goal_distances(results: Results, key: str) -> np.ndarray:
     """Distance of each agent to its goal after every step, ``(steps + 1, n)`` (points goals)."""
     return np.linalg.norm(results.positions(key) - results.goal_points(key)[None], axis=-1)
 
 
-
 def meeting_point(results: Results, key: str) -> np.ndarray:
     """Eq. (26)'s meeting point from a run's initial positions and thrusts (trajectories)."""
     return meeting.four_agent_meeting_point(results.positions(key)[0], results.thrust(key)[0])
-
 
 
 def lp_table(results: Results) -> pd.DataFrame:
@@ -215,7 +211,6 @@ def lp_complete(lp: pd.DataFrame) -> pd.DataFrame:
     """LP(N)/T* of the problems (rows) feasible at every N (columns) at which any is: the set
     Fig. 7a's mean and its claims are taken over (an N infeasible everywhere is left out)."""
     return lp.pivot_table(index="repetition", columns="N", values="time_ratio").dropna()
-
 
 
 def converged_times(results: Results, variants: list[str]) -> pd.DataFrame:
