@@ -1,7 +1,7 @@
-"""The batched engine against the one-run loop, the same runs side by side in one process.
+"""Runs advanced as one batch against the same loop run after run, the same runs side by side in one process.
 
 For each batch size B the runs ``(0, 0) .. (0, B - 1)`` of one spec variant are built twice;
-one copy goes through ``simulate`` run after run, the other through ``simulate_batch``
+one copy goes through ``simulate`` run after run, the other through ``simulate_runs``
 (``share_identical=False``, so every run is computed). Prints both times, the time per
 run-step, the ratio and whether every run came out bit-identical (status, message, steps,
 positions). Defaults: Fig. 7d's perturbed variant (ten agents, exact greedy, thrust noise).
@@ -21,8 +21,7 @@ import numpy as np
 
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load_experiment
-from swarmctl.sim.batch import simulate_batch
-from swarmctl.sim.loop import simulate
+from swarmctl.sim.loop import simulate, simulate_runs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,14 +33,14 @@ def one_run(p):
 def main(spec_path: str, variant: str, sizes: list[int], overrides: list[str]) -> None:
     spec = dict(load_experiment(spec_path, overrides).runs)[variant]
     one_run(build(spec, (9, 9)))  # imports and caches, outside the timings
-    simulate_batch([build(spec, (9, 9))])
+    simulate_runs([build(spec, (9, 9))])
     for size in sizes:
         keys = [(0, r) for r in range(size)]
         ones, batch = [build(spec, k) for k in keys], [build(spec, k) for k in keys]
         start = time.perf_counter()
         expected = [one_run(p) for p in ones]
         middle = time.perf_counter()
-        got = simulate_batch(batch, share_identical=False)
+        got = simulate_runs(batch, share_identical=False)
         end = time.perf_counter()
         same = all((a.status, a.message, a.steps) == (b.status, b.message, b.steps)
                    and np.array_equal(a.positions, b.positions) for a, b in zip(expected, got))

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from helpers import EXPERIMENTS, run_spec
+from helpers import EXPERIMENTS, invoke, run_spec
 
 from swarmctl.experiment import batching
 from swarmctl.experiment.sweep import load_plan
@@ -27,7 +27,7 @@ def test_batched_runs_write_the_same_tables_as_single_runs(tmp_path, monkeypatch
     engines = pd.read_parquet(batched / "runs")[["engine", "batch_size"]].drop_duplicates()
     assert engines.values.tolist() == [["batched", 4]]
     assert pd.read_parquet(single / "runs")["engine"].unique().tolist() == ["single"]
-    for a, b in zip(_tables(batched), _tables(single)):
+    for a, b in zip(_tables(batched), _tables(single), strict=True):
         pd.testing.assert_frame_equal(a, b, check_exact=True)
 
 
@@ -49,3 +49,40 @@ def test_groups_follow_workers_and_the_memory_budget():
     assert all({t.variant for t in g} == {g[0].variant} for g in batching.batches(plan.tasks, workers=3))
     big = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", ["swarm.n=1000"], 10)
     assert {len(g) for g in batching.batches(big.tasks, workers=1)} == {1}  # 1000 x 20001 each: alone
+
+
+def test_a_batch_that_fails_fails_its_runs_with_the_traceback(tmp_path, monkeypatch):
+    def broken(runs, *args, **kwargs):
+        raise RuntimeError("the batch broke")
+
+    monkeypatch.setattr(batching, "simulate_runs", broken)
+    out = tmp_path / "out"
+    result = invoke("run", EXPERIMENTS / "greedy.yaml", "--repetitions", "3", "variants={}", "--out", out, "--quiet")
+    assert result.exit_code == 1, result.output
+    runs = pd.read_parquet(out / "runs")
+    assert runs.status.tolist() == ["failed"] * 3 and set(runs.engine) == {"batched"}  # not run again one by one
+    assert all("RuntimeError: the batch broke" in m for m in runs.message)
+    assert all("Traceback" in e and "the batch broke" in e for e in runs.error)
+
+
+def test_runs_that_are_not_one_batch_run_one_by_one(tmp_path, monkeypatch):
+    from swarmctl.sim.runs import NotBatchable
+
+    real = batching.simulate_runs
+
+    def refuse(runs, *args, **kwargs):  # a run alone is a batch of one, which goes on
+        if len(runs) > 1:
+            raise NotBatchable("Expected runs of one spec in a batch, got run 1 with another stop rule than run 0")
+        return real(runs, *args, **kwargs)
+
+    monkeypatch.setattr(batching, "simulate_runs", refuse)
+    out = run_spec(EXPERIMENTS / "greedy.yaml", tmp_path / "out", "--repetitions", "2", "variants={}")
+    runs = pd.read_parquet(out / "runs")
+    assert set(runs.engine) == {"single"} and set(runs.status) != {"failed"}
+
+
+def test_every_controller_runs_in_a_batch(tmp_path):
+    out = run_spec(EXPERIMENTS / "greedy.yaml", tmp_path / "out", "--repetitions", "2", "variants={}",
+                   "controller.solver=nelder-mead", "controller.max_steps=5")
+    runs = pd.read_parquet(out / "runs")
+    assert runs[["engine", "batch_size"]].values.tolist() == [["batched", 2]] * 2

@@ -27,17 +27,17 @@ def document(*args, code: int = 0) -> dict:
 @pytest.fixture
 def flaky(monkeypatch):
     """The second run of an invocation raises: one done run and one failed."""
-    import swarmctl.experiment.build as runner
+    import swarmctl.experiment.batching as runner
 
-    real, calls = runner.simulate, []
+    real, calls = runner.simulate_runs, []
 
-    def simulate(*args, **kwargs):
+    def simulate_runs(*args, **kwargs):
         calls.append(1)
         if len(calls) == 2:
             raise RuntimeError("the second run fails")
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(runner, "simulate", simulate)
+    monkeypatch.setattr(runner, "simulate_runs", simulate_runs)
     monkeypatch.setattr("swarmctl.experiment.batching.BATCH_AGENT_STEPS", 1)  # repetitions one by one too
 
 

@@ -95,3 +95,30 @@ def test_the_package_root_holds_only_the_cli_the_version_and_the_layers():
 def test_no_module_is_longer_than_about_500_lines():
     long = {str(p.relative_to(PACKAGE)): n for p in MODULES if (n := len(p.read_text().splitlines())) > 520}
     assert long == {}
+
+
+#: What the engine may import from the control layer: the protocol every controller implements
+#: and the settings every controller shares (the stop rule's defaults). Never a controller kind.
+ENGINE_SEES = {"swarmctl.control.base", "swarmctl.control.settings"}
+
+
+def controller_imports(path: Path, source: str | None = None) -> list[str]:
+    """The imports of ``swarmctl.control`` modules other than :data:`ENGINE_SEES` in ``path``."""
+    return [f"{path.relative_to(PACKAGE.parent)}:{line} imports {target}"
+            for line, target in imported_modules(path, source)
+            if (target == "swarmctl.control" or target.startswith("swarmctl.control.")) and target not in ENGINE_SEES]
+
+
+@pytest.mark.parametrize("path", sorted((PACKAGE / "sim").rglob("*.py")), ids=lambda p: p.name)
+def test_the_engine_knows_no_controller_kind(path):
+    assert controller_imports(path) == []
+
+
+def test_the_check_finds_an_engine_that_knows_a_controller():
+    fake = PACKAGE / "sim" / "loop.py"
+    source = ("from swarmctl.control.base import Controller\nfrom swarmctl.control.feedback import Greedy\n\n"
+              "def f():\n    from ..control import registry\n")
+    assert controller_imports(fake, source) == [
+        "swarmctl/sim/loop.py:2 imports swarmctl.control.feedback",
+        "swarmctl/sim/loop.py:5 imports swarmctl.control",
+    ]

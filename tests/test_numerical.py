@@ -1,7 +1,7 @@
 """Numerical faults inside a run (issue 11): a quantity that overflows ends the run ``numerical_error``
-in bounded time, with the step and the quantity in its message, the same in both engines; no SVD is
-ever handed a non-finite matrix; a recording of actuation times past Rerun's int64 nanoseconds is
-written and verifies.
+in bounded time, with the step and the quantity in its message, the same in a batch as alone, with no
+raw numpy warning; no SVD is ever handed a non-finite matrix; a recording of actuation times past
+Rerun's int64 nanoseconds is written and verifies.
 
 Everything that could hang (LAPACK's SVD on a matrix holding inf) runs under a hang guard: a
 subprocess with a timeout, or a daemon thread joined with one, so a regression fails instead of
@@ -23,17 +23,16 @@ import pytest
 from helpers import EXPERIMENTS, ROOT
 
 from swarmctl.control.base import Controller
-from swarmctl.control.feedback import best_rotation, best_rotations
+from swarmctl.control.feedback import best_rotation
 from swarmctl.core.commands import Translate
 from swarmctl.core.disturbances import _perturb_thrust
-from swarmctl.core.goals import Goal, GoalBatch
+from swarmctl.core.goals import Goal
 from swarmctl.core.numerics import NumericalError, finite_lstsq, finite_svd
 from swarmctl.core.rotations import project_to_rotation
 from swarmctl.core.swarm import SwarmState
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load
-from swarmctl.sim.batch import simulate_batch
-from swarmctl.sim.loop import simulate
+from swarmctl.sim.loop import simulate, simulate_runs
 from swarmctl.sim.stop import STATUSES, StopRule
 from swarmctl.theory.linalg import matrix_rank
 from swarmctl.theory.planner import minimum_time, special_svd
@@ -84,10 +83,15 @@ def one_run(p):
                     noise_rng=p.noise_rng)
 
 
+def batched(runs):
+    """The runs advanced as one batch, every one computed."""
+    return simulate_runs(runs, None, None, False)
+
+
 def assert_same(expected, got, batch_problems, one_problems):
-    """The batched engine's runs are the one-run engine's: status, message, steps, arrays, generators."""
+    """A batch's runs are the runs alone: status, message, steps, arrays, generators."""
     assert len(got) == len(expected)
-    for i, (a, b) in enumerate(zip(expected, got)):
+    for i, (a, b) in enumerate(zip(expected, got, strict=True)):
         assert (b.status, b.message, b.steps) == (a.status, a.message, a.steps), f"run {i}"
         for name in ARRAYS:
             np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=f"run {i}: {name}")
@@ -107,7 +111,7 @@ def test_overflowing_positions_cli_ends_numerical_error_in_bounded_time(tmp_path
     command = [sys.executable, "-m", "swarmctl.cli", "run", str(EXPERIMENTS / "greedy.yaml"), HUGE_POSITIONS,
                "--out", str(out)]
     try:
-        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120,
+        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
                               env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
     except subprocess.TimeoutExpired:
         pytest.fail("swarmctl run with huge positions did not end within 120 s")
@@ -120,7 +124,7 @@ def test_overflowing_positions_cli_ends_numerical_error_in_bounded_time(tmp_path
 
 
 @pytest.mark.parametrize("controller", ["greedy", "random"])
-def test_huge_thrust_engines_agree(controller):
+def test_huge_thrust_in_a_batch_as_alone(controller):
     overrides = ["controller={kind: random, tol: 1e-6, max_steps: 100}"] if controller == "random" else []
 
     def make():
@@ -129,7 +133,7 @@ def test_huge_thrust_engines_agree(controller):
 
     ones, batch = make(), make()
     expected = [bounded(one_run, p) for p in ones]
-    got = bounded(simulate_batch, batch, None, False)
+    got = bounded(batched, batch)
     quantity = "the Wahba matrix sum_i r_i v_i^T is inf" if controller == "greedy" else "step duration is nan"
     for r in expected:
         assert r.status == "numerical_error" and r.steps == 0
@@ -152,7 +156,7 @@ def test_huge_thrust_sigma_is_numerical_error_not_stalled(spec, quantity):
         assert r.status == "numerical_error", r.message
         assert r.message.startswith(f"numerical_error at step 1: {quantity}"), r.message
         assert r.steps == 1 and np.isnan(r.final.thrust).all()
-    assert_same(expected, bounded(simulate_batch, batch, None, False), batch, ones)
+    assert_same(expected, bounded(batched, batch), batch, ones)
 
 
 def test_perturbation_overflow_gives_nan_not_a_zero_thrust():
@@ -187,7 +191,7 @@ def test_mixed_batch_stops_only_the_faulty_runs(controller, fault):
     assert expected[1].status == "numerical_error" and expected[1].message.startswith(f"numerical_error at step 0: "
                                                                                       f"{fault}")
     assert all(r.status != "numerical_error" and r.steps > 0 for i, r in enumerate(expected) if i != 1)
-    assert_same(expected, bounded(simulate_batch, batch, None, False), batch, ones)
+    assert_same(expected, bounded(batched, batch), batch, ones)
 
 
 def test_objective_overflow_in_one_run_of_a_batch():
@@ -200,7 +204,7 @@ def test_objective_overflow_in_one_run_of_a_batch():
     expected = [one_run(p) for p in ones]
     assert (expected[2].status, expected[2].steps) == ("numerical_error", 0)
     assert expected[2].message == "numerical_error at step 0: objective is inf (the positions overflowed)"
-    assert_same(expected, simulate_batch(batch, share_identical=False), batch, ones)
+    assert_same(expected, batched(batch), batch, ones)
 
 
 # --- the loop's scalar checks, mid-run -----------------------------------------------------------------
@@ -287,17 +291,25 @@ def test_guard_passes_huge_finite_matrices_and_sums_that_overflow():
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
 
 
-def test_batched_wahba_names_only_the_faulty_runs():
+def test_a_stacked_wahba_matrix_that_overflows_raises_before_its_svd():
     residual = np.ones((3, 2, 3))
     thrust = np.stack([np.eye(3)[:2], np.eye(3)[:2], np.eye(3)[:2]])
     thrust[1, 0, 0] = np.inf
-    with pytest.raises(NumericalError) as caught:
-        bounded(best_rotations, residual, thrust)
-    assert caught.value.runs == {1: "the Wahba matrix sum_i r_i v_i^T is inf (the thrust or the positions "
-                                    "overflowed)"}
-    with pytest.raises(NumericalError, match=caught.value.runs[1].replace("^", "\\^").replace("(", "\\(")
-                       .replace(")", "\\)")):
-        best_rotation(residual[1], thrust[1])  # the one-run message
+    with pytest.raises(NumericalError, match=r"^the Wahba matrix sum_i r_i v_i\^T is inf \(the thrust or the "):
+        bounded(best_rotation, residual, thrust)
+
+
+def test_the_engine_says_an_overflow_in_words_not_in_numpy_warnings():
+    def make():
+        return [replace(p, state=SwarmState.create(p.state.positions, HUGE_THRUST))
+                for p in problems("greedy.yaml", [], 2)]
+
+    single, batch = make()[0], make()  # (SwarmState.create warns of its own norms' overflow)
+    with warnings.catch_warnings(), np.errstate(all="warn"):
+        warnings.simplefilter("error")  # a raw RuntimeWarning fails the test
+        alone = one_run(single)
+        together = batched(batch)
+    assert alone.status == "numerical_error" and [r.status for r in together] == ["numerical_error"] * 2
 
 
 def _pair_case():
@@ -315,7 +327,7 @@ def test_optimal_step_overflow_is_nan_in_both_forms(case):
     goal, positions, w = case()
     assert np.isnan(goal.optimal_step(positions, w))  # it used to be 0: a silent stall
     fine = np.where(np.abs(w) > 1, 0.0, w) - 0.5
-    batch = GoalBatch.of([goal, goal])
+    batch = Goal.stack([goal, goal])
     both = batch.optimal_step(np.stack([positions, positions]), np.stack([w, fine]))
     assert np.isnan(both[0]) and both[1] == goal.optimal_step(positions, fine)
 
@@ -335,7 +347,7 @@ def test_recording_with_huge_times_verifies(tmp_path):
     path = tmp_path / "huge.rrd"
     write_recording(path, result, run_key="huge-t", experiment="exp")
     verify = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=60, check=False)
     assert verify.returncode == 0, verify.stdout + verify.stderr
 
     chunks = RrdReader(path).stream().filter(content="/objective", is_static=False).to_chunks()
@@ -359,5 +371,5 @@ def test_recording_of_a_numerical_error_run_with_an_infinite_time_verifies(tmp_p
     path = tmp_path / "inf.rrd"
     write_recording(path, result, run_key="inf-t", experiment="exp")
     verify = subprocess.run([str(Path(sys.executable).with_name("rerun")), "rrd", "verify", str(path)],
-                            capture_output=True, text=True, timeout=60)
+                            capture_output=True, text=True, timeout=60, check=False)
     assert verify.returncode == 0, verify.stdout + verify.stderr

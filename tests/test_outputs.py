@@ -13,10 +13,11 @@ import pytest
 from helpers import EXPERIMENTS, run_spec
 from rerun.chunk import RrdReader
 
-from swarmctl.experiment.build import build, execute
+from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import load
 from swarmctl.experiment.sweep import load_plan, resolved_values
 from swarmctl.io import tables
+from swarmctl.sim.loop import simulate
 
 GREEDY = EXPERIMENTS / "greedy.yaml"
 
@@ -67,7 +68,8 @@ def test_runs_table_holds_every_resolved_value(outputs):
 def test_tables_hold_the_simulated_run(outputs):
     spec = load(GREEDY, ["variants={}"])
     (task,) = load_plan(GREEDY, ["variants={}"]).tasks
-    result = execute(spec).result
+    p = build(spec)
+    result = simulate(p.state, p.goal, p.controller, p.stop, p.rng, None, p.disturbances, p.noise_rng)
     runs = pd.read_parquet(outputs / "runs")
     steps = pd.read_parquet(outputs / "steps")
     traj = pd.read_parquet(outputs / "trajectories")

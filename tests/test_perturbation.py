@@ -49,7 +49,7 @@ def test_thrust_perturbation_keeps_speeds_and_changes_directions():
     from swarmctl.core.swarm import SwarmState
 
     state = SwarmState.create(rng.normal(size=(5, 3)), rng.normal(size=(5, 3)) * 3)
-    moved = ThrustPerturbation(0.2)(state, np.random.default_rng(1))
+    moved = ThrustPerturbation(0.2)(state, [np.random.default_rng(1)])
     np.testing.assert_allclose(np.linalg.norm(moved.thrust, axis=1), np.linalg.norm(state.thrust, axis=1))
     assert not np.allclose(moved.thrust, state.thrust)
     np.testing.assert_array_equal(moved.positions, state.positions)
@@ -58,14 +58,14 @@ def test_thrust_perturbation_keeps_speeds_and_changes_directions():
     expected = (state.thrust + delta) / np.linalg.norm(state.thrust + delta, axis=1, keepdims=True) \
         * np.linalg.norm(state.thrust, axis=1, keepdims=True)
     np.testing.assert_allclose(moved.thrust, expected, rtol=1e-14)
-    assert ThrustPerturbation(0.0)(state, rng) is state
+    assert ThrustPerturbation(0.0)(state, [rng]) is state
 
 
 def test_position_noise_moves_positions_only():
     from swarmctl.core.swarm import SwarmState
 
     state = SwarmState.create(np.zeros((2000, 3)), np.ones((2000, 3)))
-    moved = PositionNoise(0.3)(state, np.random.default_rng(0))
+    moved = PositionNoise(0.3)(state, [np.random.default_rng(0)])
     assert moved.positions.std() == pytest.approx(0.3, rel=0.05)
     np.testing.assert_array_equal(moved.thrust, state.thrust)
 

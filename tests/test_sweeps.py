@@ -99,16 +99,16 @@ def test_a_changed_spec_is_refused(tmp_path):
 
 
 def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
-    import swarmctl.experiment.build as runner
+    import swarmctl.experiment.batching as runner
 
-    real = runner.simulate
+    real = runner.simulate_runs
 
-    def flaky(state, goal, controller, stop, rng, *args, **kwargs):
-        if stop.tol == 1.0:
+    def flaky(runs, *args, **kwargs):
+        if runs[0].stop.tol == 1.0:
             raise RuntimeError("boom at tol 1")
-        return real(state, goal, controller, stop, rng, *args, **kwargs)
+        return real(runs, *args, **kwargs)
 
-    monkeypatch.setattr(runner, "simulate", flaky)
+    monkeypatch.setattr(runner, "simulate_runs", flaky)
     out = tmp_path / "out"
     result = invoke("run", SPEC, "controller.tol=0.5,1,2", "--out", out)
     assert result.exit_code == 1
@@ -121,7 +121,7 @@ def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
     record = json.loads((out / "parts" / failed_key / "record.json").read_text())
     assert "Traceback" in record["error"]
 
-    monkeypatch.setattr(runner, "simulate", real)
+    monkeypatch.setattr(runner, "simulate_runs", real)
     plain = invoke("run", SPEC, "controller.tol=0.5,1,2", "--out", out)
     # a plain rerun says the failed run is failed (not "done") and still exits 1
     assert "nothing to run: 2 of 3 runs" in plain.stdout and "1 failed" in plain.stdout, plain.output

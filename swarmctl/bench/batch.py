@@ -2,17 +2,17 @@
 
 The runs are the paper's Fig. 7d perturbed variant (ten agents to the origin, greedy
 exact, thrust noise after every step; ``experiments/paper/fig7d.yaml``), repetition
-``rep`` built with ``build(spec, (0, rep))`` as the campaign does. The batched engine
-(``swarmctl.sim.batch.simulate_batch``) is being written; until it exists the batched
-column is ``n/a`` and only the one-run loop is measured.
+``rep`` built with ``build(spec, (0, rep))`` as the campaign does: the one loop advancing them
+together (``swarmctl.sim.loop.simulate_runs``) against the same loop on one run after another
+(``simulate``), every step and agent kept on both sides.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from swarmctl.experiment.build import RunInputs, build
-from swarmctl.sim.loop import simulate
+from swarmctl.sim.loop import simulate, simulate_runs
 
 from . import machine
 from .paths import variant
@@ -36,10 +36,8 @@ def _one_by_one(inputs: list[RunInputs]) -> list:
 
 
 def _batched(inputs: list[RunInputs]):
-    """The batched engine on the same runs (the same results to the bit, tests/test_batch.py)."""
-    from swarmctl.sim.batch import simulate_batch
-
-    return simulate_batch(inputs)
+    """The same runs advanced together (the same results to the bit, tests/test_batch.py)."""
+    return simulate_runs(inputs)
 
 
 def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
@@ -49,11 +47,11 @@ def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
             repeats = 1 if quick else (3 if count <= 50 else 2)
             progress(f"batch B={count}: {repeats} repeats")
 
-            def one_by_one() -> float:
+            def one_by_one(count: int = count) -> float:
                 inputs = problems(count)
                 return clock(lambda: _one_by_one(inputs))
 
-            def batched() -> float:
+            def batched(count: int = count) -> float:
                 inputs = problems(count)
                 return clock(lambda: _batched(inputs))
 

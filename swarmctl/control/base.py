@@ -8,6 +8,12 @@ is the whole protocol (compare Gymnasium's ``reset``/``step``)::
     commands = controller(state, goal)        # once per step; [] means "nothing left to do"
     report = controller.report(result)        # once at the end: a ControllerReport or None
 
+The engine advances every run as part of a batch (a single run is a batch of one), and asks
+a batch's runs for their step through the class: ``type(controller).decide(controllers, state,
+goal)``, with the runs on the leading axis of ``state`` and ``goal``. By default that asks each
+run's controller in turn (Gymnasium's ``SyncVectorEnv``); a controller overrides it to decide
+for all runs at once, an optimisation it opts into (``docs/batching.md``).
+
 Open-loop planners (``open_loop = True``) return their segments one step at a time
 and are not stopped early by the convergence or stall rules; feedback controllers
 recompute from the state they are given. Controllers never mutate the state and do
@@ -19,17 +25,23 @@ rotations, say) it says so in :meth:`Controller.problems`, which the spec loader
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, ClassVar, Self
 
 import numpy as np
 
-from swarmctl.core.commands import Command
+from swarmctl.core.commands import Command, Hold
 from swarmctl.core.goals import Goal
+from swarmctl.core.numerics import NumericalError
 from swarmctl.core.swarm import SwarmState
 
 #: A problem with a controller's use: the spec key it belongs to and what is wrong.
 SettingsProblem = tuple[tuple[str, ...], str]
+
+#: The step of a batch of runs (:meth:`Controller.decide`): one ``Hold`` over the batch axis, or
+#: per run its commands or the ``NumericalError`` its controller raised.
+Decision = Hold | list[list[Command] | NumericalError]
 
 
 @dataclass(frozen=True)
@@ -80,7 +92,8 @@ class Controller(ABC):
     dims_reason: ClassVar[str] = ""
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None,
+                 settings: Mapping[str, Any]) -> list[SettingsProblem]:
         """Why this controller cannot run on ``n_agents`` agents in ``dim`` D towards a goal of
         ``goal_kind`` with these settings (the spec's ``controller`` section as plain data);
         keys are relative to the spec's root. Empty when it can."""
@@ -104,7 +117,7 @@ class Controller(ABC):
         if found:
             raise ValueError(found[0][1][0].upper() + found[0][1][1:])
 
-    def warm_up(self) -> None:
+    def warm_up(self) -> None:  # noqa: B027 - an optional hook: most controllers need none
         """Do the once-per-process work (importing a solver library) before a run is timed,
         so that a run's ``wall_seconds`` is the same whether it is the first or not."""
 
@@ -115,6 +128,30 @@ class Controller(ABC):
     @abstractmethod
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         """The commands of the next control step; ``[]`` when there is nothing left to do."""
+
+    @classmethod
+    def decide(cls, controllers: Sequence[Self], state: SwarmState, goal: Goal) -> Decision:
+        """The next step of runs of this class with equal settings, ``controllers[i]`` being run i's.
+
+        ``state`` and ``goal`` hold the runs on their leading axis (a single run has none:
+        ``state.run(0)`` is the state itself). Either return one :class:`Hold` for all runs
+        (orientation ``(runs, d, d)``, duration ``(runs,)``), or, as this default does, ask each
+        run's controller in turn and return its commands, or the ``NumericalError`` it raised
+        (which ends that run ``numerical_error``). An override must give every run the numbers
+        its own call would give it, drawing from each run's generator what that call draws.
+        """
+        decisions: list[list[Command] | NumericalError] = []
+        for i, controller in enumerate(controllers):
+            try:
+                decisions.append(controller(state.run(i), goal.run(i)))
+            except NumericalError as exc:  # a matrix it decomposes is not finite (never handed to LAPACK)
+                decisions.append(exc)
+        return decisions
+
+    def draws_randomness(self) -> bool:
+        """Whether a run of it draws from its generator; True unless it knows it never does. Runs
+        from the same inputs of a controller that draws nothing are one run (``docs/batching.md``)."""
+        return True
 
     def report(self, result) -> ControllerReport | None:
         """What this controller adds to the finished ``result`` (a ``RunResult``)."""

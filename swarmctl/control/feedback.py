@@ -20,28 +20,27 @@ All of them choose a rotation R and hold it for the step that minimizes V along
 
 ``LPSelect`` (the LP-selected rotations) lives in ``lp_select.py``.
 
-The exact greedy and the random rotations also choose for a batch of runs at once
-(``choose_batch``, used by ``swarmctl.sim.batch``; :func:`batch_choice` says which
-controllers can): one stacked SVD, or one conversion of the runs' own draws, with every
-run's numbers rounded as its one-run step rounds them (``docs/batching.md``).
+The exact greedy and the random rotations also decide for a batch of runs at once
+(:meth:`Controller.decide`): one stacked SVD, or one conversion of the runs' own draws, with
+every run's numbers rounded as its own step rounds them (``docs/batching.md``).
 """
 
 from __future__ import annotations
 
-import math
-from typing import Any, Callable, Literal, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal, Self
 
 import numpy as np
 from pydantic import Field
 
 from swarmctl.core.commands import Command, Hold
-from swarmctl.core.goals import Goal, GoalBatch
-from swarmctl.core.numerics import CAUSE, NumericalError, nonfinite_word, require_finite
-from swarmctl.core.rotation_sampling import sample_rotations, xyx_matrices
+from swarmctl.core.goals import Goal
+from swarmctl.core.numerics import CAUSE, NumericalError, require_finite
+from swarmctl.core.rotation_sampling import xyx_matrices
 from swarmctl.core.rotations import project_to_rotation, renormalize, rotation_class, rx, ry
-from swarmctl.core.swarm import SwarmState
+from swarmctl.core.swarm import SwarmState, world
 
-from .base import Controller, SettingsProblem
+from .base import Controller, Decision, SettingsProblem
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
@@ -73,43 +72,15 @@ WAHBA = "the Wahba matrix sum_i r_i v_i^T"
 
 
 def best_rotation(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
-    """``argmax_R sum_i r_i . R v_i`` over SO(d) for residuals and body thrusts ``(n, d)``;
-    a ``NumericalError`` when the 3x3 matrix ``M = sum_i r_i v_i^T`` is not finite."""
-    return project_to_rotation(residual.T @ thrust, WAHBA, CAUSE)
+    """``argmax_R sum_i r_i . R v_i`` over SO(d) for residuals and body thrusts ``(..., n, d)``: ``(..., d, d)``,
+    one SVD of ``M = sum_i r_i v_i^T`` per run; a ``NumericalError`` when an ``M`` is not finite."""
+    return project_to_rotation((residual.T if residual.ndim == 2 else residual.swapaxes(-1, -2)) @ thrust, WAHBA, CAUSE)
 
 
-def best_rotations(residual: np.ndarray, thrust: np.ndarray) -> np.ndarray:
-    """:func:`best_rotation` of each run of residuals and body thrusts ``(k, n, d)``: ``(k, d, d)``.
-
-    One stacked SVD; the reflection fix is the one-matrix branch of ``project_to_rotation``
-    (flip U's last column, multiply again), not its batched ``U D W^T``, so each row has
-    the bits of :func:`best_rotation`. ``U W^T`` is orthogonal to round-off, so the sign of
-    its determinant (LAPACK's here, the formula's there) is never in doubt.
-
-    Runs whose ``M`` is not finite raise one ``NumericalError`` whose ``runs`` maps each of
-    them to :func:`best_rotation`'s message, before any SVD; this choice draws nothing,
-    so the caller may drop them and choose again for the others."""
-    M = residual.transpose(0, 2, 1) @ thrust
-    if not math.isfinite(float(M.sum())):
-        bad = np.flatnonzero(~np.isfinite(M).all(axis=(1, 2)))
-        if len(bad):
-            raise NumericalError(f"{WAHBA} is not finite in {len(bad)} runs ({CAUSE})",
-                                 runs={int(i): f"{WAHBA} is {nonfinite_word(M[i])} ({CAUSE})" for i in bad})
-    U, _, Wt = np.linalg.svd(M)
-    R = U @ Wt
-    flip = np.linalg.det(R) < 0
-    if flip.any():
-        U[flip, :, -1] = -U[flip, :, -1]
-        R[flip] = U[flip] @ Wt[flip]
-    return R
-
-
-def hold_batch(goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray,
-               target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_hold` for a batch ``(k, ...)``: the world thrusts ``(k, n, d)`` under the target
-    orientations and eq. (31)'s hold times ``(k,)``."""
-    w = thrust @ np.ascontiguousarray(target.transpose(0, 2, 1))  # as SwarmState.world_thrust
-    return w, goals.optimal_step(positions, w)
+def hold(state: SwarmState, goal: Goal, target: np.ndarray) -> Hold:
+    """Turn to the absolute orientations ``target`` and hold them for eq. (31)'s step (per run)."""
+    w = world(state.thrust, target)
+    return Hold(target, goal.optimal_step(state.positions, w), w)
 
 
 def random_increments(sampler: str, rngs: Sequence[np.random.Generator]) -> np.ndarray:
@@ -123,12 +94,6 @@ def random_increments(sampler: str, rngs: Sequence[np.random.Generator]) -> np.n
         quats = np.concatenate([rng.normal(size=(1, 4)) for rng in rngs])
         R = rotation_class().from_quat(quats).as_matrix().reshape(len(rngs), 3, 3)
     return renormalize(R)
-
-
-def _hold(state: SwarmState, goal: Goal, target: np.ndarray) -> list[Command]:
-    """Turn to the absolute orientation ``target`` and hold it for eq. (31)'s step."""
-    w = state.world_thrust(target)
-    return [Hold(target, goal.optimal_step(state.positions, w), w)]
 
 
 def _increment(mode: int, step: int, angles: np.ndarray) -> np.ndarray:
@@ -154,7 +119,8 @@ class Greedy(Controller):
         self.solver, self.mode = solver, mode
 
     @classmethod
-    def problems(cls, n_agents: int, dim: int, goal_kind: str | None, settings: Mapping[str, Any]) -> list[SettingsProblem]:
+    def problems(cls, n_agents: int, dim: int, goal_kind: str | None,
+                 settings: Mapping[str, Any]) -> list[SettingsProblem]:
         if dim == 2 and settings.get("solver") == "nelder-mead":
             return [(("controller", "solver"), "expected solver 'exact' for a planar swarm (swarm.dim = 2), "
                      "got 'nelder-mead' (it searches XYX angles)")]
@@ -179,14 +145,22 @@ class Greedy(Controller):
         else:
             target = state.orientation @ self._search(residual, state)
         self.step += 1
-        return _hold(state, goal, target)
+        return [hold(state, goal, target)]
 
-    def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
-                     rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """The exact solver's targets for a batch (:data:`BatchChoice`); it draws nothing."""
-        if self.solver != "exact":
-            raise ValueError(f"Expected solver 'exact' for a batched greedy step, got {self.solver!r}")
-        return best_rotations(goals.residual(positions), thrust)
+    @classmethod
+    def decide(cls, controllers: Sequence[Self], state: SwarmState, goal: Goal) -> Decision:
+        """The exact solver's step for every run at once: one stacked SVD, drawing nothing. Where a
+        run's Wahba matrix is not finite each run is asked alone, which names the faulty ones."""
+        if controllers[0].solver != "exact":  # the runs of a batch share their settings
+            return super().decide(controllers, state, goal)
+        try:
+            target = best_rotation(goal.residual(state.positions), state.thrust)
+        except NumericalError:
+            return super().decide(controllers, state, goal)
+        return hold(state, goal, target)
+
+    def draws_randomness(self) -> bool:
+        return self.solver != "exact"
 
     def _search(self, residual: np.ndarray, state: SwarmState) -> np.ndarray:
         """Nelder–Mead on the angles of this step's increment (minimizes V-dot, eq. 33)."""
@@ -229,29 +203,13 @@ class RandomRotation(Controller):
         self.rng = rng
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
-        increment = sample_rotations(self.sampler, 1, self.rng)[0]
-        return _hold(state, goal, state.orientation @ increment)
+        return [self.decide([self], state, goal)]
 
-    def choose_batch(self, goals: GoalBatch, positions: np.ndarray, thrust: np.ndarray, orientation: np.ndarray,
-                     rngs: Sequence[np.random.Generator]) -> np.ndarray:
-        """Each run's random increment from its own generator (:data:`BatchChoice`)."""
-        return orientation @ random_increments(self.sampler, rngs)
-
-
-#: A controller's rotation choice for a batch: ``(goals, positions, thrust, orientation, rngs)
-#: -> targets (k, d, d)``, the absolute orientations to hold (``rngs``: the runs' controller
-#: generators).
-BatchChoice = Callable[[GoalBatch, np.ndarray, np.ndarray, np.ndarray, Sequence[np.random.Generator]], np.ndarray]
-
-
-def batch_choice(controller: Controller) -> BatchChoice | None:
-    """The batched rotation choice of ``controller``, or None where it has none (the
-    Nelder–Mead search, every other kind, subclasses that may choose otherwise)."""
-    if type(controller) is Greedy and controller.solver == "exact":
-        return controller.choose_batch
-    if type(controller) is RandomRotation:
-        return controller.choose_batch
-    return None
+    @classmethod
+    def decide(cls, controllers: Sequence[Self], state: SwarmState, goal: Goal) -> Hold:
+        """Each run's random increment, drawn from its own generator; one conversion to matrices."""
+        increments = random_increments(controllers[0].sampler, [c.rng for c in controllers])
+        return hold(state, goal, state.orientation @ increments.reshape(state.orientation.shape))
 
 
 register(ControllerKind("greedy", Greedy, GreedySettings, lambda s: Greedy(solver=s.solver, mode=s.mode)))

@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import Field
 
 from swarmctl.core.commands import Command, Hold
-from swarmctl.core.goals import Goal
+from swarmctl.core.goals import NO_MOTION, Goal
 from swarmctl.core.numerics import CAUSE, NumericalError, require_finite
 from swarmctl.core.rotation_sampling import RotationSampler, check_kind, sample_rotations
 from swarmctl.core.swarm import SwarmState
@@ -126,7 +126,7 @@ class LPSelect(Controller):
         Cw = self._goal_map(state, goal) @ self.selected.reshape(len(self.selected), 9).T
         numerator = goal.error(state.positions) @ Cw
         denominator = np.einsum("mk,mk->k", Cw, Cw)
-        useful = (numerator > 0.0) & (denominator > 1e-24 * self._w2)
+        useful = (numerator > 0.0) & (denominator > NO_MOTION * self._w2)
         taus = np.where(useful, numerator, 0.0) / np.where(useful, denominator, 1.0)
         k = int(np.argmax(taus))
         return self.selected[k], float(taus[k])

@@ -8,8 +8,9 @@ or a revolution at a constant rate; :func:`apply` integrates each exactly with
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence, Union
+from typing import Any
 
 import numpy as np
 
@@ -37,11 +38,12 @@ class Hold:
     """Turn instantly to the absolute ``orientation`` and hold it for ``duration`` time units.
 
     The same as ``Rotate(R.T @ orientation)`` then ``Translate(duration)``, in one pass
-    over the agents and without composing rotations.
+    over the agents and without composing rotations. For a batch of runs it holds one
+    orientation ``(runs, d, d)`` and one duration ``(runs,)`` per run (``SwarmState.hold``).
     """
 
     orientation: np.ndarray
-    duration: float
+    duration: Any  # a float, (runs,) for a batch
     world_thrust: np.ndarray | None = None  # R v_i if the controller computed it (saves a pass)
 
 
@@ -55,7 +57,7 @@ class Revolve:
     frame: Frame = "body"
 
 
-Command = Union[Rotate, Translate, Hold, Revolve]
+Command = Rotate | Translate | Hold | Revolve
 
 
 def apply(state: SwarmState, commands: Sequence[Command]) -> SwarmState:

@@ -1,37 +1,33 @@
 """Disturbances that act on the swarm after every control step (paper §III-G).
 
-Each is a small callable ``(state, rng) -> state`` that the simulator applies after
+Each is a small callable ``(state, rngs) -> state`` that the simulator applies after
 the step's commands, with its own generator stream, so a perturbed run is as
 reproducible as an unperturbed one. They wrap the plant, not the controller:
 controllers see the perturbed state and never know the noise model.
 
-``batch(positions, thrust, rngs)`` is the same disturbance on a batch of swarms
-``(runs, n, d)``, one generator per run: each run draws from its own generator exactly
-what the one-run form draws, so a batched run reproduces its one-run twin
-(``docs/batching.md``).
+The state holds one run ``(n, d)`` or a batch of runs ``(runs, n, d)``, and ``rngs`` one
+generator per run: each run draws from its own generator what it draws alone, so a run
+gives the same numbers in a batch as by itself (``docs/batching.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
-from typing import Sequence
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
 from swarmctl.core.swarm import SwarmState
 
 
-def _check_sigma(name: str, sigma: float) -> None:
-    if not (np.isfinite(sigma) and sigma >= 0):
-        raise ValueError(f"Expected {name} sigma >= 0, got {sigma}")
-
-
-def _normals(rngs: Sequence[np.random.Generator], shape: tuple[int, ...]) -> np.ndarray:
-    """One ``standard_normal(shape)`` draw per generator, stacked: the one-run draw of each run."""
-    out = np.empty((len(rngs), *shape))
-    for rng, row in zip(rngs, out):
-        rng.standard_normal(out=row)  # the numbers and the stream of standard_normal(shape)
+def _normals(rngs: Sequence[np.random.Generator], like: np.ndarray) -> np.ndarray:
+    """A ``standard_normal`` draw shaped like ``like`` ``([runs,] n, d)``, each run's from its own generator."""
+    if like.ndim == 2:
+        return rngs[0].standard_normal(like.shape)
+    out = np.empty(like.shape)
+    for rng, row in zip(rngs, out, strict=True):
+        rng.standard_normal(out=row)  # the numbers and the stream of standard_normal(row.shape)
     return out
 
 
@@ -66,49 +62,47 @@ def _perturb_thrust(v: np.ndarray, delta: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ThrustPerturbation:
+class Noise:
+    """A disturbance drawn afresh for every agent and step, with standard deviation ``sigma``."""
+
+    sigma: float
+    what = "noise"
+
+    def __post_init__(self):
+        if not (np.isfinite(self.sigma) and self.sigma >= 0):
+            raise ValueError(f"Expected {self.what} sigma >= 0, got {self.sigma}")
+
+    @property
+    def draws(self) -> bool:
+        """Whether it draws random numbers (with ``sigma = 0`` it draws nothing and changes nothing)."""
+        return self.sigma > 0
+
+
+@dataclass(frozen=True)
+class ThrustPerturbation(Noise):
     """Eq. (36): ``v_i <- (v_i + delta_i) / |v_i + delta_i| * |v_i|``, ``delta_i ~ N(0, sigma^2 I)``.
 
     Independent per agent and step; each agent keeps its speed, only the direction of
     its body-frame thrust wanders. With ``sigma = 0`` it changes nothing.
     """
 
-    sigma: float
+    what = "thrust"
 
-    def __post_init__(self):
-        _check_sigma("thrust", self.sigma)
-
-    def __call__(self, state: SwarmState, rng: np.random.Generator) -> SwarmState:
+    def __call__(self, state: SwarmState, rngs: Sequence[np.random.Generator]) -> SwarmState:
         if self.sigma == 0:
             return state
-        delta = self.sigma * rng.standard_normal(state.thrust.shape)
-        return replace(state, thrust=_perturb_thrust(state.thrust, delta))
-
-    def batch(self, positions: np.ndarray, thrust: np.ndarray,
-              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """The perturbation of each run ``(runs, n, d)``, run ``b`` drawing from ``rngs[b]``."""
-        if self.sigma == 0:
-            return positions, thrust
-        return positions, _perturb_thrust(thrust, self.sigma * _normals(rngs, thrust.shape[1:]))
+        thrust = _perturb_thrust(state.thrust, self.sigma * _normals(rngs, state.thrust))
+        return SwarmState(state.positions, thrust, state.orientation, state.time)
 
 
 @dataclass(frozen=True)
-class PositionNoise:
+class PositionNoise(Noise):
     """Process noise on positions (Fig. 7c): ``x_i <- x_i + eta_i``, ``eta_i ~ N(0, sigma^2 I)`` per step."""
 
-    sigma: float
+    what = "position"
 
-    def __post_init__(self):
-        _check_sigma("position", self.sigma)
-
-    def __call__(self, state: SwarmState, rng: np.random.Generator) -> SwarmState:
+    def __call__(self, state: SwarmState, rngs: Sequence[np.random.Generator]) -> SwarmState:
         if self.sigma == 0:
             return state
-        return replace(state, positions=state.positions + self.sigma * rng.standard_normal(state.positions.shape))
-
-    def batch(self, positions: np.ndarray, thrust: np.ndarray,
-              rngs: Sequence[np.random.Generator]) -> tuple[np.ndarray, np.ndarray]:
-        """The noise of each run ``(runs, n, d)``, run ``b`` drawing from ``rngs[b]``."""
-        if self.sigma == 0:
-            return positions, thrust
-        return positions + self.sigma * _normals(rngs, positions.shape[1:]), thrust
+        positions = state.positions + self.sigma * _normals(rngs, state.positions)
+        return SwarmState(positions, state.thrust, state.orientation, state.time)

@@ -6,9 +6,9 @@ agent-major. C is one of a few structured maps, each applied (``C x``) and trans
 ``(m, n d)`` matrix for the theory code that needs it, which only ever does so for small
 swarms (ranks, the LP, the SDP). A dense C costs ``8 (n d)^2`` bytes: 7 GB at n = 10^4.
 
-``apply_batch`` and ``adjoint_batch`` apply one map to a batch of swarms ``(runs, n_agents,
-dim)`` (the Monte Carlo engine, ``docs/batching.md``); row ``b`` equals the one-swarm form of
-row ``b`` to the bit, so a batched run reproduces its one-run twin exactly.
+Both work over leading axes: a batch of swarms ``(runs, n_agents, dim)`` gives ``(runs, rows)``
+and back (the Monte Carlo engine, ``docs/batching.md``), and row ``b`` has the bits that swarm
+``b`` alone gives.
 """
 
 from __future__ import annotations
@@ -20,8 +20,13 @@ from functools import cached_property
 import numpy as np
 
 
+def _flat(x: np.ndarray) -> np.ndarray:
+    """Positions ``(..., n, d)`` read agent-major, ``(..., n d)``."""
+    return x.reshape(-1) if x.ndim == 2 else x.reshape(x.shape[:-2] + (-1,))
+
+
 class GoalMap(ABC):
-    """A linear map from positions ``(n_agents, dim)`` to ``rows`` goal coordinates."""
+    """A linear map from positions ``(..., n_agents, dim)`` to ``rows`` goal coordinates ``(..., rows)``."""
 
     n_agents: int
     dim: int
@@ -33,11 +38,11 @@ class GoalMap(ABC):
 
     @abstractmethod
     def apply(self, x: np.ndarray) -> np.ndarray:
-        """``C x`` for positions (or velocities) ``x`` of shape ``(n_agents, dim)``; ``(rows,)``."""
+        """``C x`` for positions (or velocities) ``x`` of shape ``(..., n_agents, dim)``; ``(..., rows)``."""
 
     @abstractmethod
     def adjoint(self, e: np.ndarray) -> np.ndarray:
-        """``C^T e`` for ``e`` of shape ``(rows,)``, as ``(n_agents, dim)``."""
+        """``C^T e`` for ``e`` of shape ``(..., rows)``, as ``(..., n_agents, dim)``."""
 
     @abstractmethod
     def dense(self) -> np.ndarray:
@@ -51,15 +56,10 @@ class GoalMap(ABC):
         ``C^T C = P kron I_dim``: so for every map that treats an agent's axes alike."""
         return True
 
-    # A map without a vectorized form is applied run by run: exact, only slower.
-
-    def apply_batch(self, x: np.ndarray) -> np.ndarray:
-        """``C x_b`` for each swarm of ``x`` ``(runs, n_agents, dim)``; ``(runs, rows)``."""
-        return np.stack([self.apply(row) for row in x]).reshape(len(x), self.rows)
-
-    def adjoint_batch(self, e: np.ndarray) -> np.ndarray:
-        """``C^T e_b`` for each row of ``e`` ``(runs, rows)``; ``(runs, n_agents, dim)``."""
-        return np.stack([self.adjoint(row) for row in e]).reshape(len(e), self.n_agents, self.dim)
+    def _agents(self, e: np.ndarray) -> np.ndarray:
+        """Goal coordinates ``(..., n d)`` as agents ``(..., n, d)``."""
+        agents = (self.n_agents, self.dim)
+        return e.reshape(agents) if e.ndim == 1 else e.reshape(e.shape[:-1] + agents)
 
 
 @dataclass(frozen=True)
@@ -71,16 +71,10 @@ class Identity(GoalMap):
     isometry = True
 
     def apply(self, x):
-        return x.reshape(-1)
+        return x.reshape(-1) if x.ndim == 2 else _flat(x)
 
     def adjoint(self, e):
-        return e.reshape(self.n_agents, self.dim)
-
-    def apply_batch(self, x):
-        return x.reshape(len(x), -1)
-
-    def adjoint_batch(self, e):
-        return e.reshape(len(e), self.n_agents, self.dim)
+        return e.reshape(self.n_agents, self.dim) if e.ndim == 1 else self._agents(e)
 
     def dense(self):
         return np.eye(self.n_agents * self.dim)
@@ -99,20 +93,12 @@ class Mask(GoalMap):
         return len(self.index)
 
     def apply(self, x):
-        return x.reshape(-1)[self.index]
+        return _flat(x)[..., self.index]
 
     def adjoint(self, e):
-        out = np.zeros(self.n_agents * self.dim)
-        out[self.index] = e
-        return out.reshape(self.n_agents, self.dim)
-
-    def apply_batch(self, x):
-        return x.reshape(len(x), -1)[:, self.index]
-
-    def adjoint_batch(self, e):
-        out = np.zeros((len(e), self.n_agents * self.dim))
-        out[:, self.index] = e
-        return out.reshape(len(e), self.n_agents, self.dim)
+        out = np.zeros((*e.shape[:-1], self.n_agents * self.dim))
+        out[..., self.index] = e
+        return self._agents(out)
 
     def dense(self):
         return np.eye(self.n_agents * self.dim)[self.index]
@@ -131,18 +117,11 @@ class Centering(GoalMap):
     dim: int
 
     def apply(self, x):
-        return (x - x.mean(axis=0)).reshape(-1)
+        return _flat(x - x.mean(axis=-2, keepdims=True))
 
     def adjoint(self, e):
-        e = e.reshape(self.n_agents, self.dim)
-        return e - e.mean(axis=0)
-
-    def apply_batch(self, x):
-        return (x - x.mean(axis=1, keepdims=True)).reshape(len(x), -1)
-
-    def adjoint_batch(self, e):
-        e = e.reshape(len(e), self.n_agents, self.dim)
-        return e - e.mean(axis=1, keepdims=True)
+        e = self._agents(e)
+        return e - e.mean(axis=-2, keepdims=True)
 
     def dense(self):
         n = self.n_agents
@@ -164,7 +143,7 @@ class Differences(GoalMap):
         return len(self.first) * self.dim
 
     def apply(self, x):
-        return (x[self.first] - x[self.second]).reshape(-1)
+        return _flat(x[..., self.first, :] - x[..., self.second, :])
 
     @cached_property
     def _simple(self) -> bool:
@@ -173,26 +152,15 @@ class Differences(GoalMap):
         return len(np.unique(self.first)) == len(self.first) and bool(np.all(self.second == self.second[0]))
 
     def adjoint(self, e):
-        e = e.reshape(len(self.first), self.dim)
-        out = np.zeros((self.n_agents, self.dim))
+        e = e.reshape(*e.shape[:-1], len(self.first), self.dim)
+        out = np.zeros((*e.shape[:-2], self.n_agents, self.dim))
         if self._simple:
-            out[self.first] = e
-            out[self.second[0]] -= e.sum(axis=0)
+            out[..., self.first, :] = e
+            out[..., self.second[0], :] -= e.sum(axis=-2)
         else:
-            np.add.at(out, self.first, e)
-            np.subtract.at(out, self.second, e)
-        return out
-
-    def apply_batch(self, x):
-        return (x[:, self.first] - x[:, self.second]).reshape(len(x), -1)
-
-    def adjoint_batch(self, e):
-        if not self._simple:
-            return super().adjoint_batch(e)
-        e = e.reshape(len(e), len(self.first), self.dim)
-        out = np.zeros((len(e), self.n_agents, self.dim))
-        out[:, self.first] = e
-        out[:, self.second[0]] -= e.sum(axis=1)
+            agents, rows = np.moveaxis(out, -2, 0), np.moveaxis(e, -2, 0)  # views, agents first
+            np.add.at(agents, self.first, rows)
+            np.subtract.at(agents, self.second, rows)
         return out
 
     def dense(self):

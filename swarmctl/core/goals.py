@@ -14,33 +14,50 @@ with no per-agent code and in O(n) time and memory,
 * the optimal hold time along ``w`` (eq. 31 generalised):
   ``tau = max(0, (d - C x) . C w / |C w|^2)``, exact because V is quadratic in tau.
 
-:class:`GoalBatch` holds the goals of many runs that share C and differ in d, and gives the
-same quantities for a batch of swarms ``(runs, n, d)`` (``docs/batching.md``).
+The targets ``d`` may carry a leading axis of runs ``(runs, m)``: the goals of a batch of runs
+that share C (:meth:`Goal.stack`), whose quantities come per run for a batch of swarms
+``(runs, n, d)``, each rounded as the run alone rounds it (``docs/batching.md``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, is_dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from functools import cached_property
-from typing import Sequence
 
 import numpy as np
 
-from .goal_maps import Centering, Differences, GoalMap, Identity, Mask
+from .goal_maps import Centering, Differences, GoalMap, Identity, Mask, _flat
+
+#: Eq. (31)'s step is 0 when ``|C w|^2 <= NO_MOTION |w|^2``: ``w`` does not move V (e.g.
+#: identical thrusts under a meeting goal), and dividing would give an absurd step.
+NO_MOTION = 1e-24
+
+
+def _dot(a: np.ndarray, b: np.ndarray):
+    """``a . b`` over the last axis: a float for two vectors, an array for stacks ``(..., m)``.
+
+    A stack of ``(1, m) @ (m, 1)`` products is BLAS's ddot on every row, the very call of the
+    one-vector ``a @ b``, so a batch rounds as one run does (``einsum`` and ``sum`` add in other
+    orders, which the step counts of long runs would show)."""
+    if a.ndim == 1:
+        return float(a @ b)
+    return (a[:, None, :] @ b[:, :, None])[:, 0, 0] if a.ndim == 2 else (a[..., None, :] @ b[..., :, None])[..., 0, 0]
 
 
 @dataclass(frozen=True, eq=False)
 class Goal:
-    """A goal ``V = 1/2 |C x - d|^2``; build one with the named constructors below."""
+    """A goal ``V = 1/2 |C x - d|^2``; build one with the named constructors below, the goals of
+    a batch of runs with :meth:`stack`."""
 
     kind: str
     map: GoalMap  # C, applied without forming it
-    d: np.ndarray  # (m,)
+    d: np.ndarray  # (m,), or (runs, m) for a batch
     n_agents: int
     dim: int
     description: str
-    markers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # static points to draw, (k, d)
+    markers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # static points to draw, ([runs,] k, d)
     # (positions, d - C x) of the last read-only positions seen: the loop's objective after a
     # step and the controller's residual before the next one read the same state.
     _last: tuple | None = field(default=None, init=False, repr=False, compare=False)
@@ -110,6 +127,30 @@ class Goal:
         return cls("coordinates", Mask(n_agents, dim, np.array(rows, dtype=int)), np.array(values), n_agents, dim,
                    f"{len(rows)} coordinate targets", np.zeros((0, dim)))
 
+    # --- batches of runs ------------------------------------------------------
+
+    @classmethod
+    def stack(cls, goals: Sequence[Goal]) -> Goal:
+        """The goals of runs that share their kind and map C as one goal whose ``d`` is ``(runs, m)``;
+        ValueError for goals that differ otherwise."""
+        if not goals:
+            raise ValueError("Expected at least one goal, got none")
+        first = goals[0]
+        for i, goal in enumerate(goals):
+            if goal.kind != first.kind or not same_map(goal.map, first.map) or goal.d.ndim != 1:
+                raise ValueError(f"Expected goals that differ only in their targets d, got goal {i} "
+                                 f"({goal.description}) next to goal 0 ({first.description})")
+        return cls(first.kind, first.map, np.stack([g.d for g in goals]), first.n_agents, first.dim,
+                   first.description, np.stack([g.markers for g in goals]))
+
+    def take(self, rows: np.ndarray) -> Goal:
+        """The goals of the runs ``rows`` (indices or a mask) of a batch, as a batch."""
+        return replace(self, d=self.d[rows], markers=self.markers[rows])
+
+    def run(self, i: int) -> Goal:
+        """The goal of run ``i`` of a batch; a single run's goal is its own run 0."""
+        return self if self.d.ndim == 1 else replace(self, d=self.d[i], markers=self.markers[i])
+
     # --- the quadratic form ---------------------------------------------------
 
     @property
@@ -123,62 +164,74 @@ class Goal:
         (ranks, the LP, the SDP). The simulation never builds it."""
         return self.map.dense()
 
+    @cached_property
+    def _shape(self) -> tuple[int, ...]:
+        """The shape of the positions of this goal's runs, ``([runs,] n, d)``."""
+        return (*self.d.shape[:-1], self.n_agents, self.dim)
+
     def _agents(self, name: str, array: np.ndarray) -> np.ndarray:
         array = np.asarray(array, dtype=float)
-        if array.shape != (self.n_agents, self.dim):
-            raise ValueError(
-                f"Expected {name} of shape ({self.n_agents}, {self.dim}) for this goal, got {array.shape}"
-            )
+        shape = array.shape
+        # One goal also serves a batch of swarms (its d broadcast over their leading axes).
+        if shape != self._shape and (self.d.ndim > 1 or shape[-2:] != self._shape):
+            raise ValueError(f"Expected {name} of shape {self._shape} for this goal, got {shape}")
         return array
 
     def error(self, positions: np.ndarray) -> np.ndarray:
-        """``d - C x``, shape ``(m,)`` (read-only when ``positions`` is: then it is cached)."""
+        """``d - C x``, shape ``(..., m)`` (read-only when ``positions`` is: then it is cached)."""
         last = self._last
         if last is not None and last[0] is positions:
             return last[1]
         e = self.d - self.map.apply(self._agents("positions", positions))
-        # Only arrays nobody can write to (read-only, owning their memory) are cached by
-        # identity; every state the model produces holds such positions.
-        if isinstance(positions, np.ndarray) and not positions.flags.writeable and positions.base is None:
+        # Only positions nobody can write to (nor their memory) are cached by identity; every
+        # state the model produces holds such positions.
+        if isinstance(positions, np.ndarray) and not positions.flags.writeable and (
+                positions.base is None or not positions.base.flags.writeable):
             e.flags.writeable = False
             object.__setattr__(self, "_last", (positions, e))
         return e
 
-    def objective(self, positions: np.ndarray) -> float:
-        """``V = 1/2 |C x - d|^2``."""
+    def objective(self, positions: np.ndarray):
+        """``V = 1/2 |C x - d|^2``: a float, or one per run ``(runs,)``."""
         e = self.error(positions)
-        return 0.5 * float(e @ e)
+        return 0.5 * (float(e @ e) if e.ndim == 1 else _dot(e, e))
 
     def residual(self, positions: np.ndarray) -> np.ndarray:
-        """Per-agent residual ``r = C^T (d - C x)``, ``(n, d)``; zero exactly at a minimum of V."""
+        """Per-agent residual ``r = C^T (d - C x)``, ``(..., n, d)``; zero exactly at a minimum of V."""
         return self.map.adjoint(self.error(positions))
 
-    def rate(self, positions: np.ndarray, velocities: np.ndarray) -> float:
-        """``-dV/dt = sum_i r_i . w_i`` when the agents move with world velocities ``w`` (n, d)."""
+    def rate(self, positions: np.ndarray, velocities: np.ndarray):
+        """``-dV/dt = sum_i r_i . w_i`` when the agents move with world velocities ``w`` ``(..., n, d)``."""
         w = self._agents("velocities", velocities)
-        return float(self.residual(positions).reshape(-1) @ w.reshape(-1))
+        return _dot(_flat(self.residual(positions)), _flat(w))
 
-    def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> float:
-        """The hold time minimizing ``V(x + tau w)`` over ``tau >= 0`` (eq. 31 generalised)."""
+    def optimal_step(self, positions: np.ndarray, velocities: np.ndarray):
+        """The hold time minimizing ``V(x + tau w)`` over ``tau >= 0`` (eq. 31 generalised): a float,
+        or one per run ``(runs,)``; 0 where ``w`` does not decrease V, NaN where a product overflowed."""
         w = self._agents("velocities", velocities)
         Cw = self.map.apply(w)
-        numerator = float(self.error(positions) @ Cw)
-        denominator = float(Cw @ Cw)
-        # A product that overflowed gives NaN, not the 0 its comparisons below would give:
-        # the closed loop stops such a run (numerical_error) instead of letting it stall.
-        if not abs(numerator) + denominator < math.inf and not (math.isfinite(numerator)
-                                                                and math.isfinite(denominator)):
-            return math.nan
-        # |C w| at round-off level relative to |w| means w does not move V (e.g. identical
-        # thrusts under a meeting goal); dividing would give an absurd step.
-        if numerator <= 0.0:
-            return 0.0
-        norm = denominator if self.map.isometry else float(np.vdot(w, w))  # |C w| = |w| under C = I
-        if norm == math.inf:
-            return math.nan
-        if denominator <= 1e-24 * norm:
-            return 0.0
-        return numerator / denominator
+        e = self.error(positions)
+        if w.ndim == 2:
+            # One run, in plain floats; the same tests as the batch's masks below. A product that
+            # overflowed gives NaN, not the 0 its comparisons would give: the closed loop stops
+            # such a run (numerical_error) instead of letting it stall.
+            numerator, denominator = float(e @ Cw), float(Cw @ Cw)
+            norm = denominator if self.map.isometry else float(np.vdot(w, w))  # |C w| = |w| under C = I
+            if not math.isfinite(numerator + denominator + norm) and (
+                    not (math.isfinite(numerator) and math.isfinite(denominator))
+                    or (numerator > 0.0 and norm == math.inf)):
+                return math.nan
+            if numerator <= 0.0 or denominator <= NO_MOTION * norm:
+                return 0.0
+            return numerator / denominator
+        numerator, denominator = _dot(e, Cw), _dot(Cw, Cw)
+        norm = denominator if self.map.isometry else _dot(_flat(w), _flat(w))
+        still = (numerator <= 0.0) | (denominator <= NO_MOTION * norm)
+        step = np.where(still, 0.0, numerator / np.where(still, 1.0, denominator))
+        if not math.isfinite(float(numerator.sum() + denominator.sum() + norm.sum())):
+            bad = ~(np.isfinite(numerator) & np.isfinite(denominator)) | ((numerator > 0.0) & (norm == math.inf))
+            step = np.where(bad, np.nan, step)
+        return step
 
     def targets(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Where the goal wants each agent when the swarm is at ``positions`` ``(n, d)``: targets
@@ -212,15 +265,6 @@ class Goal:
         return not self.map.rotation_invariant()
 
 
-def rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a_b . b_b`` for each row of two ``(runs, m)`` arrays.
-
-    A stack of ``(1, m) @ (m, 1)`` products is BLAS's ddot on every row, the very call of
-    the one-run ``a @ b``, so the batch rounds as one run does (``einsum`` and ``sum`` add
-    in other orders, which the step counts of long runs would show)."""
-    return (a[:, None, :] @ b[:, :, None])[:, 0, 0]
-
-
 def same_map(a: GoalMap, b: GoalMap) -> bool:
     """True when two goal maps are the same C (equal fields, arrays compared by value)."""
     if a is b:
@@ -235,61 +279,3 @@ def same_map(a: GoalMap, b: GoalMap) -> bool:
         elif x != y:
             return False
     return True
-
-
-@dataclass(frozen=True, eq=False)
-class GoalBatch:
-    """The goals of ``runs`` runs that share their map C and differ only in ``d`` ``(runs, m)``.
-
-    Each method takes a batch of swarms ``(runs, n, dim)``, row b for goal b, and returns per
-    run what the one-run :class:`Goal` method returns, rounded the same way.
-    """
-
-    kind: str
-    map: GoalMap
-    d: np.ndarray  # (runs, m)
-
-    @classmethod
-    def of(cls, goals: Sequence[Goal]) -> GoalBatch:
-        """Stack the targets of goals of one kind with one map; raise ValueError otherwise."""
-        if not goals:
-            raise ValueError("Expected at least one goal, got none")
-        first = goals[0]
-        for i, goal in enumerate(goals):
-            if goal.kind != first.kind or not same_map(goal.map, first.map):
-                raise ValueError(f"Expected goals that differ only in their targets d, got goal {i} "
-                                 f"({goal.description}) next to goal 0 ({first.description})")
-        return cls(first.kind, first.map, np.stack([goal.d for goal in goals]))
-
-    def take(self, rows: np.ndarray) -> GoalBatch:
-        """The goals ``rows`` (indices into this batch), in that order."""
-        return GoalBatch(self.kind, self.map, self.d[rows])
-
-    def error(self, positions: np.ndarray) -> np.ndarray:
-        """``d - C x`` per run, ``(runs, m)``."""
-        return self.d - self.map.apply_batch(positions)
-
-    def objective(self, positions: np.ndarray) -> np.ndarray:
-        """``V = 1/2 |C x - d|^2`` per run, ``(runs,)``."""
-        e = self.error(positions)
-        return 0.5 * rowdot(e, e)
-
-    def residual(self, positions: np.ndarray) -> np.ndarray:
-        """``r = C^T (d - C x)`` per run, ``(runs, n, dim)``."""
-        return self.map.adjoint_batch(self.error(positions))
-
-    def optimal_step(self, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-        """:meth:`Goal.optimal_step` per run, ``(runs,)``: 0 where ``w`` does not decrease V."""
-        Cw = self.map.apply_batch(velocities)
-        numerator = rowdot(self.error(positions), Cw)
-        denominator = rowdot(Cw, Cw)
-        flat = velocities.reshape(len(velocities), -1)
-        norm = rowdot(flat, flat)
-        still = (numerator <= 0.0) | (denominator <= 1e-24 * norm)
-        step = np.where(still, 0.0, numerator / np.where(still, 1.0, denominator))
-        if not math.isfinite(float(numerator.sum() + denominator.sum() + norm.sum())):  # as Goal.optimal_step
-            bad = ~(np.isfinite(numerator) & np.isfinite(denominator))
-            if not self.map.isometry:
-                bad |= (numerator > 0.0) & (norm == np.inf)
-            step = np.where(bad, np.nan, step)
-        return step

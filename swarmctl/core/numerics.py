@@ -3,15 +3,13 @@
 LAPACK's SVD does not return on some non-finite input (``np.linalg.svd`` of a 3x3 matrix
 holding ``inf`` spins forever), so every SVD of the theory and control layers goes
 through :func:`finite_svd`, which raises :class:`NumericalError` instead. The closed
-loops (``swarmctl.sim.loop``, ``swarmctl.sim.batch``) turn that exception, a non-finite
-objective, actuation time or step duration into the run status ``numerical_error``
-(``docs/model.md``).
+loop (``swarmctl.sim.loop``) turns that exception, a non-finite objective, actuation time
+or step duration into the run status ``numerical_error`` (``docs/model.md``).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Mapping
 
 import numpy as np
 
@@ -23,14 +21,7 @@ class NumericalError(ArithmeticError, ValueError):
     """A quantity is not finite; the message names it and, in brackets, the likely cause.
 
     Also a ValueError: the public entry points that refuse a non-finite argument keep
-    raising what they raised.
-
-    ``runs`` (batched code only) maps the index of each faulty run of a batch to its
-    message, the one the one-run code raises for it."""
-
-    def __init__(self, message: str, runs: Mapping[int, str] | None = None):
-        super().__init__(message)
-        self.runs = dict(runs) if runs is not None else None
+    raising what they raised."""
 
 
 def nonfinite_word(values) -> str:

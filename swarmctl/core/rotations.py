@@ -117,27 +117,32 @@ def det(R: np.ndarray) -> float:
 
 def project_to_rotation(M: np.ndarray, quantity: str = "the matrix to project onto SO(d)",
                         cause: str = CAUSE) -> np.ndarray:
-    """The rotation nearest to ``M`` in Frobenius norm (special SVD).
+    """The rotation nearest to ``M`` in Frobenius norm (special SVD), for one matrix or a stack ``(..., d, d)``.
 
     This is also the solution of Wahba's problem ``argmax_R tr(R^T M)``: with
     ``M = sum_i r_i v_i^T`` it maximizes ``sum_i r_i . R v_i`` over SO(d)
-    (docs/greedy.md). Works for any ``d`` and for batches ``(..., d, d)``.
-    A non-finite ``M`` raises :class:`~swarmctl.core.numerics.NumericalError`
+    (docs/greedy.md). A non-finite ``M`` raises :class:`~swarmctl.core.numerics.NumericalError`
     ``"{quantity} is inf ({cause})"`` (LAPACK's SVD may never return on it).
+
+    A reflection ``U W^T`` is fixed by flipping the axis of the smallest singular value (U's last
+    column) and multiplying again, matrix by matrix, so each matrix of a stack has the bits it has
+    alone (a stacked SVD calls LAPACK per matrix; ``docs/batching.md``). ``U W^T`` is orthogonal to
+    round-off, so the sign of its determinant is never in doubt.
     """
     M = np.asarray(M, dtype=float)
     require_finite(M, quantity, cause)
     U, _, Wt = np.linalg.svd(M)
+    R = U @ Wt
     if M.ndim == 2:
-        R = U @ Wt
-        if det(R) < 0:  # a reflection: flip the axis of the smallest singular value
+        if det(R) < 0:
             U[:, -1] = -U[:, -1]
             R = U @ Wt
         return R
-    signs = np.sign(np.linalg.det(U @ Wt))  # U and W are orthogonal, so each det is +-1
-    D = np.broadcast_to(np.eye(M.shape[-1]), M.shape).copy()
-    D[..., -1, -1] = signs
-    return U @ D @ Wt
+    flip = np.linalg.det(R) < 0
+    if flip.any():
+        U[flip, :, -1] = -U[flip, :, -1]
+        R[flip] = U[flip] @ Wt[flip]
+    return R
 
 
 def is_rotation(R: np.ndarray, atol: float = 1e-9) -> bool:

@@ -5,7 +5,12 @@ Array shapes (one convention for the whole package):
 * positions, thrust: ``(n_agents, d)`` — one row per agent, ``d = 3`` in space and
   ``d = 2`` for the planar model of the paper's §II;
 * orientation: ``(d, d)``, a rotation mapping body to world coordinates;
-* batches of swarms: ``(runs, n_agents, d)``; time series: ``(steps, n_agents, d)``.
+* batches of swarms: ``(runs, n_agents, d)``, orientations ``(runs, d, d)``, times ``(runs,)``;
+  time series: ``(steps, n_agents, d)``.
+
+A :class:`SwarmState` holds one run, or a batch of runs on a leading axis (the Monte Carlo
+engine, ``docs/batching.md``); :func:`world` and :meth:`SwarmState.hold` work on both, so a
+single run is a batch of one without the axis.
 
 Kinematics (eq. 28): ``dx_i/dt = R(t) v_i``. Every command is integrated exactly:
 a held orientation gives a straight line, a revolution at a constant rate gives the
@@ -14,7 +19,10 @@ closed form of docs/model.md. There is no time stepping and no I/O here.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -43,24 +51,36 @@ def _frozen(array: np.ndarray) -> np.ndarray:
 def _same(a: np.ndarray, b: np.ndarray) -> bool:
     """Two small vectors equal to round-off (a check on every step: plain floats are cheapest)."""
     a, b = a.tolist(), b.tolist()
-    return max(abs(x - y) for x, y in zip(a, b)) <= 1e-12 * max(1.0, max(map(abs, b)))
+    return max(abs(x - y) for x, y in zip(a, b, strict=True)) <= 1e-12 * max(1.0, *map(abs, b))
+
+
+def world(thrust: np.ndarray, orientation: np.ndarray) -> np.ndarray:
+    """World-frame velocities ``R v_i`` of body-frame thrusts ``(..., n, d)`` under orientations
+    ``(..., d, d)``: ``thrust @ R^T``, matrix by matrix (each matrix of a stack rounds as it does alone)."""
+    turned = orientation.T if orientation.ndim == 2 else orientation.swapaxes(-1, -2)
+    return thrust @ np.ascontiguousarray(turned)  # a transposed view is 6x slower in BLAS
+
+
+def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray:
+    return arrays[0][None] if len(arrays) == 1 else _frozen(np.stack(arrays))
 
 
 @dataclass(frozen=True)
 class SwarmState:
-    """An immutable snapshot of the swarm.
+    """An immutable snapshot of the swarm, or of a batch of swarms on a leading axis.
 
-    Build one with :meth:`SwarmState.create`; every command returns a new state.
+    Build one with :meth:`SwarmState.create` (a batch with :meth:`stack`); every command
+    returns a new state.
     """
 
-    positions: np.ndarray  # (n, d), world frame
-    thrust: np.ndarray  # (n, d), body frame; |v_i| is agent i's speed
-    orientation: np.ndarray  # (d, d), body -> world
-    time: float = 0.0  # actuation time spent so far
+    positions: np.ndarray  # (n, d) or (runs, n, d), world frame
+    thrust: np.ndarray  # like positions, body frame; |v_i| is agent i's speed
+    orientation: np.ndarray  # (d, d) or (runs, d, d), body -> world
+    time: Any = 0.0  # actuation time spent so far: a float, (runs,) for a batch
 
     @classmethod
     def create(cls, positions, thrust, orientation=None, time: float = 0.0) -> SwarmState:
-        """Validate shapes and build a state; the orientation defaults to the identity."""
+        """Validate shapes and build the state of one run; the orientation defaults to the identity."""
         positions = check_agents("positions", positions)
         thrust = check_agents("thrust", thrust, dim=positions.shape[1])
         if thrust.shape != positions.shape:
@@ -69,25 +89,41 @@ class SwarmState:
             )
         speeds = np.linalg.norm(thrust, axis=1)
         if np.any(speeds == 0.0):
-            raise ValueError(f"Expected non-zero thrust vectors, got zero for agents {np.flatnonzero(speeds == 0).tolist()}")
+            raise ValueError("Expected non-zero thrust vectors, got zero for agents "
+                             f"{np.flatnonzero(speeds == 0).tolist()}")
         d = positions.shape[1]
         R = np.eye(d) if orientation is None else np.asarray(orientation, dtype=float)
         if R.shape != (d, d) or not rotations.is_rotation(R, atol=1e-8):
             raise ValueError(f"Expected orientation to be a rotation of shape ({d}, {d}), got {R.shape} {R.tolist()}")
         return cls(positions, thrust, R, float(time))
 
+    @classmethod
+    def stack(cls, states: Sequence[SwarmState]) -> SwarmState:
+        """One-run states of equal shape as a batch, run ``i`` on row ``i`` of the leading axis."""
+        return cls(_stacked([s.positions for s in states]), _stacked([s.thrust for s in states]),
+                   _stacked([s.orientation for s in states]), np.array([s.time for s in states], dtype=float))
+
+    def run(self, i: int) -> SwarmState:
+        """Run ``i`` of a batch (views of its rows); a single run is its own run 0."""
+        if self.positions.ndim == 2:
+            return self
+        return SwarmState(self.positions[i], self.thrust[i], self.orientation[i], float(self.time[i]))
+
+    def take(self, rows: np.ndarray) -> SwarmState:
+        """The runs ``rows`` (indices or a mask over the leading axis) of a batch, as a batch."""
+        return SwarmState(_frozen(self.positions[rows]), self.thrust[rows], self.orientation[rows], self.time[rows])
+
     @property
     def n_agents(self) -> int:
-        return self.positions.shape[0]
+        return self.positions.shape[-2]
 
     @property
     def dim(self) -> int:
-        return self.positions.shape[1]
+        return self.positions.shape[-1]
 
     def world_thrust(self, orientation: np.ndarray | None = None) -> np.ndarray:
-        """Velocities ``R v_i`` in the world frame, ``(n, d)``."""
-        R = self.orientation if orientation is None else orientation
-        return self.thrust @ np.ascontiguousarray(R.T)  # a transposed view is 6x slower in BLAS
+        """Velocities ``R v_i`` in the world frame, shaped like the positions (:func:`world`)."""
+        return world(self.thrust, self.orientation if orientation is None else orientation)
 
     # --- commands -------------------------------------------------------------
 
@@ -98,27 +134,43 @@ class SwarmState:
             raise ValueError(f"Expected dR to be a rotation of shape ({self.dim}, {self.dim}), got {dR.tolist()}")
         return replace(self, orientation=rotations.compose(self.orientation, dR, frame))
 
-    def hold(self, orientation: np.ndarray, duration: float, world_thrust: np.ndarray | None = None) -> SwarmState:
+    def hold(self, orientation: np.ndarray, duration, world_thrust: np.ndarray | None = None) -> SwarmState:
         """Turn instantly to the absolute ``orientation`` and hold it for ``duration >= 0``:
         ``R <- orientation``, ``x_i <- x_i + duration R v_i``. The step of every feedback
         controller; one pass over the agents, and no re-orthonormalisation, since the
-        orientation is set rather than composed. ``world_thrust``, when given, is
-        ``R v_i`` as the caller already computed it (``world_thrust(orientation)``): it
-        saves a pass over the agents, and its first row is checked."""
+        orientation is set rather than composed. A batch holds one orientation ``(runs, d, d)``
+        and one duration ``(runs,)`` per run. ``world_thrust``, when given, is ``R v_i`` as the
+        caller already computed it (:func:`world`): it saves a pass over the agents. One run's
+        orientation and first world-thrust row are checked; a batch's come from its controller's
+        batched decision and only their shapes are (checking every run costs more than the step)."""
         R = np.asarray(orientation, dtype=float)
-        if R.shape != (self.dim, self.dim) or not rotations.is_rotation(R, atol=1e-8):
-            raise ValueError(f"Expected an orientation that is a rotation of shape ({self.dim}, {self.dim}), "
-                             f"got {R.tolist()}")
-        if not duration >= 0.0:
-            raise ValueError(f"Expected a hold duration >= 0, got {duration}")
-        if duration == 0.0:
-            return SwarmState(self.positions, self.thrust, R, self.time)
+        if R.ndim == 2:
+            if R.shape != self.orientation.shape or not rotations.is_rotation(R, atol=1e-8):
+                raise ValueError(f"Expected an orientation that is a rotation of shape {self.orientation.shape}, "
+                                 f"got {R.tolist()}")
+            if not duration >= 0.0:
+                raise ValueError(f"Expected a hold duration >= 0, got {duration}")
+            if world_thrust is None:
+                world_thrust = world(self.thrust, R)
+            elif world_thrust.shape != self.thrust.shape or not _same(world_thrust[0], R @ self.thrust[0]):
+                raise ValueError(f"Expected world_thrust = thrust @ orientation.T of shape {self.thrust.shape}, "
+                                 f"got shape {world_thrust.shape} that does not match it")
+            if duration == 0.0:
+                return SwarmState(self.positions, self.thrust, R, self.time)
+            return SwarmState(_frozen(self.positions + duration * world_thrust), self.thrust, R, self.time + duration)
+        tau = np.asarray(duration, dtype=float)
+        shortest = tau.min() if tau.shape == self.time.shape and R.shape == self.orientation.shape else math.nan
+        if not shortest >= 0.0:
+            raise ValueError(f"Expected an orientation {self.orientation.shape} and a duration >= 0 per run, "
+                             f"got {R.shape} and {duration}")
         if world_thrust is None:
-            world_thrust = self.thrust @ np.ascontiguousarray(R.T)
-        elif world_thrust.shape != self.thrust.shape or not _same(world_thrust[0], R @ self.thrust[0]):
-            raise ValueError(f"Expected world_thrust = thrust @ orientation.T of shape {self.thrust.shape}, "
-                             f"got shape {world_thrust.shape} that does not match it")
-        return SwarmState(_frozen(self.positions + duration * world_thrust), self.thrust, R, self.time + duration)
+            world_thrust = world(self.thrust, R)
+        elif world_thrust.shape != self.thrust.shape:
+            raise ValueError(f"Expected world_thrust of shape {self.thrust.shape}, got {world_thrust.shape}")
+        moved = self.positions + tau[:, None, None] * world_thrust
+        if shortest == 0.0:  # a run held for no time stays where it is (no 0 * inf, no -0.0 + 0.0)
+            moved = np.where(tau[:, None, None] == 0.0, self.positions, moved)
+        return SwarmState(_frozen(moved), self.thrust, R, self.time + tau)
 
     def translate(self, duration: float) -> SwarmState:
         """Hold the orientation for ``duration >= 0``: ``x_i <- x_i + duration R v_i`` (eq. 32)."""
@@ -126,7 +178,7 @@ class SwarmState:
             raise ValueError(f"Expected a translation duration >= 0, got {duration}")
         return replace(
             self,
-            positions=_frozen(self.positions + duration * self.world_thrust()),
+            positions=_frozen(self.positions + duration * world(self.thrust, self.orientation)),
             time=self.time + duration,
         )
 

@@ -1,30 +1,31 @@
-"""Monte Carlo repetitions advanced together (``swarmctl.sim.batch``), chosen by the runner.
+"""Monte Carlo repetitions advanced together (``swarmctl.sim.loop.simulate_runs``), chosen by the runner.
 
 The repetitions of one grid point and variant share their spec and differ only in their
-seeded streams; where the controller and noise support it (exact greedy, random
-rotations; thrust and position noise) they run as one batch ``(B, n, d)``, which gives
-each run exactly the numbers the one-run engine gives (``docs/batching.md``). The runner
-groups them here: :func:`batches` splits a plan's tasks into groups (at most one per
-worker, and small enough to keep every step of every run in memory), and
-:func:`run_batch` is what a worker executes for a group. A group of one, or one that
-cannot be batched, runs through the one-run engine, task by task.
+seeded streams, so they run as one batch ``(B, n, d)``, whatever the controller, which gives
+each run exactly the numbers it gives alone (``docs/batching.md``). The runner groups them
+here: :func:`batches` splits a plan's tasks into groups (at most one per worker, and small
+enough for the frames their recorders hold at once), and :func:`run_batch` is what a worker
+executes for a group, of one run or more. Runs that are not one batch (``NotBatchable``) run
+one by one; any other failure of a batch fails its runs, each with the traceback.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import replace
-from datetime import datetime, timezone
-from typing import Callable, Sequence
+import traceback
+from collections.abc import Callable, Sequence
+from datetime import UTC, datetime
 
 from swarmctl.io.store import ResultsDir
+from swarmctl.sim.loop import simulate_runs
+from swarmctl.sim.runs import NotBatchable, identical_inputs
 
 from .build import RunOutcome, build
 from .spec import ExperimentSpec
 from .sweep import RunTask
 
-#: A batch keeps every step of every run until it ends (the runs' frames): at most this many
-#: agent-steps in one batch (``B x (max_steps + 1) x n``, about 50 bytes each).
+#: The runs of a batch stream their frames side by side, each recorder holding up to a chunk of
+#: rows: at most this many agent-steps in one batch (``B x (max_steps + 1) x n``, about 50 bytes each).
 BATCH_AGENT_STEPS = 20_000_000
 
 
@@ -49,51 +50,33 @@ def batches(tasks: Sequence[RunTask], workers: int = 1) -> list[list[RunTask]]:
 
 
 def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """Run tasks of one spec together and write each run's outputs; their records. Any process."""
-    from swarmctl.sim.batch import identical_inputs, simulate_batch, supports_batch
+    """Run tasks of one spec together (one task: alone) and write each run's outputs; their records.
+    Any process. A failed run is data: its record says ``failed``, with the traceback."""
+    from .campaign import finish, run_recorders
 
-    from .campaign import finish, run_recorders, run_task
-
-    if len(jobs) == 1:
-        return [run_task(jobs[0], on_step)]
     store = ResultsDir(jobs[0]["out"])
     specs = [ExperimentSpec.model_validate(job["spec"]) for job in jobs]
-    started_at = datetime.now(timezone.utc)
+    started_at = datetime.now(UTC)
+    recorders = [run_recorders(spec, store, job["key"], bool(job["record"]))
+                 for spec, job in zip(specs, jobs, strict=True)]
+    engine = "single" if len(jobs) == 1 else "batched"
+    start = time.perf_counter()
     try:
-        problems = [build(spec, (job["grid_index"], job["repetition"])) for spec, job in zip(specs, jobs)]
-        first = problems[0]
-        if not supports_batch(first.controller, first.disturbances):
-            raise _NotBatched
-        shared = identical_inputs(problems)
-        first.controller.warm_up()
-        start = time.perf_counter()
-        results = simulate_batch(problems, on_step)
+        problems = [build(spec, (job["grid_index"], job["repetition"])) for spec, job in zip(specs, jobs, strict=True)]
+        engine = "shared" if len(jobs) > 1 and identical_inputs(problems) else engine
+        problems[0].controller.warm_up()
+        start = time.perf_counter()  # the simulation only: not the build, not a first import
+        results = simulate_runs(problems, on_step, [[r for r in pair if r is not None] for pair in recorders])
         seconds = (time.perf_counter() - start) / len(jobs)
-    except Exception:  # noqa: BLE001 - not batchable, or one run is bad: the one-run engine says which
-        return [run_task(job, on_step) for job in jobs]
-    engine = "shared" if shared else "batched"
-    records = []
-    for spec, job, result in zip(specs, jobs, results):
-        shown, writer = run_recorders(spec, store, job["key"], bool(job["record"]))
-        _replay(result, [r for r in (shown, writer) if r is not None])
-        if shown is not None:  # the recording shows what its recorder kept, as after a single run
-            result = replace(result, frames=shown.frames())
-        outcome = RunOutcome(result, result.status, result.message, seconds, started_at)
-        records.append(finish(store, job, spec, outcome, shown, writer, engine, len(jobs)))
-    return records
-
-
-class _NotBatched(Exception):
-    """The controller or the noise has no batched form."""
-
-
-def _replay(result, recorders: Sequence) -> None:
-    """Hand a batched run's frames (every step, every agent) to its recorders, as the loop would have."""
-    positions, thrust = result.frames.positions, result.frames.world_thrust
-    last = result.steps
-    for recorder in recorders:
-        for step in range(last + 1):
-            if recorder.wants(step) or step == last:
-                agents = recorder.agents
-                recorder.emit(step, positions[step] if agents is None else positions[step][agents],
-                              thrust[step] if agents is None else thrust[step][agents])
+        outcomes = [RunOutcome(result, result.status, result.message, seconds, started_at) for result in results]
+    except NotBatchable:  # not one batch after all: each run alone
+        for _, writer in recorders:
+            if writer is not None:
+                writer.abort()
+        return [record for job in jobs for record in run_batch([job], on_step)]
+    except Exception as exc:  # noqa: BLE001 - a failed run is data: each run of the batch is recorded failed
+        seconds = (time.perf_counter() - start) / len(jobs)
+        outcomes = [RunOutcome(None, "failed", f"{type(exc).__name__}: {exc}", seconds, started_at,
+                               traceback.format_exc())] * len(jobs)
+    return [finish(store, job, spec, outcome, shown, writer, engine, len(jobs))
+            for spec, job, outcome, (shown, writer) in zip(specs, jobs, outcomes, recorders, strict=True)]

@@ -1,45 +1,28 @@
-"""From a resolved run spec to the simulation's inputs, and one run.
+"""From a resolved run spec to the simulation's inputs, and what one run gave.
 
 ``build`` turns a run's spec and seed material into the simulation's inputs (initial
-state, goal, controller, stop rule, generators); ``execute`` runs it and never raises
-(a failure is a ``failed`` outcome with its traceback). Plans of many runs, their
-files and executors are in :mod:`swarmctl.experiment.campaign`.
+state, goal, controller, stop rule, generators); a :class:`RunOutcome` is a run's result or
+its failure. Runs are executed in groups by :mod:`swarmctl.experiment.batching`; plans of
+many runs, their files and executors are in :mod:`swarmctl.experiment.campaign`.
 """
 
 from __future__ import annotations
 
-import time
-import traceback
 from dataclasses import dataclass
-from datetime import datetime, timezone
-from typing import Callable, Sequence
+from datetime import datetime
 
 import numpy as np
 
 from swarmctl.control import registry
-from swarmctl.control.base import Controller
 from swarmctl.core.disturbances import PositionNoise, ThrustPerturbation
 from swarmctl.core.goals import Goal
 from swarmctl.core.sampling import VECTOR_SAMPLERS
 from swarmctl.core.swarm import SwarmState
-from swarmctl.sim.frames import FrameRecorder
-from swarmctl.sim.loop import Disturbance, RunResult, simulate
+from swarmctl.sim.loop import RunResult
+from swarmctl.sim.runs import Disturbance, RunInputs
 from swarmctl.sim.stop import StopRule
 
 from .spec import AXIS_INDEX, ExperimentSpec
-
-
-@dataclass(frozen=True)
-class RunInputs:
-    """Everything ``simulate`` needs for one run."""
-
-    state: SwarmState
-    goal: Goal
-    controller: Controller
-    stop: StopRule
-    rng: np.random.Generator
-    disturbances: tuple[Disturbance, ...] = ()
-    noise_rng: np.random.Generator | None = None
 
 
 def _vectors(value, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
@@ -126,24 +109,3 @@ class RunOutcome:
     wall_seconds: float
     started_at: datetime
     error: str | None = None
-
-
-def execute(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0),
-            on_step: Callable[[int, float], None] | None = None,
-            recorders: Sequence[FrameRecorder] | None = None) -> RunOutcome:
-    """Run one resolved spec. An exception inside the run is caught and reported as ``failed``.
-
-    ``recorders`` receive the per-agent states (see :func:`swarmctl.sim.loop.simulate`).
-    """
-    started_at = datetime.now(timezone.utc)
-    start = time.perf_counter()
-    try:
-        problem = build(spec, spawn_key)
-        problem.controller.warm_up()
-        start = time.perf_counter()  # the simulation only: not the build, not a first import
-        result = simulate(problem.state, problem.goal, problem.controller, problem.stop, problem.rng, on_step,
-                          problem.disturbances, problem.noise_rng, recorders)
-    except Exception as exc:  # a failed run is data; the others go on
-        return RunOutcome(None, "failed", f"{type(exc).__name__}: {exc}", time.perf_counter() - start, started_at,
-                          traceback.format_exc())
-    return RunOutcome(result, result.status, result.message, time.perf_counter() - start, started_at)

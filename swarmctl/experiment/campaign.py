@@ -2,9 +2,9 @@
 
 :func:`run_plan` takes the directory's lock, refuses a directory that holds another
 experiment, skips the runs that are done, submits the others to an executor
-(:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. :func:`run_task`
-is what a worker executes: one run, its files, and its record (written last), and it
-returns the record, a small dict. A run that raises is recorded as ``failed`` and
+(:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. A worker executes
+``batching.run_batch``: a group of runs, their files, and their records (written last, by
+:func:`finish`), and it returns the records, small dicts. A run that raises is recorded as ``failed`` and
 the others go on. A ``KeyboardInterrupt`` (Ctrl-C; SIGTERM through the CLI) stops the
 workers, compacts the runs that finished and raises :class:`Interrupted`; the runs it cut
 off are not recorded (docs/signals.md). See :mod:`swarmctl.io.store` for the layout.
@@ -27,7 +27,7 @@ from swarmctl.io.store import Damaged, ResultsDir
 from swarmctl.io.verify import inspect, refuse_foreign
 
 from .batching import batches, run_batch
-from .build import RunOutcome, execute
+from .build import RunOutcome
 from .changes import describe_changes
 from .executors import InlineExecutor, stop, worker_count
 from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
@@ -70,16 +70,6 @@ def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: 
     if spec.record.trajectories:
         writer = store.trajectory_writer(key, n, _every(spec))
     return shown, writer
-
-
-def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> dict:
-    """Run one task and write its outputs; return its record. Runs in any process."""
-    store = ResultsDir(job["out"])
-    spec = ExperimentSpec.model_validate(job["spec"])
-    shown, writer = run_recorders(spec, store, job["key"], bool(job["record"]))
-    outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step,
-                      [r for r in (shown, writer) if r is not None])
-    return finish(store, job, spec, outcome, shown, writer)
 
 
 def _recorded_goal(spec: ExperimentSpec, result):

@@ -1,8 +1,8 @@
 """What a run keeps of its per-agent states: frames of every k-th step, of all agents or a sample.
 
-The loop hands each recorder the states it asks for (:meth:`FrameRecorder.wants`) and,
-at the end, the final state, which every recorder keeps whatever its stride. A
-:class:`FrameRecorder` holds its frames in memory; a subclass that overrides
+The loop hands each recorder the states of its run it asks for (:meth:`FrameRecorder.wants`)
+as the run goes, batched or not, and, at the end, the final state, which every recorder keeps
+whatever its stride. A :class:`FrameRecorder` holds its frames in memory; a subclass that overrides
 :meth:`FrameRecorder.emit` streams them instead (``swarmctl.io`` writes the trajectories
 table in chunks that way), so a large run never holds its whole path. Per-step scalars
 (time, objective, orientation) are kept for every step by the loop itself: they cost
@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarmctl.core.swarm import SwarmState
+from swarmctl.core.swarm import SwarmState, world
 
 
 @dataclass(frozen=True)
@@ -87,7 +87,7 @@ class FrameRecorder:
             positions, thrust = state.positions, state.thrust
         else:
             positions, thrust = state.positions[self.agents], state.thrust[self.agents]
-        self.emit(step, positions, thrust @ np.ascontiguousarray(state.orientation.T))
+        self.emit(step, positions, world(thrust, state.orientation))
 
     def emit(self, step: int, positions: np.ndarray, world_thrust: np.ndarray) -> None:
         """Keep one frame; override to stream frames elsewhere instead."""

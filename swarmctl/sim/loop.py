@@ -1,14 +1,23 @@
-"""The closed loop: controller -> commands -> exact model -> one recorded row per step.
+"""The closed loop: controller -> commands -> exact model -> one recorded row per step, for a batch of runs.
 
-No I/O happens here; :class:`RunResult` holds arrays, and ``swarmctl.io`` turns
-them into Parquet tables and Rerun recordings at the edge.
+One loop advances every run: :func:`simulate_runs` takes a batch of runs (repetitions of one spec,
+``sim.runs``) and advances them together, each with its own stop rule outcome, generators and
+recorders; :func:`simulate` is that loop with a batch of one. Each step asks the controllers'
+class for the batch's step (``Controller.decide``): one ``Hold`` over the batch axis, or each
+run's own commands, applied run by run. A run that stops leaves the batch: it no longer changes
+and draws nothing more, so each run's result is what it gives alone, to the bit (``docs/batching.md``).
+
+No I/O happens here; :class:`RunResult` holds arrays, and ``swarmctl.io`` turns them into
+Parquet tables and Rerun recordings at the edge. Numerical faults are reported in words (the
+``numerical_error`` status), so the loop computes with numpy's overflow warnings off.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -17,13 +26,12 @@ from swarmctl.core.commands import Command, Hold, Revolve, Translate, apply
 from swarmctl.core.goals import Goal
 from swarmctl.core.numerics import NumericalError
 from swarmctl.core.rotations import as_quaternion
-from swarmctl.core.swarm import SwarmState
+from swarmctl.core.swarm import SwarmState, world
 
 from .frames import FrameRecorder, Frames
-from .stop import NUMERICAL_ERROR, StopRule, duration_fault, numerical_message, state_fault
-
-#: A disturbance acts on the state after every control step: ``(state, rng) -> state``.
-Disturbance = Callable[[SwarmState, np.random.Generator], SwarmState]
+from .history import History
+from .runs import Disturbance, RunInputs, check_runs, identical_inputs
+from .stop import NUMERICAL_ERROR, StopRule, duration_fault, numerical_message
 
 
 @dataclass(frozen=True)
@@ -107,7 +115,8 @@ def _clip_to(commands: list[Command], time_left: float) -> list[Command]:
         if isinstance(command, (Translate, Hold)):
             duration = min(command.duration, time_left)
             time_left -= duration
-            clipped.append(Translate(duration) if isinstance(command, Translate) else Hold(command.orientation, duration, command.world_thrust))
+            clipped.append(Translate(duration) if isinstance(command, Translate)
+                           else Hold(command.orientation, duration, command.world_thrust))
         else:
             clipped.append(command)
     return clipped
@@ -149,110 +158,160 @@ def simulate(
     noise_rng: np.random.Generator | None = None,
     recorders: Sequence[FrameRecorder] | None = None,
 ) -> RunResult:
-    """Run ``controller`` from ``state`` until ``stop`` says so.
+    """Run ``controller`` from ``state`` until ``stop`` says so: :func:`simulate_runs` of one run.
 
     ``rng`` is handed to the controller at reset; ``disturbances`` (see
     ``swarmctl.core.disturbances``) act after every step with ``noise_rng``, a separate stream,
     so a run is a pure function of its inputs and the generators' seeds.
     ``on_step(step, objective)``, when given, is called after every step (progress
     display); it must not change anything. ``recorders`` receive the per-agent states
-    (default: one :class:`FrameRecorder` of every step and agent); the result's
-    ``frames`` are those of the first, and a run with ``recorders=()`` keeps none (only
-    its final state).
+    (default: every step and agent is kept); the result's ``frames`` are those of the
+    first, and a run with ``recorders=()`` keeps none (only its final state).
     """
-    if (state.n_agents, state.dim) != (goal.n_agents, goal.dim):
-        raise ValueError(
-            f"Expected a goal for {state.n_agents} agents in {state.dim}D, "
-            f"got one for {goal.n_agents} agents in {goal.dim}D"
-        )
-    if disturbances and noise_rng is None:
-        raise ValueError("Expected a noise_rng for the disturbances, got None")
-    if not isinstance(controller, Controller):
-        raise TypeError(f"Expected a swarmctl.control.Controller, got {type(controller).__name__}")
-    recorders = (FrameRecorder(),) if recorders is None else tuple(recorders)
-    with _single_threaded_blas():
-        status, message, state, series = _run(state, goal, controller, stop, rng, on_step, disturbances,
-                                              noise_rng, recorders)
-    step = len(series[0]) - 1
-    for recorder in recorders:
-        recorder.add(step, state)  # the final state, whatever the stride
-    times, objectives, durations, orientations = series
-    result = RunResult(
-        status=status,
-        message=message,
-        time=np.array(times),
-        objective=np.array(objectives),
-        duration=np.array(durations),
-        orientation=np.stack(orientations),
-        frames=recorders[0].frames() if recorders else Frames.empty(state.dim),
-        final=state,
-        markers=goal.markers,
-    )
-    return with_report(result, controller.report(result))
+    run = RunInputs(state, goal, controller, stop, rng, tuple(disturbances), noise_rng)
+    return simulate_runs([run], on_step, None if recorders is None else [recorders])[0]
 
 
-def _run(state, goal, controller, stop, rng, on_step, disturbances, noise_rng, recorders):
-    """The loop itself: ``(status, message, final state, (times, objectives, durations, orientations))``."""
-    open_loop = controller.open_loop
-    try:
-        controller.reset(state, goal, rng)
-        fault = None
-    except NumericalError as exc:  # a plan computed from overflowing inputs
-        fault = str(exc)
-    times, objectives, durations, orientations = [state.time], [goal.objective(state.positions)], [0.0], \
-        [state.orientation]
-    for recorder in recorders:
-        recorder.add(0, state)
-    if fault is not None:
-        return NUMERICAL_ERROR, numerical_message(0, fault), state, (times, objectives, durations, orientations)
-    status, message = "max_steps", ""
-    while True:
-        step = len(objectives) - 1
-        value = objectives[-1]
-        if not math.isfinite(value + state.time):  # one test for both; finite almost always
-            fault = state_fault(value, state.time)
-            if fault is not None:
-                status, message = NUMERICAL_ERROR, numerical_message(step, fault)
-                break
-        if value <= stop.tol and not open_loop:
-            status, message = "converged", stop.converged_message(value, step)
-            break
-        if step >= stop.stall_steps and not open_loop:
-            before = objectives[-1 - stop.stall_steps]
-            if before - value <= stop.stall_rtol * before:
-                status, message = "stalled", stop.stalled_message(value)
-                break
-        if step >= stop.max_steps:
-            status, message = "max_steps", stop.max_steps_message(value)
-            break
-        if stop.max_time is not None and state.time >= stop.max_time:
-            status, message = "max_time", stop.max_time_message(value)
-            break
+def simulate_runs(runs: Sequence[RunInputs], on_step: Callable[[int, float], None] | None = None,
+                  recorders: Sequence[Sequence[FrameRecorder]] | None = None,
+                  share_identical: bool = True) -> list[RunResult]:
+    """Advance ``runs`` together, each until its stop rule says so; one ``RunResult`` each, the one
+    it gives alone.
+
+    The runs must be one batch (``sim.runs.check_runs``: one spec, different repetitions).
+    ``recorders[i]`` receive run i's per-agent states as the loop passes them (default: every
+    step and agent is kept in the result). With ``share_identical``, runs of
+    :func:`~swarmctl.sim.runs.identical_inputs` are run once, fed to every run's recorders, and
+    copied. ``on_step(step, objective)`` is called after every step with the largest objective
+    of the runs still going; it must not change anything.
+    """
+    if not runs:
+        return []
+    check_runs(runs)
+    if recorders is not None and len(recorders) != len(runs):
+        raise ValueError(f"Expected recorders for each of {len(runs)} runs, got {len(recorders)}")
+    shared = share_identical and len(runs) > 1 and identical_inputs(runs)
+    with _single_threaded_blas(), np.errstate(over="ignore", invalid="ignore"):
+        if shared:
+            for run in runs[1:]:  # as alone: each controller checks its run
+                run.controller.reset(run.state, run.goal, run.rng)
+            every = None if recorders is None else [[r for own in recorders for r in own]]
+            ended = _advance(runs[:1], every, on_step) * len(runs)
+        else:
+            ended = _advance(runs, recorders, on_step)
+    results = []
+    for i, (run, (status, message, final, kept)) in enumerate(zip(runs, ended, strict=True)):
+        arrays = {key: value.copy() for key, value in kept.items()} if shared else kept  # each run owns its arrays
+        if recorders is None:
+            frames = Frames(np.arange(len(arrays["time"]), dtype=np.int64), None, arrays["positions"],
+                            world(arrays["thrust"], arrays["orientation"]))
+        else:
+            frames = recorders[i][0].frames() if recorders[i] else Frames.empty(final.dim)
+        result = RunResult(status=status, message=message, time=arrays["time"], objective=arrays["objective"],
+                           duration=arrays["duration"], orientation=arrays["orientation"], frames=frames,
+                           final=final, markers=run.goal.markers)
+        results.append(with_report(result, run.controller.report(result)))
+    return results
+
+
+def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecorder]] | None,
+             on_step: Callable[[int, float], None] | None) -> list[tuple[str, str, SwarmState, dict]]:
+    """The loop itself: per run ``(status, message, final state, arrays of every step)``."""
+    first = runs[0]
+    stop, disturbances, open_loop = first.stop, tuple(first.disturbances), first.controller.open_loop
+    decide = type(first.controller).decide
+    batched = len(runs) > 1  # a single run carries no run axis: plain floats, as it always did
+    state = SwarmState.stack([run.state for run in runs]) if batched else first.state
+    goal = Goal.stack([run.goal for run in runs]) if batched else first.goal
+    controllers = [run.controller for run in runs]
+    noise_rngs: list[Any] = [run.noise_rng for run in runs]  # each a generator where there are disturbances
+    own_recorders: Sequence[Sequence[FrameRecorder]] = [()] * len(runs) if recorders is None else recorders
+    value: Any = goal.objective(state.positions)  # a float, (runs,) for a batch
+    duration: Any = np.zeros(len(runs)) if batched else 0.0
+    active = np.arange(len(runs))  # the runs on the leading axis, ascending
+    outcome: list = [None] * len(runs)
+    history = History(batched, frames=recorders is None)
+    step = 0
+    ending: dict[int, tuple[str, str]] = {}  # index into active -> how that run ends at this step
+    for i, run in enumerate(runs):
         try:
-            commands = controller(state, goal)
-        except NumericalError as exc:  # a matrix it decomposes is not finite (never handed to LAPACK)
-            status, message = NUMERICAL_ERROR, numerical_message(step, str(exc))
+            run.controller.reset(run.state, run.goal, run.rng)
+        except NumericalError as exc:  # a plan computed from overflowing inputs
+            ending[i] = (NUMERICAL_ERROR, numerical_message(0, str(exc)))
+
+    live = any(own_recorders)
+
+    def leave() -> bool:
+        """End the runs of ``ending`` at this step, drop them from the batch; True when none is left."""
+        nonlocal state, goal, controllers, noise_rngs, active, value
+        for i, (status, message) in ending.items():
+            own = state.run(i)
+            final = SwarmState(own.positions.copy(), own.thrust.copy(), own.orientation.copy(), own.time) \
+                if batched else own
+            outcome[active[i]] = (status, message, step, final)
+            for recorder in own_recorders[active[i]]:
+                recorder.add(step, final)  # the final state, whatever the stride
+        if len(ending) == len(active):
+            return True
+        keep = np.ones(len(active), dtype=bool)
+        keep[list(ending)] = False
+        state, goal, value, active = state.take(keep), goal.take(keep), value[keep], active[keep]
+        controllers = [c for c, k in zip(controllers, keep, strict=True) if k]
+        noise_rngs = [r for r, k in zip(noise_rngs, keep, strict=True) if k]
+        ending.clear()
+        return False
+
+    while True:
+        history.add(active, state.time, value, duration, state.orientation, state.positions, state.thrust)
+        for i, b in enumerate(active.tolist() if live else ()):  # the recorders that want this step
+            for recorder in [r for r in own_recorders[b] if r.wants(step)]:
+                recorder.add(step, state.run(i))
+        before = history.objective_at(step - stop.stall_steps, active) if step >= stop.stall_steps else None
+        if batched:
+            for i, status, message in stop.stops(step, value, state.time, before, open_loop):
+                ending.setdefault(i, (status, message))
+        elif (found := stop.stop(step, value, state.time, before, open_loop)) is not None:
+            ending.setdefault(0, found)
+        if ending and leave():
             break
-        if not commands:
-            status, message = stop.plan_complete(value, step)
-            break
-        if stop.max_time is not None:
-            commands = _clip_to(commands, stop.max_time - state.time)
-        duration = _duration(commands)
-        if not math.isfinite(duration):
-            status, message = NUMERICAL_ERROR, numerical_message(step, duration_fault(duration))
-            break
-        state = apply(state, commands)
+        decision = decide(controllers, state, goal)
+        if isinstance(decision, Hold) and batched and math.isfinite(float(np.sum(decision.duration))):
+            duration = decision.duration if stop.max_time is None else np.minimum(decision.duration,
+                                                                                  stop.max_time - state.time)
+            state = state.hold(decision.orientation, duration, decision.world_thrust)
+        else:  # each run's own commands (a batch's hold with a duration that is not finite too)
+            if isinstance(decision, Hold):
+                decision = [[decision]] if not batched else [
+                    [Hold(decision.orientation[i], float(decision.duration[i]),
+                          None if decision.world_thrust is None else decision.world_thrust[i])]
+                    for i in range(len(active))]
+            values, times = (value.tolist(), state.time.tolist()) if batched else ([value], [state.time])
+            moved, durations = [], []
+            for i, commands in enumerate(decision):
+                if isinstance(commands, NumericalError):
+                    ending[i] = (NUMERICAL_ERROR, numerical_message(step, str(commands)))
+                    continue
+                if not commands:
+                    ending[i] = stop.plan_complete(values[i], step)
+                    continue
+                if stop.max_time is not None:
+                    commands = _clip_to(commands, stop.max_time - times[i])  # noqa: PLW2901 - the step's own, cut
+                length = _duration(commands)
+                if not math.isfinite(length):
+                    ending[i] = (NUMERICAL_ERROR, numerical_message(step, duration_fault(length)))
+                    continue
+                moved.append(apply(state.run(i), commands))
+                durations.append(length)
+            if ending and leave():
+                break
+            state = SwarmState.stack(moved) if batched else moved[0]
+            duration = np.array(durations) if batched else durations[0]
         for disturb in disturbances:
-            state = disturb(state, noise_rng)
+            state = disturb(state, noise_rngs)
         step += 1
-        durations.append(duration)
-        times.append(state.time)
-        orientations.append(state.orientation)
-        objectives.append(goal.objective(state.positions))
-        for recorder in recorders:
-            if recorder.wants(step):
-                recorder.add(step, state)
+        value = goal.objective(state.positions)
         if on_step is not None:
-            on_step(step, objectives[-1])
-    return status, message, state, (times, objectives, durations, orientations)
+            on_step(step, float(value.max()) if batched else value)
+    ends = np.array([end for _, _, end, _ in outcome])
+    return [(status, message, final, arrays)
+            for (status, message, _, final), arrays in zip(outcome, history.runs(ends), strict=True)]

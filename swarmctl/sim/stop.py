@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from swarmctl.control.settings import ControllerSettings
 from swarmctl.theory.linalg import SOLVER_STATUSES, SOLVER_SUCCESS
 
@@ -41,6 +43,9 @@ STATUS_MEANINGS = {
     "solver_error": "the planner's solver failed",
     FAILED: "the run raised; see error",
 }
+
+#: Batches of more runs than this are first screened for a stop with array tests (``StopRule.stops``).
+_SCREEN = 4
 
 #: The stop rule's defaults are the spec's (one value each, ``ControllerSettings``).
 _DEFAULTS = ControllerSettings.model_fields
@@ -104,6 +109,44 @@ class StopRule:
 
     def max_time_message(self, value: float) -> str:
         return f"reached max_time {self.max_time:g} at objective {value:.6g}"
+
+    def stops(self, step: int, value, time, before, open_loop: bool = False) -> list[tuple[int, str, str]]:
+        """``(run, status, message)`` of each run of a batch that stops at ``step`` (:meth:`stop`);
+        ``value``, ``time`` and ``before`` hold one value per run."""
+        if len(value) > _SCREEN and not self._any_stops(step, value, time, before, open_loop):
+            return []
+        befores = [None] * len(value) if before is None else before.tolist()
+        return [(i, *found) for i, (v, t, b) in enumerate(zip(value.tolist(), time.tolist(), befores, strict=True))
+                if (found := self.stop(step, v, t, b, open_loop)) is not None]
+
+    def stop(self, step: int, value: float, time: float, before: float | None,
+             open_loop: bool = False) -> tuple[str, str] | None:
+        """``(status, message)`` when a run stops at ``step`` by these rules, in their order
+        (``numerical_error`` of the state first, then ``converged``, ``stalled``, ``max_steps``,
+        ``max_time``), else None. ``value`` and ``time`` are its objective and actuation time,
+        ``before`` its objective ``stall_steps`` steps ago (None before then)."""
+        if not math.isfinite(value + time) and (fault := state_fault(value, time)) is not None:  # one test for both
+            return NUMERICAL_ERROR, numerical_message(step, fault)
+        if not open_loop:
+            if value <= self.tol:
+                return "converged", self.converged_message(value, step)
+            if before is not None and before - value <= self.stall_rtol * before:
+                return "stalled", self.stalled_message(value)
+        if step >= self.max_steps:
+            return "max_steps", self.max_steps_message(value)
+        if self.max_time is not None and time >= self.max_time:
+            return "max_time", self.max_time_message(value)
+        return None
+
+    def _any_stops(self, step: int, value: np.ndarray, time: np.ndarray, before, open_loop: bool) -> bool:
+        """False only when no run of a large batch can stop at this step: a few array tests instead
+        of one test per run, on almost every step."""
+        if step >= self.max_steps or not math.isfinite(float(value.sum() + time.sum())):
+            return True
+        if not open_loop and (value.min() <= self.tol or (
+                before is not None and not (before - value > self.stall_rtol * before).all())):
+            return True
+        return self.max_time is not None and time.max() >= self.max_time
 
     def plan_complete(self, value: float, step: int) -> tuple[str, str]:
         """Status and message of a run whose controller has no commands left."""
