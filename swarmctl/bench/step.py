@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import statistics
 import tracemalloc
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -2,9 +2,9 @@
 
 :func:`run_plan` takes the directory's lock, refuses a directory that holds another
 experiment, skips the runs that are done, submits the others to an executor
-(:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. :func:`run_task`
-is what a worker executes: one run, its files, and its record (written last), and it
-returns the record, a small dict. A run that raises is recorded as ``failed`` and
+(:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. A worker executes
+``batching.run_batch``: a group of runs, their files, and their records (written last, by
+:func:`finish`), and it returns the records, small dicts. A run that raises is recorded as ``failed`` and
 the others go on. A ``KeyboardInterrupt`` (Ctrl-C; SIGTERM through the CLI) stops the
 workers, compacts the runs that finished and raises :class:`Interrupted`; the runs it cut
 off are not recorded (docs/signals.md). See :mod:`swarmctl.io.store` for the layout.
@@ -14,11 +14,12 @@ from __future__ import annotations
 
 import threading
 import traceback
+from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.io import tables
@@ -30,7 +31,7 @@ from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
 from . import plugins
 from .batching import batches, run_batch
-from .build import RunOutcome, execute
+from .build import RunOutcome
 from .changes import describe_changes
 from .executors import InlineExecutor, stop, worker_count
 from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
@@ -55,7 +56,8 @@ class Interrupted(KeyboardInterrupt):
 
 def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
     """A task as plain data, to send to a worker process or a Dask worker."""
-    return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant, "grid_index": task.grid_index,
+    return {"out": str(out_dir), "spec_hash": spec_hash, "key": task.key, "variant": task.variant,
+            "grid_index": task.grid_index,
             "repetition": task.repetition, "params": task.params, "record": task.record,
             "spec": task.spec.model_dump(mode="json"), "plugins": plugins.used(task.spec)}
 
@@ -79,16 +81,6 @@ def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: 
     if spec.record.trajectories:
         writer = store.trajectory_writer(key, n, _every(spec))
     return shown, writer
-
-
-def run_task(job: dict, on_step: Callable[[int, float], None] | None = None) -> dict:
-    """Run one task and write its outputs; return its record. Runs in any process."""
-    store = ResultsDir(job["out"])
-    spec = ExperimentSpec.model_validate(job["spec"])
-    shown, writer = run_recorders(spec, store, job["key"], bool(job["record"]))
-    outcome = execute(spec, (job["grid_index"], job["repetition"]), on_step,
-                      [r for r in (shown, writer) if r is not None])
-    return finish(store, job, spec, outcome, shown, writer)
 
 
 def _recorded_goal(spec: ExperimentSpec, result):
@@ -123,7 +115,7 @@ def finish(store: ResultsDir, job: dict, spec: ExperimentSpec, outcome: RunOutco
             if writer is not None:
                 writer.close()
                 writer = None
-        except Exception as exc:  # the run is fine, its files are not: record why
+        except Exception as exc:  # noqa: BLE001 - the run is fine, its files are not: record why
             status, message, error = FAILED, f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
     if writer is not None:
         writer.abort()
@@ -177,8 +169,9 @@ def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:
         "n_agents": task.spec.swarm.n,
         "dim": task.spec.swarm.dim, "status": FAILED, "message": f"worker: {type(exc).__name__}: {exc}",
         "steps": 0, "total_time": None, "initial_objective": None, "final_objective": None,
-        "wall_seconds": 0.0, "started_at": datetime.now(timezone.utc).isoformat(),
-        "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False, "engine": "single", "batch_size": 1,
+        "wall_seconds": 0.0, "started_at": datetime.now(UTC).isoformat(),
+        "error": "".join(traceback.format_exception(exc)), "metrics": {}, "recorded": False, "engine": "single",
+        "batch_size": 1,
     }
 
 
@@ -274,7 +267,7 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         skipped = [records[k] for k in keys if k not in again]
         summary.failed_before = [r for r in skipped if r["status"] == FAILED]
         summary.faulty_before = [r for r in skipped if r["status"] == NUMERICAL_ERROR]
-        started_at = datetime.now(timezone.utc)
+        started_at = datetime.now(UTC)
         # The first invocation's provenance stays; a no-op rerun leaves manifest.json as it is
         # and only adds its line to the history.
         first = existing
@@ -343,7 +336,7 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         done = [k for k in keys if k in records]
         if todo or store.needs_compaction(done):
             _compact(store, keys, records, plan.axes, any(t.spec.record.trajectories for t in plan.tasks))
-        finished_at = datetime.now(timezone.utc)
+        finished_at = datetime.now(UTC)
         if changes:
             write_manifest(out_dir / "manifest.json", _manifest(plan, manifest, first, started_at, finished_at))
         append_history(out_dir / HISTORY, _invocation(manifest, summary, started_at, finished_at))
