@@ -6,7 +6,7 @@ import pandas as pd
 import pytest
 from helpers import EXPERIMENTS, invoke, run_spec
 
-from swarmctl.experiment import batching
+from swarmctl.experiment import batching, worker
 from swarmctl.experiment.sweep import load_plan
 from swarmctl.io.tables import EXECUTION_COLUMNS
 
@@ -55,7 +55,7 @@ def test_a_batch_that_fails_fails_its_runs_with_the_traceback(tmp_path, monkeypa
     def broken(runs, *args, **kwargs):
         raise RuntimeError("the batch broke")
 
-    monkeypatch.setattr(batching, "simulate_runs", broken)
+    monkeypatch.setattr(worker, "simulate_runs", broken)
     out = tmp_path / "out"
     result = invoke("run", EXPERIMENTS / "greedy.yaml", "--repetitions", "3", "variants={}", "--out", out, "--quiet")
     assert result.exit_code == 1, result.output
@@ -68,14 +68,14 @@ def test_a_batch_that_fails_fails_its_runs_with_the_traceback(tmp_path, monkeypa
 def test_runs_that_are_not_one_batch_run_one_by_one(tmp_path, monkeypatch):
     from swarmctl.sim.runs import NotBatchable
 
-    real = batching.simulate_runs
+    real = worker.simulate_runs
 
     def refuse(runs, *args, **kwargs):  # a run alone is a batch of one, which goes on
         if len(runs) > 1:
             raise NotBatchable("Expected runs of one spec in a batch, got run 1 with another stop rule than run 0")
         return real(runs, *args, **kwargs)
 
-    monkeypatch.setattr(batching, "simulate_runs", refuse)
+    monkeypatch.setattr(worker, "simulate_runs", refuse)
     out = run_spec(EXPERIMENTS / "greedy.yaml", tmp_path / "out", "--repetitions", "2", "variants={}")
     runs = pd.read_parquet(out / "runs")
     assert set(runs.engine) == {"single"} and set(runs.status) != {"failed"}

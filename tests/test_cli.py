@@ -172,7 +172,7 @@ def test_failed_run_exits_1_and_is_recorded(cwd, monkeypatch):
     def explode(*args, **kwargs):
         raise RuntimeError("simulated blow-up in the test")
 
-    monkeypatch.setattr("swarmctl.experiment.batching.simulate_runs", explode)
+    monkeypatch.setattr("swarmctl.experiment.worker.simulate_runs", explode)
     out = cwd / "out"
     result = invoke("run", "spec.yaml", "--out", out)
     assert result.exit_code == 1, result.output

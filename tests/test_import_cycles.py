@@ -16,9 +16,6 @@ from test_layers import MODULES, PACKAGE, module_name
 
 #: Pairs that may import each other: the registry holds the controllers the base class registers.
 ALLOWED = {frozenset({"swarmctl.control.base", "swarmctl.control.registry"})}
-#: Issue 18: experiment/batching.py is being rewritten on another branch (the one engine); the
-#: lead removes this pair once that branch is merged.
-KNOWN = {frozenset({"swarmctl.experiment.batching", "swarmctl.experiment.campaign"})}
 
 NAMES = {module_name(path) for path in MODULES}
 
@@ -47,13 +44,13 @@ GRAPH = {module_name(path): imports_of(path) for path in MODULES}
 
 
 def test_no_two_modules_import_each_other():
-    cycles = two_module_cycles(GRAPH) - ALLOWED - KNOWN
+    cycles = two_module_cycles(GRAPH) - ALLOWED
     assert sorted(sorted(pair) for pair in cycles) == []
 
 
 def test_the_exceptions_are_still_cycles():
-    """An allowed or known pair that no longer imports each other is dropped from the lists."""
-    assert (ALLOWED | KNOWN) - two_module_cycles(GRAPH) == set()
+    """An allowed pair that no longer imports each other is dropped from the lists."""
+    assert ALLOWED - two_module_cycles(GRAPH) == set()
 
 
 def test_the_check_finds_a_cycle_through_a_submodule_import():

@@ -69,7 +69,7 @@ def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_dura
     """The report of an open-loop planner: its failure (``infeasible`` ...) becomes the run's
     status and message; a plan adds ``time_ratio`` when the minimum time T* is known and
     ``describe()`` to the message."""
-    if ok and optimal_time:
+    if ok and optimal_time and plan_duration is not None:
         metrics = {**metrics, "time_ratio": plan_duration / optimal_time}
     if not ok:
         return ControllerReport(status=status, message=failure, metrics=metrics)

@@ -11,18 +11,8 @@ one by one; any other failure of a batch fails its runs, each with the traceback
 
 from __future__ import annotations
 
-import time
-import traceback
-from collections.abc import Callable, Sequence
-from datetime import UTC, datetime
+from collections.abc import Sequence
 
-from swarmctl.io.store import ResultsDir
-from swarmctl.sim.loop import simulate_runs
-from swarmctl.sim.runs import NotBatchable, identical_inputs
-from swarmctl.sim.stop import FAILED
-
-from .build import RunOutcome, build
-from .spec import ExperimentSpec
 from .sweep import RunTask
 
 #: The runs of a batch stream their frames side by side, each recorder holding up to a chunk of
@@ -48,36 +38,3 @@ def batches(tasks: Sequence[RunTask], workers: int = 1) -> list[list[RunTask]]:
         size = -(-len(group) // min(parts, len(group)))  # parts of equal size
         out.extend(group[i:i + size] for i in range(0, len(group), size))
     return out
-
-
-def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """Run tasks of one spec together (one task: alone) and write each run's outputs; their records.
-    Any process. A failed run is data: its record says ``failed``, with the traceback."""
-    from .campaign import finish, run_recorders
-
-    store = ResultsDir(jobs[0]["out"])
-    specs = [ExperimentSpec.model_validate(job["spec"]) for job in jobs]
-    started_at = datetime.now(UTC)
-    recorders = [run_recorders(spec, store, job["key"], bool(job["record"]))
-                 for spec, job in zip(specs, jobs, strict=True)]
-    engine = "single" if len(jobs) == 1 else "batched"
-    start = time.perf_counter()
-    try:
-        problems = [build(spec, (job["grid_index"], job["repetition"])) for spec, job in zip(specs, jobs, strict=True)]
-        engine = "shared" if len(jobs) > 1 and identical_inputs(problems) else engine
-        problems[0].controller.warm_up()
-        start = time.perf_counter()  # the simulation only: not the build, not a first import
-        results = simulate_runs(problems, on_step, [[r for r in pair if r is not None] for pair in recorders])
-        seconds = (time.perf_counter() - start) / len(jobs)
-        outcomes = [RunOutcome(result, result.status, result.message, seconds, started_at) for result in results]
-    except NotBatchable:  # not one batch after all: each run alone
-        for _, writer in recorders:
-            if writer is not None:
-                writer.abort()
-        return [record for job in jobs for record in run_batch([job], on_step)]
-    except Exception as exc:  # noqa: BLE001 - a failed run is data: each run of the batch is recorded failed
-        seconds = (time.perf_counter() - start) / len(jobs)
-        outcomes = [RunOutcome(None, FAILED, f"{type(exc).__name__}: {exc}", seconds, started_at,
-                               traceback.format_exc())] * len(jobs)
-    return [finish(store, job, spec, outcome, shown, writer, engine, len(jobs))
-            for spec, job, outcome, (shown, writer) in zip(specs, jobs, outcomes, recorders, strict=True)]

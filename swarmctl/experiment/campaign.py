@@ -3,8 +3,8 @@
 :func:`run_plan` takes the directory's lock, refuses a directory that holds another
 experiment, skips the runs that are done, submits the others to an executor
 (:mod:`swarmctl.experiment.executors`) and compacts the datasets at the end. A worker executes
-``batching.run_batch``: a group of runs, their files, and their records (written last, by
-:func:`finish`), and it returns the records, small dicts. A run that raises is recorded as ``failed`` and
+``worker.run_group``: a group of runs, their files, and their records (written last, by
+``worker.finish``), and it returns the records, small dicts. A run that raises is recorded as ``failed`` and
 the others go on. A ``KeyboardInterrupt`` (Ctrl-C; SIGTERM through the CLI) stops the
 workers, compacts the runs that finished and raises :class:`Interrupted`; the runs it cut
 off are not recorded (docs/signals.md). See :mod:`swarmctl.io.store` for the layout.
@@ -18,6 +18,7 @@ from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -30,12 +31,11 @@ from swarmctl.io.verify import inspect, refuse_foreign
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
 from . import plugins
-from .batching import batches, run_batch
-from .build import RunOutcome
+from .batching import batches
 from .changes import describe_changes
 from .executors import InlineExecutor, stop, worker_count
-from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
 from .sweep import RunPlan, RunTask, resolved_values
+from .worker import run_group
 
 
 class OutputConflict(SwarmctlError):
@@ -60,103 +60,6 @@ def payload(task: RunTask, out_dir: Path, spec_hash: str) -> dict:
             "grid_index": task.grid_index,
             "repetition": task.repetition, "params": task.params, "record": task.record,
             "spec": task.spec.model_dump(mode="json"), "plugins": plugins.used(task.spec)}
-
-
-def run_group(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """What a worker executes: ``run_batch``, once the jobs' plugins are loaded (a fresh process has none)."""
-    plugins.load_recorded(jobs[0]["plugins"])
-    return run_batch(jobs, on_step)
-
-
-def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
-    """The run's frame recorders: a sample for its Rerun recording, then its streamed trajectories."""
-    from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
-
-    n, steps = spec.swarm.n, spec.controller.max_steps
-    shown = writer = None
-    if recording:
-        agents = sample_agents(n, RECORDING_AGENTS)
-        m = n if agents is None else len(agents)
-        shown = FrameRecorder(stride(m, steps, RECORDING_POINTS), agents)
-    if spec.record.trajectories:
-        writer = store.trajectory_writer(key, n, _every(spec))
-    return shown, writer
-
-
-def _recorded_goal(spec: ExperimentSpec, result):
-    """The run's goal, for its agents table, meeting point and recording: a points goal (and
-    ``start``) from the targets it drew (its markers), the others from the spec alone."""
-    from swarmctl.core.goals import Goal
-
-    from .build import _goal
-
-    if spec.goal.kind in ("points", "start"):
-        return Goal.points(result.markers)
-    return _goal(spec, None, None)
-
-
-def finish(store: ResultsDir, job: dict, spec: ExperimentSpec, outcome: RunOutcome, shown, writer,
-           engine: str = "single", batch_size: int = 1) -> dict:
-    """Write a run's outputs and, last, its record (which marks it done); return the record.
-
-    ``shown`` and ``writer`` are the run's recording sample and trajectory stream (or None);
-    ``engine`` and ``batch_size`` say how it was computed (``swarmctl.experiment.batching``).
-    """
-    key = job["key"]
-    result = outcome.result
-    error = outcome.error
-    status, message = outcome.status, outcome.message
-    if result is not None:
-        try:
-            store.write_part(key, "steps", tables.steps_table(key, result))
-            goal = _recorded_goal(spec, result)
-            store.write_part(key, "goals", tables.goals_table(key, result, goal))
-            store.write_part(key, "agents", tables.agents_table(key, result, goal))
-            if writer is not None:
-                writer.close()
-                writer = None
-        except Exception as exc:  # noqa: BLE001 - the run is fine, its files are not: record why
-            status, message, error = FAILED, f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
-    if writer is not None:
-        writer.abort()
-    written = result is not None and status != FAILED
-    if written and shown is not None:
-        # The recording is a view of the run, not its result: if it cannot be written the
-        # run keeps its status, and its message says why there is no recording.
-        try:
-            from swarmctl.io.recording import write_recording  # rerun-sdk loads slowly; only when recording
-
-            write_recording(store.recordings / f"{key}.rrd", result, run_key=key, experiment=spec.experiment,
-                            description=spec.description, variant=job["variant"], grid_index=job["grid_index"],
-                            repetition=job["repetition"], goal=goal, tol=spec.controller.tol)
-        except Exception as exc:  # noqa: BLE001 - any failure of the viewer's writer
-            message = f"{message}; no recording: {type(exc).__name__}: {exc}"
-            shown = None
-    record = {
-        "run_key": key, "experiment": spec.experiment, "variant": job["variant"], "spec_hash": job["spec_hash"],
-        "seed": spec.seed,
-        "grid_index": job["grid_index"], "repetition": job["repetition"], "params": job["params"],
-        "values": resolved_values(spec), "controller": spec.controller.kind, "goal": spec.goal.kind,
-        "n_agents": spec.swarm.n, "dim": spec.swarm.dim,
-        "status": status, "message": message,
-        "steps": result.steps if result is not None else 0,
-        "total_time": result.total_time if result is not None else None,
-        "initial_objective": result.initial_objective if result is not None else None,
-        "final_objective": result.final_objective if result is not None else None,
-        "wall_seconds": outcome.wall_seconds, "started_at": outcome.started_at.isoformat(),
-        "error": error, "metrics": dict(result.metrics) if result is not None else {},
-        "recorded": bool(shown is not None and written),
-        "trajectory_every": _every(spec) if written else None,
-        "recording_agents": (spec.swarm.n if shown.agents is None else len(shown.agents))
-        if shown is not None and written else None,
-        "engine": engine, "batch_size": batch_size,
-    }
-    store.write_record(key, record)
-    return record
-
-
-def _every(spec: ExperimentSpec) -> int | None:
-    return spec.record.stride(spec.swarm.n, spec.controller.max_steps) if spec.record.trajectories else None
 
 
 def _failure_record(task: RunTask, spec_hash: str, exc: BaseException) -> dict:
@@ -319,7 +222,7 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
             for group in batches(todo, worker_count(executor)):
                 jobs = [payload(task, out_dir, spec_hash) for task in group]
                 future = executor.submit(run_group, jobs, inline) if inline else executor.submit(run_group, jobs)
-                future.add_done_callback(lambda f, group=group: finished(group, f))
+                future.add_done_callback(partial(finished, group))
                 futures.append(future)
             for _ in futures:  # not wait(futures): a future's waiters wake before its callbacks have run
                 called.acquire()
@@ -352,7 +255,7 @@ def _invocation(base: dict, summary: Summary, started_at: datetime, finished_at:
             "run_keys_executed": [r["run_key"] for r in summary.executed]}
 
 
-def _compact(store: ResultsDir, keys: list[str], records: dict[str, dict], axes: list[str],
+def _compact(store: ResultsDir, keys: list[str], records: dict[str, dict], axes: dict[str, list],
              trajectories: bool) -> list[str]:
     """Rebuild the datasets from the run records of ``keys`` that exist; the keys compacted."""
     done = [k for k in keys if k in records]

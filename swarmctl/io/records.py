@@ -1,6 +1,6 @@
 """What a run's ``record.json`` must hold, and the failures that are the environment's, not the run's.
 
-A record is written last (``swarmctl.experiment.campaign.finish``) and marks its run done or
+A record is written last (``swarmctl.experiment.worker.finish``) and marks its run done or
 failed; a file there that is not a valid record (``{}``, a list, a number where text belongs)
 is damage, never "done": :func:`record_problem` says what is wrong with it in the error style's
 ``expected ..., got ...``.

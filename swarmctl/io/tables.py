@@ -192,7 +192,7 @@ SPEC_PREFIX = "spec."
 
 
 def runs_table(records: list[dict], axes: dict[str, list] | None = None) -> pa.Table:
-    """The runs table of run records (``swarmctl.experiment.campaign.run_task``), in the given order.
+    """The runs table of run records (``swarmctl.experiment.worker.finish``), in the given order.
 
     After the fixed columns come the swept parameters (the value each run used: a variant
     may set a swept key), then the metrics that the runs' controllers reported, then

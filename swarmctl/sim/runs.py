@@ -15,6 +15,7 @@ import numpy as np
 
 from swarmctl.control.base import Controller
 from swarmctl.core.disturbances import Noise
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.goals import Goal, same_map
 from swarmctl.core.swarm import SwarmState
 
@@ -39,7 +40,7 @@ class RunInputs:
     noise_rng: np.random.Generator | None = None
 
 
-class NotBatchable(ValueError):
+class NotBatchable(SwarmctlError, ValueError):
     """Runs that are not one batch: another swarm shape, goal map, controller, stop rule or noise."""
 
 
