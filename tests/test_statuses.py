@@ -21,11 +21,6 @@ from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR, STATUS_MEANINGS, STATUSES
 
 KEY = "0123456789abcdef"
 HUGE_POSITIONS = "swarm.positions=[[1e200,0,0],[0,1e200,0],[0,0,1e200]]"
-#: Issue 18: core/goals.py's matmul overflow is the engine's warning, removed on the engine's branch;
-#: the lead drops this exception once that branch is merged.
-ENGINE_WARNING = "swarmctl/core/goals.py"
-
-
 def record(status: str) -> dict:
     return {"run_key": KEY, "experiment": "e", "variant": None, "spec_hash": "h", "seed": 0, "grid_index": 0,
             "repetition": 0, "params": {}, "controller": "greedy", "goal": "origin", "n_agents": 3, "dim": 3,
@@ -91,8 +86,7 @@ def test_numerical_error_runs_are_done_at_the_next_invocation_and_reported_in_wo
     # The fault is told once per run, in words; numpy's own warnings do not reach stderr.
     for key in _records(out):
         assert first.stderr.count(f"error: run {key} stopped on a numerical error: ") == 1, first.stderr
-    noise = [line for line in first.stderr.splitlines() if "RuntimeWarning" in line and ENGINE_WARNING not in line]
-    assert noise == []
+    assert "Warning" not in first.stderr  # a numerical fault is reported once, in words
     again = _assert_done_again(out, spec, [HUGE_POSITIONS], 1)
     for key in _records(out):
         assert f"error: run {key} stopped on a numerical error: numerical_error at step 0: " in again.stderr
