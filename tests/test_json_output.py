@@ -27,7 +27,7 @@ def document(*args, code: int = 0) -> dict:
 @pytest.fixture
 def flaky(monkeypatch):
     """The second run of an invocation raises: one done run and one failed."""
-    import swarmctl.experiment.batching as runner
+    import swarmctl.experiment.worker as runner
 
     real, calls = runner.simulate_runs, []
 

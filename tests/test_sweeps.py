@@ -99,7 +99,7 @@ def test_a_changed_spec_is_refused(tmp_path):
 
 
 def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
-    import swarmctl.experiment.batching as runner
+    import swarmctl.experiment.worker as runner
 
     real = runner.simulate_runs
 
