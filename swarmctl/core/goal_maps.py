@@ -22,7 +22,7 @@ import numpy as np
 
 def _flat(x: np.ndarray) -> np.ndarray:
     """Positions ``(..., n, d)`` read agent-major, ``(..., n d)``."""
-    return x.reshape(-1) if x.ndim == 2 else x.reshape(x.shape[:-2] + (-1,))
+    return x.reshape(-1) if x.ndim == 2 else x.reshape(len(x), -1) if x.ndim == 3 else x.reshape(x.shape[:-2] + (-1,))
 
 
 class GoalMap(ABC):

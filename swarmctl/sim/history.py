@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-#: The per-step columns; ``FRAMES`` are kept only when asked.
+#: The per-step columns, after the runs going: ``FRAMES`` are kept only when asked.
 SCALARS = ("time", "objective", "duration")
-FRAMES = ("positions", "thrust")
+COLUMNS = (*SCALARS, "orientation", "positions", "thrust")
 
 
 class History:
@@ -20,43 +20,36 @@ class History:
 
     def __init__(self, batched: bool, frames: bool):
         self.batched, self.frames = batched, frames
-        self.active: list[np.ndarray] = []
-        self.columns: dict[str, list] = {key: [] for key in SCALARS + ("orientation",) + (FRAMES if frames else ())}
-        self._time, self._objective, self._duration, self._orientation = (self.columns[key] for key in (
-            *SCALARS, "orientation"))
+        self.rows: list[tuple] = []  # per step: (active, time, objective, duration, orientation[, positions, thrust])
 
-    def add(self, active: np.ndarray, time, objective, duration, orientation, positions, thrust) -> None:
-        """The rows of one step (the positions and thrusts are kept with ``frames`` only)."""
-        self.active.append(active)
-        self._time.append(time)
-        self._objective.append(objective)
-        self._duration.append(duration)
-        self._orientation.append(orientation)
-        if self.frames:
-            self.columns["positions"].append(positions)
-            self.columns["thrust"].append(thrust)
+    def add(self, active: np.ndarray, state, objective, duration) -> None:
+        """The rows of the state after one step (its positions and thrusts with ``frames`` only)."""
+        self.rows.append((active, state.time, objective, duration, state.orientation, state.positions, state.thrust)
+                         if self.frames else (active, state.time, objective, duration, state.orientation))
 
     def objective_at(self, step: int, active: np.ndarray):
         """The objective at ``step`` of the runs ``active`` (all of them were going then)."""
-        values = self.columns["objective"][step]
-        if len(self.active[step]) == len(active):  # runs only leave: the same runs
+        then, _, values = self.rows[step][:3]
+        if len(then) == len(active):  # runs only leave: the same runs
             return values
-        return values[np.searchsorted(self.active[step], active)]
+        return values[np.searchsorted(then, active)]
 
     def runs(self, ends: np.ndarray) -> list[dict[str, np.ndarray]]:
         """Each run's arrays, rows 0 to ``ends[b]``; the history is empty afterwards."""
-        columns, self.columns = self.columns, {}
+        rows, self.rows = self.rows, []
+        actives, *values = zip(*rows, strict=True)
+        columns = dict(zip(COLUMNS, values, strict=False))  # without the frames when they are not kept
         if not self.batched:
-            return [{key: np.array(values) if key in SCALARS else np.stack(values) for key, values in columns.items()}]
-        sizes = np.array([len(a) for a in self.active])
+            return [{key: np.array(v) if key in SCALARS else np.stack(v) for key, v in columns.items()}]
+        sizes = np.array([len(a) for a in actives])
         offsets = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-        stacked = {key: np.concatenate(values) for key, values in columns.items()}
+        stacked = {key: np.concatenate(v) for key, v in columns.items()}
         out = []
         for b, end in enumerate(ends):
             steps = np.arange(end + 1)
             # Runs leave the ascending active set for good, so run b's row at step k is behind
             # those of the runs c < b that were still going, i.e. whose last step is >= k.
             gone = np.searchsorted(np.sort(ends[:b]), steps, side="left")
-            rows = offsets[steps] + b - gone
-            out.append({key: values[rows] for key, values in stacked.items()})
+            rows_b = offsets[steps] + b - gone
+            out.append({key: v[rows_b] for key, v in stacked.items()})
         return out

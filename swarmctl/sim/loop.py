@@ -214,6 +214,24 @@ def simulate_runs(runs: Sequence[RunInputs], on_step: Callable[[int, float], Non
     return results
 
 
+def _own_step(commands, state: SwarmState, value: float, step: int,
+              stop: StopRule) -> tuple[tuple[str, str] | None, SwarmState, float]:
+    """One run's step from its own ``commands`` (a list, one ``Hold``, or the ``NumericalError`` its
+    controller raised): how the run ends at ``step`` (None: it goes on), its next state, the step's time."""
+    if isinstance(commands, Hold):
+        commands = [commands]
+    elif isinstance(commands, NumericalError):
+        return (NUMERICAL_ERROR, numerical_message(step, str(commands))), state, 0.0
+    if not commands:
+        return stop.plan_complete(value, step), state, 0.0
+    if stop.max_time is not None:
+        commands = _clip_to(commands, stop.max_time - state.time)
+    length = _duration(commands)
+    if not math.isfinite(length):
+        return (NUMERICAL_ERROR, numerical_message(step, duration_fault(length))), state, 0.0
+    return None, apply(state, commands), length
+
+
 def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecorder]] | None,
              on_step: Callable[[int, float], None] | None) -> list[tuple[str, str, SwarmState, dict]]:
     """The loop itself: per run ``(status, message, final state, arrays of every step)``."""
@@ -262,10 +280,11 @@ def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecord
         return False
 
     while True:
-        history.add(active, state.time, value, duration, state.orientation, state.positions, state.thrust)
-        for i, b in enumerate(active.tolist() if live else ()):  # the recorders that want this step
-            for recorder in [r for r in own_recorders[b] if r.wants(step)]:
-                recorder.add(step, state.run(i))
+        history.add(active, state, value, duration)
+        if live:  # the recorders that want this step
+            for i, b in enumerate(active.tolist()):
+                for recorder in [r for r in own_recorders[b] if r.wants(step)]:
+                    recorder.add(step, state.run(i))
         before = history.objective_at(step - stop.stall_steps, active) if step >= stop.stall_steps else None
         if batched:
             for i, status, message in stop.stops(step, value, state.time, before, open_loop):
@@ -275,37 +294,32 @@ def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecord
         if ending and leave():
             break
         decision = decide(controllers, state, goal)
-        if isinstance(decision, Hold) and batched and math.isfinite(float(np.sum(decision.duration))):
+        if batched and isinstance(decision, Hold) and math.isfinite(float(decision.duration.sum())):
             duration = decision.duration if stop.max_time is None else np.minimum(decision.duration,
                                                                                   stop.max_time - state.time)
             state = state.hold(decision.orientation, duration, decision.world_thrust)
+        elif not batched:
+            end, state, duration = _own_step(decision if isinstance(decision, Hold) else decision[0], state, value,
+                                             step, stop)
+            if end is not None:
+                ending[0] = end
+                leave()
+                break
         else:  # each run's own commands (a batch's hold with a duration that is not finite too)
-            if isinstance(decision, Hold):
-                decision = [[decision]] if not batched else [
-                    [Hold(decision.orientation[i], float(decision.duration[i]),
-                          None if decision.world_thrust is None else decision.world_thrust[i])]
-                    for i in range(len(active))]
-            values, times = (value.tolist(), state.time.tolist()) if batched else ([value], [state.time])
+            each: Sequence[Any] = decision if not isinstance(decision, Hold) else [
+                Hold(decision.orientation[i], float(decision.duration[i]),
+                     None if decision.world_thrust is None else decision.world_thrust[i]) for i in range(len(active))]
             moved, durations = [], []
-            for i, commands in enumerate(decision):
-                if isinstance(commands, NumericalError):
-                    ending[i] = (NUMERICAL_ERROR, numerical_message(step, str(commands)))
-                    continue
-                if not commands:
-                    ending[i] = stop.plan_complete(values[i], step)
-                    continue
-                if stop.max_time is not None:
-                    commands = _clip_to(commands, stop.max_time - times[i])  # noqa: PLW2901 - the step's own, cut
-                length = _duration(commands)
-                if not math.isfinite(length):
-                    ending[i] = (NUMERICAL_ERROR, numerical_message(step, duration_fault(length)))
-                    continue
-                moved.append(apply(state.run(i), commands))
-                durations.append(length)
+            for i, commands in enumerate(each):
+                end, own, length = _own_step(commands, state.run(i), float(value[i]), step, stop)
+                if end is not None:
+                    ending[i] = end
+                else:
+                    moved.append(own)
+                    durations.append(length)
             if ending and leave():
                 break
-            state = SwarmState.stack(moved) if batched else moved[0]
-            duration = np.array(durations) if batched else durations[0]
+            state, duration = SwarmState.stack(moved), np.array(durations)
         for disturb in disturbances:
             state = disturb(state, noise_rngs)
         step += 1
