@@ -12,11 +12,8 @@ plan playback for every open-loop planner), ``settings`` and ``metrics`` (what a
 section and a runs-table column look like) and ``registry`` (every kind by its spec name).
 """
 
-from swarmctl.control.base import Controller, ControllerReport
-from swarmctl.control.feedback import Greedy, RandomRotation, best_rotation
+from swarmctl.control.base import Controller
+from swarmctl.control.feedback import Greedy, best_rotation
 from swarmctl.control.orbit import Orbit
-from swarmctl.control.playback import PlanPlayback
-from swarmctl.control.steer import SteerOne
 
-__all__ = ["Controller", "ControllerReport", "Greedy", "Orbit", "PlanPlayback", "RandomRotation", "SteerOne",
-           "best_rotation"]
+__all__ = ["Controller", "Greedy", "Orbit", "best_rotation"]
