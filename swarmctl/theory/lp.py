@@ -29,9 +29,9 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.numerics import finite_lstsq, finite_svd
 from swarmctl.core.swarm import check_agents
 
-from .linalg import SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
+from .linalg import SOLVER_SUCCESS, SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
 from .plan import EMPTY_PLAN, SegmentPlan
-from .reachability import rv_matrix
+from .reachability import check_rotations, rv_matrix
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -142,6 +142,11 @@ def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = N
 # --- polishing ----------------------------------------------------------------------
 
 
+def _drop_small(t: np.ndarray) -> np.ndarray:
+    """Durations with exact zeros at or below ``ZERO_FRACTION`` of the largest (and for round-off negatives)."""
+    return np.where(t > ZERO_FRACTION * t.max(initial=0.0), t, 0.0)
+
+
 def _lstsq(M: np.ndarray, b: np.ndarray) -> np.ndarray:
     return finite_lstsq(M, b, "the LP's equations")[0]
 
@@ -153,13 +158,13 @@ def _vertex(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     the clipped interior point when even this fails."""
     from scipy.optimize import linprog
 
-    clipped = np.where(t > ZERO_FRACTION * t.max(), t, 0.0)
+    clipped = _drop_small(t)
     support = np.flatnonzero(t > 1e-12 * t.max())
     result = linprog(np.ones(len(support)), A_eq=M[:, support], b_eq=b, bounds=(0, None), method="highs-ds")
     if result.status != 0 or result.x is None:
         return clipped
     vertex = np.zeros_like(t)
-    vertex[support] = np.where(result.x > ZERO_FRACTION * result.x.max(initial=0.0), result.x, 0.0)
+    vertex[support] = _drop_small(result.x)
     # The interior point violates the equations a little, so it may be a little shorter
     # than the exact vertex: compare the equations first, the time only loosely.
     slack = max(float(np.linalg.norm(M @ clipped - b)), 1e-9 * max(1.0, float(np.linalg.norm(b))))
@@ -178,11 +183,10 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     non-negative solution.
     """
     t = np.clip(np.asarray(t, dtype=float), 0.0, None)
-    top = t.max(initial=0.0)
-    if top <= 0.0:
-        return np.where(t > ZERO_FRACTION * top, t, 0.0)
-    clipped = np.where(t > ZERO_FRACTION * top, t, 0.0)
-    S = np.flatnonzero(t > ZERO_FRACTION * top)
+    clipped = _drop_small(t)
+    S = np.flatnonzero(clipped)
+    if len(S) == 0:
+        return clipped
     x = t[S]
     for _ in range(4):  # correct, drop what the correction sends to (or below) zero
         x = x + _lstsq(M[:, S], b - M[:, S] @ x)
@@ -217,12 +221,6 @@ def polish(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     if after > before or polished.sum() > clipped.sum() * (1.0 + 1e-7) + 1e-12:
         return _vertex(M, b, t)
     return polished
-
-
-def _simplex_durations(t: np.ndarray) -> np.ndarray:
-    """A simplex vertex as durations: exact zeros off its support (and for round-off negatives)."""
-    t = np.asarray(t, dtype=float)
-    return np.where(t > ZERO_FRACTION * max(float(t.max()), 0.0), t, 0.0)
 
 
 def _residual(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> float:
@@ -344,7 +342,7 @@ class TimeLP:
             except Exception:  # noqa: BLE001 - reported by the careful way's own attempt below
                 status = "solver_error"
             if status == "optimal" and t is not None and np.isfinite(t).all():
-                vertex = _simplex_durations(t)
+                vertex = _drop_small(t)
                 residual = _residual(M, b, vertex)
                 if residual <= exact:
                     return self._optimal(raw, status, vertex, residual, time.perf_counter() - started)
@@ -366,12 +364,12 @@ class TimeLP:
                               f"{self.solver} failed: {type(exc).__name__}: {exc}", None,
                               time.perf_counter() - started)
         seconds = time.perf_counter() - started
-        if status in ("optimal", "optimal_inaccurate"):
+        if status in SOLVER_SUCCESS:
             if t is None or not np.all(np.isfinite(t)):
                 return LPSolution("solver_error", None, float("nan"),
                                   f"{self.solver} reported {raw} but returned no durations", None, seconds)
             # A simplex vertex solves the equations already; polish an interior point, or a vertex that does not.
-            durations = _simplex_durations(t) if self.problem is None else None
+            durations = _drop_small(t) if self.problem is None else None
             if durations is None or _residual(M, b, durations) > exact:
                 durations = polish(M, b, t)
             return self._optimal(raw, status, durations, _residual(M, b, durations), seconds)
@@ -402,9 +400,7 @@ class TimeLP:
         """
         thrust = check_agents("thrust", thrust, goal.dim)
         d = goal.dim
-        rotations = np.asarray(rotations, dtype=float)
-        if rotations.ndim != 3 or rotations.shape[1:] != (d, d) or len(rotations) < 1:
-            raise ValueError(f"Expected rotations to have shape (N, {d}, {d}) with N >= 1, got {rotations.shape}")
+        rotations = check_rotations(rotations, d)
         # Column j of C R_v is C (V R_j^T), linear in R_j: apply C (O(n), no dense C) to the
         # d^2 fields V E_ab^T once, then one product serves all N candidates.
         if G is None:

@@ -19,17 +19,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmctl.core.goals import Goal
-from swarmctl.core.numerics import CAUSE, finite_lstsq, finite_svd, require_finite
+from swarmctl.core.numerics import finite_lstsq, finite_svd
 from swarmctl.core.swarm import SwarmState
 
-from .linalg import RANK_RTOL, matrix_rank, rank_from_singular_values
+from .linalg import RANK_RTOL, SOLVER_SUCCESS, matrix_rank, rank_from_singular_values
 from .meeting import MeetingCircle, least_turn_rotation, two_agent_meeting
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import Reachability, goal_map, reachability_of
 from .sdp import TimeSDP, gram_plan, refine, rotation_from_gram
 
-#: How the plan was found (:attr:`OptimalSolution.method`).
-METHODS = ("none", "closed_form", "two_agent", "single_vector", "sdp")
 MODES = ("exact", "closest")
 
 #: A plan is accepted when its end state has ``|C x - d|`` (exact mode), or
@@ -40,21 +38,14 @@ ACCEPT_RTOL = 1e-8
 _VERTICES = np.array([[1.0, 1.0, 1.0], [1.0, -1.0, -1.0], [-1.0, 1.0, -1.0], [-1.0, -1.0, 1.0]])
 
 
-def _check_matrix(S) -> np.ndarray:
-    S = np.asarray(S, dtype=float)
-    if S.shape != (3, 3):
-        raise ValueError(f"Expected S to have shape (3, 3), got {S.shape}")
-    require_finite(S, "the integrated rotation S", CAUSE)  # a NumericalError, also a ValueError
-    return S
-
-
 def special_svd(S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(U, s~, W)`` with ``S = U diag(s~) W^T``, U and W proper rotations and
     ``s~ = (s1, s2, sign(det S) s3)``, ``s1 >= s2 >= s3 >= 0``."""
-    S = _check_matrix(S)
+    S = np.asarray(S, dtype=float)
+    if S.shape != (3, 3):
+        raise ValueError(f"Expected S to have shape (3, 3), got {S.shape}")
     U, s, Wt = finite_svd(S, "the integrated rotation S")
     W = Wt.T
-    s = s.copy()
     if np.linalg.det(U) < 0:
         U[:, 2] = -U[:, 2]
         s[2] = -s[2]
@@ -80,7 +71,6 @@ def tetrahedron_plan(S) -> SegmentPlan:
     U, s, W = special_svd(S)
     durations = 0.5 * np.array([s[0] + s[1], s[0] - s[2], s[1] - s[2]])
     keep = durations > 1e-15 * max(durations.max(initial=0.0), 0.0)
-    keep &= durations > 0.0
     rotations = np.stack([U @ np.diag(d) @ W.T for d in _VERTICES[:3]])
     return SegmentPlan(rotations[keep], durations[keep])
 
@@ -216,11 +206,9 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
             target = reach.floor if mode == "closest" else 0.0
             tolerance = ACCEPT_RTOL * max(1.0, norm_b)
             if abs(residual - target) > tolerance:
-                return OptimalSolution(
-                    "solver_error", method_, None, T, reach.floor, residual,
-                    f"plan rejected: its end state has |C x - d| = {residual:.3g}, expected "
-                    f"{target:.3g} within {tolerance:.3g} ({message})", solver_name, circle, S,
-                    time.perf_counter() - started)
+                status, plan = "solver_error", None
+                message = (f"plan rejected: its end state has |C x - d| = {residual:.3g}, expected "
+                           f"{target:.3g} within {tolerance:.3g} ({message})")
         return OptimalSolution(status, method_, plan, T, reach.floor, residual, message, solver_name, circle, S,
                                time.perf_counter() - started)
 
@@ -272,4 +260,4 @@ def optimal_time(state: SwarmState, goal: Goal, solver: str | TimeSDP = "CLARABE
     """T* from ``state`` to ``goal`` (closed form where it applies, else the SDP), or None when
     the goal is unreachable or the solver failed. Does not execute anything."""
     solution = solve(state, goal, "exact", solver, verify=False)
-    return solution.optimal_time if solution.status in ("optimal", "optimal_inaccurate") else None
+    return solution.optimal_time if solution.status in SOLVER_SUCCESS else None

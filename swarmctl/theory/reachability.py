@@ -30,7 +30,8 @@ from swarmctl.core.swarm import SwarmState, check_agents
 from .linalg import SPAN_RTOL, matrix_rank, rank_from_singular_values
 
 
-def _check_rotations(rotations: np.ndarray, dim: int) -> np.ndarray:
+def check_rotations(rotations: np.ndarray, dim: int) -> np.ndarray:
+    """``rotations`` as a float array ``(N, dim, dim)``, ``N >= 1``; ValueError otherwise."""
     rotations = np.asarray(rotations, dtype=float)
     if rotations.ndim != 3 or rotations.shape[1:] != (dim, dim) or len(rotations) < 1:
         raise ValueError(f"Expected rotations to have shape (N, {dim}, {dim}) with N >= 1, got {rotations.shape}")
@@ -42,7 +43,7 @@ def rv_matrix(thrust: np.ndarray, rotations: np.ndarray) -> np.ndarray:
     i.e. ``vec(V R_j^T)``; the LP's displacement matrix."""
     thrust = check_agents("thrust", thrust)
     n, dim = thrust.shape
-    rotations = _check_rotations(rotations, dim)
+    rotations = check_rotations(rotations, dim)
     return np.einsum("jab,ib->iaj", rotations, thrust).reshape(n * dim, len(rotations))
 
 

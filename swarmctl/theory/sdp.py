@@ -13,26 +13,19 @@ from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from swarmctl.core.numerics import finite_lstsq
 from swarmctl.core.rotations import rotation_class, skew
 
-from .linalg import ZERO_FRACTION
+from .linalg import SOLVER_SUCCESS, ZERO_FRACTION
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import reachability_of
 
 #: SDP solvers: the first is tried, the other is the fallback.
 SOLVERS = ("CLARABEL", "SCS")
-
-# cvxpy's status words (cvxpy.settings.OPTIMAL, OPTIMAL_INACCURATE); cvxpy itself takes
-# seconds to import and is loaded with the first problem.
-_SOLVER_STATUS = {
-    "optimal": "optimal",
-    "optimal_inaccurate": "optimal_inaccurate",
-}  # anything else is a failure of the solver: the constraints were checked feasible first
 
 
 def _build_quaternion_map() -> np.ndarray:
@@ -148,15 +141,16 @@ class TimeSDP:
             except Exception as exc:  # noqa: BLE001 - cp.error.SolverError and anything a solver raises: data
                 notes.append(f"{solver} failed: {type(exc).__name__}: {exc}")
                 continue
-            status = _SOLVER_STATUS.get(problem.status, "solver_error")
-            if status == "solver_error" or Y.value is None or not np.all(np.isfinite(Y.value)):
+            # cvxpy's words for a solution are ours; anything else is a failure of the solver: the
+            # constraints were checked feasible first.
+            if problem.status not in SOLVER_SUCCESS or Y.value is None or not np.all(np.isfinite(Y.value)):
                 notes.append(f"{solver} stopped with status {problem.status}")
                 continue
             Yv = 0.5 * (Y.value + Y.value.T)
             message = f"{solver} {problem.status}: tr Y = {float(np.trace(Yv)):.9g}"
             if notes:
                 message = "; ".join(notes) + f"; fell back to {message}"
-            return SDPSolution(status, Yv, float(np.trace(Yv)), solver, message, time.perf_counter() - started)
+            return SDPSolution(problem.status, Yv, float(np.trace(Yv)), solver, message, time.perf_counter() - started)
         return SDPSolution("solver_error", None, float("nan"), self.solver, "; ".join(notes),
                            time.perf_counter() - started)
 
@@ -175,8 +169,7 @@ class TimeSDP:
         solution = self.solve(P, rhs / scale)
         if not solution.ok or solution.Y is None:
             return solution
-        return SDPSolution(solution.status, solution.Y * scale, solution.value * scale, solution.solver,
-                           solution.message, solution.solve_seconds)
+        return replace(solution, Y=solution.Y * scale, value=solution.value * scale)
 
 
 def gram_plan(Y: np.ndarray) -> SegmentPlan:
@@ -184,9 +177,7 @@ def gram_plan(Y: np.ndarray) -> SegmentPlan:
     held for ``l_k``; eigenvalues at or below ``ZERO_FRACTION`` of the largest are dropped."""
     Y = np.asarray(Y, dtype=float)
     values, vectors = np.linalg.eigh(0.5 * (Y + Y.T))
-    top = values.max(initial=0.0)
-    keep = values > ZERO_FRACTION * top if top > 0 else np.zeros(len(values), dtype=bool)
-    order = np.flatnonzero(keep)[::-1]  # largest first
+    order = np.flatnonzero(values > ZERO_FRACTION * values.max(initial=0.0))[::-1]  # largest first
     if len(order) == 0:
         return EMPTY_PLAN
     rotations = rotation_class().from_quat(vectors[:, order].T).as_matrix()
