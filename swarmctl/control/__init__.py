@@ -8,7 +8,7 @@
 * ``steer``: ``SteerOne``, single-agent steering (eq. 4-6).
 
 Shared pieces: ``base`` (the protocol and :class:`ControllerReport`), ``playback`` (one
-plan playback for every open-loop planner), ``settings`` and ``metrics`` (what a spec
+plan playback and report for every open-loop planner), ``settings`` and ``metrics`` (what a spec
 section and a runs-table column look like) and ``registry`` (every kind by its spec name).
 """
 

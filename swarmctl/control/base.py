@@ -25,7 +25,7 @@ rotations, say) it says so in :meth:`Controller.problems`, which the spec loader
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Self
 
@@ -62,18 +62,6 @@ class ControllerReport:
     status: str | None = None
     message: str | None = None
     metrics: Mapping[str, float | int | str | None] = field(default_factory=dict)
-
-
-def plan_report(*, ok: bool, status: str, failure: str, metrics: dict, plan_duration: float | None,
-                optimal_time: float | None, describe: Callable[[], str]) -> ControllerReport:
-    """The report of an open-loop planner: its failure (``infeasible`` ...) becomes the run's
-    status and message; a plan adds ``time_ratio`` when the minimum time T* is known and
-    ``describe()`` to the message."""
-    if ok and optimal_time and plan_duration is not None:
-        metrics = {**metrics, "time_ratio": plan_duration / optimal_time}
-    if not ok:
-        return ControllerReport(status=status, message=failure, metrics=metrics)
-    return ControllerReport(status=None, message=describe(), metrics=metrics)
 
 
 class Controller(ABC):

@@ -13,37 +13,35 @@ the same time.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
+from typing import TypeVar
 
 from swarmctl.theory.lp import TimeLP
 from swarmctl.theory.sdp import TimeSDP
 
 _local = threading.local()
+Problem = TypeVar("Problem")
 
 
-def _cache() -> dict:
+def _cached(key: tuple, build: Callable[[], Problem]) -> Problem:
+    """This thread's problem ``key``, built by ``build()`` on first use."""
     if not hasattr(_local, "problems"):
         _local.problems = {}
-    return _local.problems
+    if key not in _local.problems:
+        _local.problems[key] = build()
+    return _local.problems[key]
 
 
 def time_lp(rows: int, columns: int, solver: str = "CLARABEL") -> TimeLP:
     """The :class:`TimeLP` of this shape and solver (default options), built on first use."""
-    key = ("lp", int(rows), int(columns), solver)
-    problems = _cache()
-    if key not in problems:
-        problems[key] = TimeLP(rows, columns, solver)
-    return problems[key]
+    return _cached(("lp", int(rows), int(columns), solver), lambda: TimeLP(rows, columns, solver))
 
 
 def time_sdp(solver: str = "CLARABEL") -> TimeSDP:
     """The :class:`TimeSDP` of this solver (default options; it keeps one problem per row count)."""
-    key = ("sdp", solver)
-    problems = _cache()
-    if key not in problems:
-        problems[key] = TimeSDP(solver)
-    return problems[key]
+    return _cached(("sdp", solver), lambda: TimeSDP(solver))
 
 
 def clear() -> None:
     """Forget this thread's problems (tests that count what is built)."""
-    _cache().clear()
+    _local.problems = {}

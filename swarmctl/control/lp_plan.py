@@ -23,9 +23,9 @@ from swarmctl.theory.planner import optimal_time
 from swarmctl.theory.reachability import rv_rank
 
 from . import metrics as m
-from .base import ControllerReport, plan_report
+from .base import ControllerReport
 from .compiled import time_lp, time_sdp
-from .playback import PlanPlayback
+from .playback import PlanPlayback, plan_report
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
@@ -89,12 +89,10 @@ class LPPlan(PlanPlayback):
             "controllable_dof": self.controllable_dof,
             "optimal_time": self.optimal_time,
         }
-        return plan_report(
-            ok=solution.ok, status=solution.status, failure=f"LP {solution.status}: {solution.message}",
-            metrics=metrics, plan_duration=solution.total_time, optimal_time=self.optimal_time,
-            describe=lambda: (f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments "
-                              f"from {self.config.rotations} {self.config.sampler} candidates, plan duration "
-                              f"{solution.total_time:.6g}, residual |C x - d| = {residual:.3g}"))
+        return plan_report(solution, "LP", metrics, lambda: (
+            f"{result.message}; LP plan ({solution.status}) of N_k = {solution.segments} segments from "
+            f"{self.config.rotations} {self.config.sampler} candidates, plan duration {solution.total_time:.6g}, "
+            f"residual |C x - d| = {residual:.3g}"))
 
 
 register(ControllerKind(

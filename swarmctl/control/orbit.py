@@ -69,18 +69,6 @@ class Orbit(Controller):
     Settings = OrbitSettings
     config: OrbitSettings
 
-    # --- the plan ---------------------------------------------------------------
-
-    def revolutions(self) -> list[tuple[str, float]]:
-        """One cycle as ``(axis name, signed angle)`` revolutions."""
-        if self.config.sequence == "single-axis":
-            return [(self.config.axis, 2.0 * np.pi)]
-        return list(EQ7)
-
-    @property
-    def steps_per_cycle(self) -> int:
-        return len(self.revolutions()) * self.config.substeps
-
     @classmethod
     def problems(cls, n_agents: int, dim: int, goal_kind: str | None,
                  settings: Mapping[str, Any]) -> list[SettingsProblem]:
@@ -92,9 +80,10 @@ class Orbit(Controller):
 
     def reset(self, state: SwarmState, goal: Goal, rng: np.random.Generator) -> None:
         self.check(state, goal)
-        substeps = self.config.substeps
-        cycle = [(AXIS_VECTORS[name], angle / substeps) for name, angle in self.revolutions() for _ in range(substeps)]
-        self._plan = cycle * self.config.cycles
+        c = self.config
+        revolutions = [(c.axis, 2.0 * np.pi)] if c.sequence == "single-axis" else EQ7  # one cycle
+        cycle = [(AXIS_VECTORS[name], angle / c.substeps) for name, angle in revolutions for _ in range(c.substeps)]
+        self._plan, self._cycle_steps = cycle * c.cycles, len(cycle)
         self._next = 0
         self._start = state.positions
         self._deviation = 0.0  # the largest distance from the start over the states seen
@@ -104,8 +93,8 @@ class Orbit(Controller):
         """Track the run's excursion from the states it passes (every step, whatever is recorded)."""
         distance = float(np.linalg.norm(positions - self._start, axis=-1).max())
         self._deviation = max(self._deviation, distance)
-        if step and step % self.steps_per_cycle == 0:
-            self._cycle_drift[step // self.steps_per_cycle] = distance
+        if step and step % self._cycle_steps == 0:
+            self._cycle_drift[step // self._cycle_steps] = distance
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         self._observe(self._next, state.positions)
@@ -114,8 +103,6 @@ class Orbit(Controller):
         axis, angle = self._plan[self._next]
         self._next += 1
         return [Revolve(axis.copy(), self.config.rate, angle, self.config.frame)]
-
-    # --- what the run showed ----------------------------------------------------
 
     def report(self, result) -> ControllerReport:
         """Drift and excursion from the states the run passed through.
@@ -127,7 +114,7 @@ class Orbit(Controller):
         """
         self._observe(result.steps, result.final.positions)  # the loop may stop before asking again
         c = self.config
-        completed = min(result.steps // self.steps_per_cycle, c.cycles)
+        completed = min(result.steps // self._cycle_steps, c.cycles)
         drift = self._cycle_drift[completed] / completed if completed else None
         max_deviation = self._deviation
         metrics = {

@@ -3,19 +3,22 @@
 Every open-loop planner (the LP, the minimum-time planner) solves once at reset and
 hands a :class:`~swarmctl.theory.plan.SegmentPlan` to :class:`PlanPlayback`, which
 turns segment k into the body-frame rotation that lands on its absolute orientation
-and the translation for its duration.
+and the translation for its duration; :func:`plan_report` is every planner's report.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import ClassVar
 
 from swarmctl.core.commands import Command
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
+from swarmctl.theory.lp import LPSolution
 from swarmctl.theory.plan import EMPTY_PLAN, SegmentPlan
+from swarmctl.theory.planner import OptimalSolution
 
-from .base import Controller
+from .base import Controller, ControllerReport
 
 
 class PlanPlayback(Controller):
@@ -47,3 +50,15 @@ class PlanPlayback(Controller):
             return []
         self._next += 1
         return self.plan.commands(state.orientation, self._next - 1)
+
+
+def plan_report(solution: LPSolution | OptimalSolution, planner: str, metrics: dict,
+                describe: Callable[[], str]) -> ControllerReport:
+    """The report of an open-loop ``planner`` ("LP" ...): the ``solution``'s failure (``infeasible`` ...)
+    becomes the run's status and message; a plan adds ``time_ratio`` (``metrics``' plan_duration /
+    optimal_time) when the minimum time T* is known and ``describe()`` to the message."""
+    if not solution.ok:
+        return ControllerReport(solution.status, f"{planner} {solution.status}: {solution.message}", metrics)
+    if metrics["optimal_time"]:
+        metrics = {**metrics, "time_ratio": metrics["plan_duration"] / metrics["optimal_time"]}
+    return ControllerReport(message=describe(), metrics=metrics)

@@ -21,9 +21,9 @@ from swarmctl.theory.plan import EMPTY_PLAN
 from swarmctl.theory.planner import solve
 
 from . import metrics as m
-from .base import ControllerReport, plan_report
+from .base import ControllerReport
 from .compiled import time_sdp
-from .playback import PlanPlayback
+from .playback import PlanPlayback, plan_report
 from .registry import ControllerKind, register
 from .settings import ControllerSettings
 
@@ -78,13 +78,10 @@ class OptimalPlan(PlanPlayback):
             # The least reachable |C x - d| when there is no plan (infeasible), else the end state's.
             "residual": executed if solution.ok else solution.floor,
         }
-        return plan_report(
-            ok=solution.ok, status=solution.status, failure=f"optimal {solution.status}: {solution.message}",
-            metrics=metrics, plan_duration=self.plan.total_time, optimal_time=solution.optimal_time,
-            describe=lambda: (f"{result.message}; optimal plan ({solution.method}, {solution.status}) of "
-                              f"{self.plan.segments} segments, T* = {solution.optimal_time:.9g}, plan duration "
-                              f"{self.plan.total_time:.9g}, residual |C x - d| = {executed:.3g}: "
-                              f"{solution.message}"))
+        return plan_report(solution, "optimal", metrics, lambda: (
+            f"{result.message}; optimal plan ({solution.method}, {solution.status}) of {self.plan.segments} segments, "
+            f"T* = {solution.optimal_time:.9g}, plan duration {self.plan.total_time:.9g}, "
+            f"residual |C x - d| = {executed:.3g}: {solution.message}"))
 
 
 register(ControllerKind(
