@@ -17,10 +17,9 @@ a basic solution without increasing the total time.
 from __future__ import annotations
 
 import math
-import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -31,7 +30,7 @@ from swarmctl.core.swarm import check_agents
 
 from .linalg import SOLVER_SUCCESS, SPAN_RTOL, ZERO_FRACTION, matrix_rank, range_basis
 from .plan import EMPTY_PLAN, SegmentPlan
-from .reachability import check_rotations, rv_matrix
+from .reachability import check_rotations, reachability_of, rv_matrix
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -70,11 +69,10 @@ class LPSolution:
     """
 
     status: str
-    durations: np.ndarray | None
-    total_time: float
     message: str
+    durations: np.ndarray | None = None
+    total_time: float = math.nan
     residual: float | None = None
-    solve_seconds: float = field(default=0.0, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -104,16 +102,6 @@ class LPSolution:
 # --- why an LP has no solution ------------------------------------------------------
 
 
-def consistency(M: np.ndarray, b: np.ndarray) -> tuple[int, int]:
-    """``(rank M, rank [M | b])``; the second exceeds the first when ``b`` is outside ``span M``."""
-    M = np.asarray(M, dtype=float)
-    b = np.asarray(b, dtype=float)
-    U, _, r = range_basis(M)
-    outside = b - U[:, :r] @ (U[:, :r].T @ b)
-    scale = np.linalg.norm(b)
-    return r, r + int(scale > 0 and np.linalg.norm(outside) > SPAN_RTOL * scale)
-
-
 def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = None,
                        equations: int | None = None, controllable: int | None = None) -> str:
     """Why ``M t = b, t >= 0`` has no solution, in words (rank analysis of eq. 14).
@@ -121,7 +109,8 @@ def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = N
     ``equations`` is the number of independent goal equations (``rank C``) and
     ``controllable`` the rank of ``R_v``; both are optional context.
     """
-    rank_m, rank_mb = consistency(M, b)
+    reach = reachability_of(M, b)  # rank [M | b] exceeds rank M when b is outside span M
+    rank_m, rank_mb = reach.rank, reach.rank + (not reach.reachable(b))
     if rank_mb > rank_m:
         span = (f"the goal is outside the span of the reachable displacements: rank(C R_v) = {rank_m} "
                 f"< rank([C R_v | d - C x0]) = {rank_mb}")
@@ -327,11 +316,9 @@ class TimeLP:
                              f"got {M.shape} and {b.shape}")
         if not (np.isfinite(M).all() and np.isfinite(b).all()):
             raise ValueError("Expected finite M and b, got NaN or inf")
-        started = time.perf_counter()
         scale = math.sqrt(float(b @ b))
         if scale == 0.0:
-            zero = np.zeros(self.columns)
-            return LPSolution("optimal", zero, 0.0, "already at the goal: all durations zero", 0.0)
+            return LPSolution("optimal", "already at the goal: all durations zero", np.zeros(self.columns), 0.0, 0.0)
         exact = VERTEX_RTOL * scale
         if self.problem is None:
             # HiGHS takes dependent rows as they are: when its vertex solves the equations to
@@ -345,14 +332,13 @@ class TimeLP:
                 vertex = _drop_small(t)
                 residual = _residual(M, b, vertex)
                 if residual <= exact:
-                    return self._optimal(raw, status, vertex, residual, time.perf_counter() - started)
+                    return self._optimal(raw, status, vertex, residual)
         U, _, r = range_basis(M)
         M_solve, b_solve = M, b
         if r < self.rows:
             M_solve, b_solve = U.T @ M, U.T @ b
             if np.linalg.norm(b_solve[r:]) > SPAN_RTOL * np.linalg.norm(b):
-                return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()),
-                                  None, time.perf_counter() - started)
+                return LPSolution("infeasible", explain_infeasible(M, b, **context()))
             M_solve[r:], b_solve[r:] = 0.0, 0.0
         try:
             if self.problem is None:
@@ -360,35 +346,28 @@ class TimeLP:
             else:
                 raw, status, t = self._run_cvxpy(self.problem, M_solve, b_solve)
         except Exception as exc:  # noqa: BLE001 - cp.error.SolverError and anything a solver raises: data
-            return LPSolution("solver_error", None, float("nan"),
-                              f"{self.solver} failed: {type(exc).__name__}: {exc}", None,
-                              time.perf_counter() - started)
-        seconds = time.perf_counter() - started
+            return LPSolution("solver_error", f"{self.solver} failed: {type(exc).__name__}: {exc}")
         if status in SOLVER_SUCCESS:
             if t is None or not np.all(np.isfinite(t)):
-                return LPSolution("solver_error", None, float("nan"),
-                                  f"{self.solver} reported {raw} but returned no durations", None, seconds)
+                return LPSolution("solver_error", f"{self.solver} reported {raw} but returned no durations")
             # A simplex vertex solves the equations already; polish an interior point, or a vertex that does not.
             durations = _drop_small(t) if self.problem is None else None
             if durations is None or _residual(M, b, durations) > exact:
                 durations = polish(M, b, t)
-            return self._optimal(raw, status, durations, _residual(M, b, durations), seconds)
+            return self._optimal(raw, status, durations, _residual(M, b, durations))
         if status == "infeasible":
             note = "" if raw.lower() == "infeasible" else f" ({self.solver} status {raw})"
-            return LPSolution("infeasible", None, float("nan"), explain_infeasible(M, b, **context()) + note,
-                              None, seconds)
+            return LPSolution("infeasible", explain_infeasible(M, b, **context()) + note)
         if status == "unbounded":
-            return LPSolution("unbounded", None, float("nan"),
-                              f"{self.solver} reported {raw}, which cannot happen for sum t over t >= 0: "
-                              f"a numerical failure", None, seconds)
-        return LPSolution("solver_error", None, float("nan"), f"{self.solver} stopped with status {raw}",
-                          None, seconds)
+            return LPSolution("unbounded", f"{self.solver} reported {raw}, which cannot happen for sum t over "
+                              f"t >= 0: a numerical failure")
+        return LPSolution("solver_error", f"{self.solver} stopped with status {raw}")
 
-    def _optimal(self, raw: str, status: str, durations: np.ndarray, residual: float, seconds: float) -> LPSolution:
+    def _optimal(self, raw: str, status: str, durations: np.ndarray, residual: float) -> LPSolution:
         total = float(durations.sum())
         message = (f"{raw}: {int(np.count_nonzero(durations))} of {self.columns} durations non-zero, total time "
                    f"{total:.6g}, |M t - b| = {residual:.3g}")
-        return LPSolution(status, durations, total, message, residual, seconds)
+        return LPSolution(status, message, durations, total, residual)
 
     def solve_goal(self, goal: Goal, positions: np.ndarray, thrust: np.ndarray,
                    rotations: np.ndarray, G: np.ndarray | None = None) -> LPSolution:

@@ -13,8 +13,7 @@ Quaternions are scalar-last ``(x, y, z, w)`` as in ``scipy.spatial.transform`` a
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +25,7 @@ from .linalg import RANK_RTOL, SOLVER_SUCCESS, matrix_rank, rank_from_singular_v
 from .meeting import MeetingCircle, least_turn_rotation, two_agent_meeting
 from .plan import EMPTY_PLAN, SegmentPlan
 from .reachability import Reachability, goal_map, reachability_of
-from .sdp import TimeSDP, gram_plan, refine, rotation_from_gram
+from .sdp import TimeSDP, gram_plan, refine
 
 MODES = ("exact", "closest")
 
@@ -104,8 +103,6 @@ class OptimalSolution:
     message: str
     solver: str | None = None
     circle: MeetingCircle | None = None
-    integrated_rotation: np.ndarray | None = None
-    solve_seconds: float = field(default=0.0, compare=False)
 
     @property
     def ok(self) -> bool:
@@ -192,13 +189,12 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
     """
     _check(state, goal, mode, method)
     sdp = solver if isinstance(solver, TimeSDP) else TimeSDP(solver)
-    started = time.perf_counter()
     b = goal.error(state.positions)
     norm_b = float(np.linalg.norm(b))
     G = goal_map(goal, state.thrust)
     reach = reachability_of(G, b)
 
-    def done(status, method_, plan, T, message, solver_name=None, circle=None, S=None):
+    def done(status, method_, plan, T, message, solver_name=None, circle=None):
         residual = reach.floor if plan is None else None
         if plan is not None and verify:
             end = plan.final_state(state).positions
@@ -209,19 +205,16 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
                 status, plan = "solver_error", None
                 message = (f"plan rejected: its end state has |C x - d| = {residual:.3g}, expected "
                            f"{target:.3g} within {tolerance:.3g} ({message})")
-        return OptimalSolution(status, method_, plan, T, reach.floor, residual, message, solver_name, circle, S,
-                               time.perf_counter() - started)
+        return OptimalSolution(status, method_, plan, T, reach.floor, residual, message, solver_name, circle)
 
     if norm_b == 0.0:
-        return done("optimal", "none", EMPTY_PLAN, 0.0, "already at the goal: T* = 0, empty plan",
-                    S=np.zeros((3, 3)))
+        return done("optimal", "none", EMPTY_PLAN, 0.0, "already at the goal: T* = 0, empty plan")
     if not reach.reachable(b) and mode == "exact":
         return done("infeasible", "none", None, None, _reason(goal, state, reach, b))
     note = "" if reach.reachable(b) else (f"closest reachable configuration, least-squares residual "
                                           f"|C x - d| = {reach.floor:.6g}; ")
     if reach.rank == 0:  # nothing can move the goal's error (e.g. two identical thrusts)
-        return done("optimal", "none", EMPTY_PLAN, 0.0, note + "no rotation changes |C x - d|: empty plan",
-                    S=np.zeros((3, 3)))
+        return done("optimal", "none", EMPTY_PLAN, 0.0, note + "no rotation changes |C x - d|: empty plan")
     target = reach.basis @ (reach.basis.T @ b)  # b itself when reachable
     if method == "auto" and reach.rank == 9:
         S = finite_lstsq(G, target, "the goal map G and the target displacement")[0].reshape(3, 3)
@@ -229,7 +222,7 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
         plan = tetrahedron_plan(S)
         return done("optimal", "closed_form", plan, T,
                     note + f"closed form: the goal fixes S; T* = s1 + s2 - sign(det S) s3 = {T:.9g}, "
-                    f"{plan.segments} segments (tetrahedron face)", S=S)
+                    f"{plan.segments} segments (tetrahedron face)")
     single = single_vector(goal, state) if method == "auto" and reach.reachable(b) else None
     if single is not None and single.pair is not None:
         i, j = single.pair  # S (v_i - v_j) = x_j - x_i
@@ -239,21 +232,20 @@ def solve(state: SwarmState, goal: Goal, mode: str = "exact", solver: str | Time
                                            f"radius {circle.radius:.6g} (point chosen by the least turn)")
         return done("optimal", "two_agent", plan, plan.total_time,
                     f"agents {i} and {j} meet fastest: T* = |x{i} - x{j}| / |v{i} - v{j}| = {plan.total_time:.9g}, "
-                    f"one segment{about}", circle=circle, S=plan.integrated_rotation)
+                    f"one segment{about}", circle=circle)
     if single is not None:  # S u = w: |S u| <= T |u| on T conv SO(3), attained by one rotation
         T = float(np.linalg.norm(single.w) / np.linalg.norm(single.u))
         R = least_turn_rotation(single.u, single.w, state.orientation)
         plan = SegmentPlan(R[None], np.array([T]))
         return done("optimal", "single_vector", plan, T,
-                    f"one vector equation S u = w: T* = |w| / |u| = {T:.9g}, one segment (least turn)",
-                    S=plan.integrated_rotation)
+                    f"one vector equation S u = w: T* = |w| / |u| = {T:.9g}, one segment (least turn)")
     solution = sdp.solve_map(G, target, reach.basis)
     if not solution.ok or solution.Y is None:
         return done("solver_error", "sdp", None, None, f"SDP failed: {solution.message}", solution.solver)
     plan = refine(gram_plan(solution.Y), G, target)
     return done(solution.status, "sdp", plan, solution.value,
                 note + f"SDP (rank G = {reach.rank}): {solution.message}; {plan.segments} segments",
-                solution.solver, S=rotation_from_gram(solution.Y))
+                solution.solver)
 
 
 def optimal_time(state: SwarmState, goal: Goal, solver: str | TimeSDP = "CLARABEL") -> float | None:

@@ -11,7 +11,6 @@ Quaternions are scalar-last ``(x, y, z, w)`` as in ``scipy.spatial.transform``.
 
 from __future__ import annotations
 
-import time
 import warnings
 from dataclasses import dataclass, replace
 
@@ -28,7 +27,13 @@ from .reachability import reachability_of
 SOLVERS = ("CLARABEL", "SCS")
 
 
-def _build_quaternion_map() -> np.ndarray:
+def quaternion_map() -> np.ndarray:
+    """``A`` of shape ``(3, 3, 4, 4)``: ``R(q)_ab = sum_ij A[a, b, i, j] q_i q_j`` for a unit
+    scalar-last quaternion ``q = (x, y, z, w)``, i.e. ``R(q) = A(q q^T)`` with A linear.
+
+    Uses ``1 = x^2 + y^2 + z^2 + w^2`` on the diagonal (``R_00 = w^2 + x^2 - y^2 - z^2``), so
+    A is homogeneous; ``A(I) = 0`` and ``tr(q q^T) = 1``. ``A[a, b]`` is symmetric.
+    """
     A = np.zeros((3, 3, 4, 4))
     x, y, z, w = range(4)  # scalar-last
     entries = {
@@ -47,17 +52,7 @@ def _build_quaternion_map() -> np.ndarray:
     return A
 
 
-_A = _build_quaternion_map()
-
-
-def quaternion_map() -> np.ndarray:
-    """``A`` of shape ``(3, 3, 4, 4)``: ``R(q)_ab = sum_ij A[a, b, i, j] q_i q_j`` for a unit
-    scalar-last quaternion ``q = (x, y, z, w)``, i.e. ``R(q) = A(q q^T)`` with A linear.
-
-    Uses ``1 = x^2 + y^2 + z^2 + w^2`` on the diagonal (``R_00 = w^2 + x^2 - y^2 - z^2``), so
-    A is homogeneous; ``A(I) = 0`` and ``tr(q q^T) = 1``. ``A[a, b]`` is symmetric.
-    """
-    return _A
+_A = quaternion_map()
 
 
 def rotation_from_gram(Y: np.ndarray) -> np.ndarray:
@@ -79,7 +74,6 @@ class SDPSolution:
     value: float
     solver: str
     message: str
-    solve_seconds: float = 0.0
 
     @property
     def ok(self) -> bool:
@@ -129,7 +123,6 @@ class TimeSDP:
                              f"got {P.shape} and {b.shape}")
         problem, P_par, b_par, Y = self._problem(P.shape[0])
         P_par.value, b_par.value = P, b
-        started = time.perf_counter()
         notes = []
         for solver in (self.solver, *(s for s in SOLVERS if s != self.solver)):
             try:
@@ -150,9 +143,8 @@ class TimeSDP:
             message = f"{solver} {problem.status}: tr Y = {float(np.trace(Yv)):.9g}"
             if notes:
                 message = "; ".join(notes) + f"; fell back to {message}"
-            return SDPSolution(problem.status, Yv, float(np.trace(Yv)), solver, message, time.perf_counter() - started)
-        return SDPSolution("solver_error", None, float("nan"), self.solver, "; ".join(notes),
-                           time.perf_counter() - started)
+            return SDPSolution(problem.status, Yv, float(np.trace(Yv)), solver, message)
+        return SDPSolution("solver_error", None, float("nan"), self.solver, "; ".join(notes))
 
     def solve_map(self, G: np.ndarray, b: np.ndarray, basis: np.ndarray | None = None) -> SDPSolution:
         """Least ``tr Y`` with ``Q^T G vec(A(Y)) = Q^T b`` for ``Q`` an orthonormal basis of the
