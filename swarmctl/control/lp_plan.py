@@ -42,15 +42,12 @@ class LPSettings(ControllerSettings):
 
 
 class LPPlan(PlanPlayback):
-    """Minimum-time open-loop plan over ``rotations`` candidates drawn by ``sampler``.
-
-    ``order="solved"`` plays the selected segments in the candidates' index order,
-    ``order="sorted"`` by decreasing duration. A plan that the LP could not produce
-    (infeasible, unbounded, solver error) is empty, and :meth:`report` gives the LP's
-    status and its reason in words. The report also carries ``optimal_time``, T* of the same
-    problem over all rotations (:func:`swarmctl.theory.planner.optimal_time`; null when the goal is
-    unreachable), ``time_ratio`` = plan duration / T* (>= 1: Fig. 7a with its limit) and
-    ``plan_seconds``, the wall-clock time of drawing the candidates and solving the LP.
+    """Minimum-time open-loop plan over ``rotations`` candidates drawn by ``sampler``, played in ``order``
+    (:class:`LPSettings`). A plan that the LP could not produce (infeasible, unbounded, solver error) is
+    empty, and :meth:`report` gives the LP's status and its reason in words. The report also carries
+    ``optimal_time``, T* of the same problem over all rotations (:func:`swarmctl.theory.planner.optimal_time`;
+    null when the goal is unreachable), ``time_ratio`` = plan duration / T* (>= 1: Fig. 7a with its limit)
+    and ``plan_seconds``, the wall-clock time of drawing the candidates and solving the LP.
     """
 
     name = "lp"

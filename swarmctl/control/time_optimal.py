@@ -40,12 +40,8 @@ class OptimalSettings(ControllerSettings):
 
 
 class OptimalPlan(PlanPlayback):
-    """Least-total-time open-loop plan of at most 4 segments (3 in the closed form).
-
-    ``mode='exact'`` reaches the goal or reports ``infeasible`` with the least-squares
-    residual of the reachable set; ``mode='closest'`` goes to the least residual in the
-    least time. ``solver`` is the SDP solver (CLARABEL or SCS; the other is the fallback).
-    """
+    """Least-total-time open-loop plan of at most 4 segments (3 in the closed form); ``mode`` and
+    ``solver`` as :class:`OptimalSettings` and :func:`swarmctl.theory.planner.solve` describe them."""
 
     name = "optimal"
     title = "the optimal planner"

@@ -293,10 +293,6 @@ class TimeLP:
         self.t = cp.Variable(self.columns, nonneg=True, name="t")
         self.problem = cp.Problem(cp.Minimize(cp.sum(self.t)), [self.matrix @ self.t == self.rhs])
 
-    def solve(self, M: np.ndarray, b: np.ndarray) -> LPSolution:
-        """Solve for this ``M`` (rows, columns) and ``b`` (rows,); never raises for solver failures."""
-        return self._solve(M, b, dict)
-
     def _run_cvxpy(self, problem: cp.Problem, M: np.ndarray, b: np.ndarray) -> tuple[str, str, np.ndarray | None]:
         self.matrix.value, self.rhs.value = M, b
         with warnings.catch_warnings():
@@ -307,8 +303,9 @@ class TimeLP:
         raw = problem.status
         return raw, _STATUS.get(raw, "solver_error"), self.t.value
 
-    def _solve(self, M: np.ndarray, b: np.ndarray, context: Callable[[], dict]) -> LPSolution:
-        """:meth:`solve`; ``context()`` gives :func:`explain_infeasible`'s keywords when needed."""
+    def solve(self, M: np.ndarray, b: np.ndarray, context: Callable[[], dict] = dict) -> LPSolution:
+        """Solve for this ``M`` (rows, columns) and ``b`` (rows,); never raises for solver failures.
+        ``context()`` gives :func:`explain_infeasible`'s keywords when needed."""
         M = np.asarray(M, dtype=float)
         b = np.asarray(b, dtype=float)
         if M.shape != (self.rows, self.columns) or b.shape != (self.rows,):
@@ -388,5 +385,5 @@ class TimeLP:
         elif G.shape != (goal.rows, d * d):
             raise ValueError(f"Expected G of shape ({goal.rows}, {d * d}), got {G.shape}")
         M, b = G @ rotations.reshape(len(rotations), d * d).T, goal.error(positions)
-        return self._solve(M, b, lambda: dict(n_agents=goal.n_agents, equations=matrix_rank(goal.C),
+        return self.solve(M, b, lambda: dict(n_agents=goal.n_agents, equations=matrix_rank(goal.C),
                                                controllable=matrix_rank(rv_matrix(thrust, rotations))))

@@ -25,6 +25,10 @@ from .reachability import reachability_of
 
 #: SDP solvers: the first is tried, the other is the fallback.
 SOLVERS = ("CLARABEL", "SCS")
+#: Their options unless the caller's say otherwise (Clarabel's own tolerances are 1e-8; these
+#: 4x4 problems reach 1e-10 at no extra cost).
+_DEFAULTS = {"CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+             "SCS": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 200000}}
 
 
 def quaternion_map() -> np.ndarray:
@@ -108,11 +112,7 @@ class TimeSDP:
         return self._problems[rows]
 
     def _options(self, solver: str) -> dict:
-        if solver == "SCS":
-            defaults = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iters": 200000}
-        else:  # Clarabel's defaults are 1e-8; these 4x4 problems reach 1e-10 at no extra cost
-            defaults = {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10}
-        return {**defaults, **(self.options if solver == self.solver else {})}
+        return {**_DEFAULTS[solver], **(self.options if solver == self.solver else {})}
 
     def solve(self, P: np.ndarray, b: np.ndarray) -> SDPSolution:
         """Solve ``P vec(Y) = b`` (``P`` of shape ``(rows, 16)``, rows >= 1) as given."""
