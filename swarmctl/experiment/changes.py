@@ -10,9 +10,7 @@ import json
 from typing import Any
 
 from .source import shown
-
-#: Not part of the spec hash (a directory's grid may grow; limits bound what may run).
-UNHASHED = ("sweep", "repetitions", "limits")
+from .spec import UNHASHED
 
 _ABSENT = object()
 

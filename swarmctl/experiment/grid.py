@@ -39,43 +39,37 @@ class RangeAxis(StrictModel):
         return [int(v) for v in values] if all(float(x).is_integer() for x in self.range) else values
 
 
-def _check_count(spaced: tuple) -> None:
-    if spaced[2] < 1:
-        raise ValueError(f"expected num >= 1 in [start, stop, num], got {spaced[2]}")
+class _SpacedAxis(StrictModel):
+    """``NAME: [start, stop, num]``: the ``num`` values of ``numpy.NAME``, the model's one field."""
+
+    def spaced(self) -> tuple[str, tuple[float, float, int]]:
+        name = next(iter(type(self).model_fields))
+        return name, getattr(self, name)
+
+    @model_validator(mode="after")
+    def _count(self):
+        if self.count() < 1:
+            raise ValueError(f"expected num >= 1 in [start, stop, num], got {self.count()}")
+        return self
+
+    def count(self) -> int:
+        return self.spaced()[1][2]
+
+    def values(self) -> list:
+        name, spaced = self.spaced()
+        return [float(v) for v in getattr(np, name)(*spaced)]
 
 
-class LinspaceAxis(StrictModel):
+class LinspaceAxis(_SpacedAxis):
     """``linspace: [start, stop, num]``: ``num`` evenly spaced values, both ends included."""
 
     linspace: tuple[float, float, int]
 
-    @model_validator(mode="after")
-    def _count(self):
-        _check_count(self.linspace)
-        return self
 
-    def count(self) -> int:
-        return self.linspace[2]
-
-    def values(self) -> list:
-        return [float(v) for v in np.linspace(*self.linspace)]
-
-
-class LogspaceAxis(StrictModel):
+class LogspaceAxis(_SpacedAxis):
     """``logspace: [start, stop, num]``: ``num`` values from 10^start to 10^stop, evenly spaced in log."""
 
     logspace: tuple[float, float, int]
-
-    @model_validator(mode="after")
-    def _count(self):
-        _check_count(self.logspace)
-        return self
-
-    def count(self) -> int:
-        return self.logspace[2]
-
-    def values(self) -> list:
-        return [float(v) for v in np.logspace(*self.logspace)]
 
 
 SweepAxis = Annotated[list[Any], Field(min_length=1)] | RangeAxis | LinspaceAxis | LogspaceAxis

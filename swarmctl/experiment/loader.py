@@ -96,14 +96,6 @@ def _models(data: Any, path: tuple) -> list[type[BaseModel]]:
     return models
 
 
-def _allowed_keys(data: Any, path: tuple) -> list[str]:
-    """The keys that the model at ``path`` accepts, choosing union members by their tag in the data."""
-    keys: list[str] = []
-    for model in _models(data, path):
-        keys.extend(k for k in model.model_fields if k not in keys)
-    return keys
-
-
 def _owner(model: type[BaseModel], field: str) -> type | None:
     """The class that declares ``field`` (a base class shared by several kinds, or the kind itself)."""
     for cls in model.__mro__:
@@ -164,7 +156,7 @@ def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
     ctx = error.get("ctx", {})
     given = error.get("input")
     if kind == "extra_forbidden":
-        allowed = _allowed_keys(raw.data, loc[:-1])
+        allowed = list(dict.fromkeys(k for model in _models(raw.data, loc[:-1]) for k in model.model_fields))
         close = difflib.get_close_matches(str(loc[-1]), allowed, n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         return loc, f"unknown key{hint} (expected one of: {', '.join(allowed)})"

@@ -58,22 +58,14 @@ def set_path(data: dict, key: tuple, value: Any, label: str) -> None:
     """Set ``data[key[0]][key[1]]... = value``, creating mappings on the way; ``label`` names
     the source in errors (an override, a sweep entry)."""
     node = data
-    for depth, part in enumerate(key[:-1]):
-        where = ".".join(map(str, key[:depth])) or "the spec"
-        if isinstance(node, dict):
-            node = node.setdefault(part, {})
-        elif isinstance(node, list) and isinstance(part, int) and part < len(node):
-            node = node[part]
-        else:
+    for depth, part in enumerate(key):
+        if not (isinstance(node, dict) or (isinstance(node, list) and isinstance(part, int) and part < len(node))):
+            where = ".".join(map(str, key[:depth])) or "the spec"
             raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {describe_value(node)}"])
-    last = key[-1]
-    if isinstance(node, dict):
-        node[last] = value
-    elif isinstance(node, list) and isinstance(last, int) and last < len(node):
-        node[last] = value
-    else:
-        where = ".".join(map(str, key[:-1])) or "the spec"
-        raise SpecError([f"{label}: {where}: expected a mapping to set a key in, got {describe_value(node)}"])
+        if depth == len(key) - 1:
+            node[part] = value
+        else:
+            node = node.setdefault(part, {}) if isinstance(node, dict) else node[part]
 
 
 def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:

@@ -280,8 +280,6 @@ def describe_value(value: Any) -> str:
         return "a mapping"
     if isinstance(value, list):
         return f"a list of {len(value)}"
-    if isinstance(value, str):
-        return repr(value)
     if value is None:
         return "null"
     if isinstance(value, bool):

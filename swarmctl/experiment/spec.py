@@ -120,7 +120,8 @@ class SwarmSpec(StrictModel):
         description="body-frame thrust vectors: n rows (any non-zero length = speed), or a sampler "
         "(sampled vectors are scaled to `speed`)",
     )
-    speed: float = Field(1.0, ge=1e-150, le=1e150, description="speed |v_i| of sampled thrust vectors")
+    speed: float = Field(1.0, ge=THRUST_RANGE[0], le=THRUST_RANGE[1],
+                         description="speed |v_i| of sampled thrust vectors")
 
     @model_validator(mode="before")
     @classmethod
@@ -288,6 +289,9 @@ class RecordSpec(StrictModel):
 
 # --- the whole spec ---------------------------------------------------------------
 
+#: Not part of the spec hash: a directory's grid may grow, and limits bound what may run.
+UNHASHED = frozenset({"sweep", "repetitions", "limits"})
+
 #: Seeds go to numpy's SeedSequence (any size) and to the int64 ``seed`` column of the runs table.
 SEED_BOUND = 2**63
 
@@ -388,18 +392,17 @@ class ExperimentSpec(StrictModel):
                              f" = {count_text(runs)}"))
         return problems
 
-    def canonical_json(self) -> str:
+    def canonical_json(self, exclude: frozenset[str] = frozenset({"limits"})) -> str:
         """The resolved spec as canonical JSON (sorted keys, no whitespace): what is hashed.
         Without ``limits``: they bound what may run, not what a run is."""
-        return json.dumps(self.model_dump(mode="json", exclude={"limits"}), sort_keys=True, separators=(",", ":"))
+        return json.dumps(self.model_dump(mode="json", exclude=set(exclude)), sort_keys=True, separators=(",", ":"))
 
     def spec_hash(self) -> str:
         """SHA-256 (first 16 hex digits) of the canonical resolved spec *without* its grid
         (``sweep``, ``repetitions``): a results directory belongs to one base experiment, and
         growing its grid or its repetitions reuses every run already done (runs are
         identified by their run keys)."""
-        data = self.model_dump(mode="json", exclude={"sweep", "repetitions", "limits"})
-        return hashlib.sha256(json.dumps(data, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
+        return hashlib.sha256(self.canonical_json(UNHASHED).encode()).hexdigest()[:16]
 
 
 def refresh() -> None:

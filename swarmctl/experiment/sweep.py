@@ -18,6 +18,7 @@ import copy
 import hashlib
 import itertools
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -43,10 +44,6 @@ class RunTask:
     record: bool  # whether this run writes a Rerun recording
 
     @property
-    def seed(self) -> int:
-        return self.spec.seed
-
-    @property
     def spawn_key(self) -> tuple[int, int]:
         return (self.grid_index, self.repetition)
 
@@ -62,10 +59,7 @@ class RunPlan:
 
     @property
     def grid_points(self) -> int:
-        count = 1
-        for values in self.axes.values():
-            count *= len(values)
-        return count
+        return math.prod(len(values) for values in self.axes.values())
 
 
 def run_key(spec: ExperimentSpec, grid_index: int = 0, repetition: int = 0, variant: str | None = None) -> str:

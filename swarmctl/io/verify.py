@@ -243,12 +243,6 @@ def check_results(root: Path) -> CheckResult:
     return CheckResult(root, problems, counts)
 
 
-def check(root: Path) -> tuple[list[str], str]:
-    """``(problem lines, OK summary)`` of :func:`check_results`."""
-    result = check_results(root)
-    return result.lines, "" if result.problems or not result.counts else result.summary
-
-
 def read_dataset(root: Path, name: str, columns: list[str] | None = None) -> pa.Table | None:
     """The dataset ``name`` of a results directory, read from swarmctl's own file (never the folder,
     which may hold other files); None when the directory has no such dataset. Raises :class:`Refused`
