@@ -183,15 +183,15 @@ def _summarize(record: dict) -> None:
 
 
 def _print_plan(plan, target: Path, as_json: bool = False) -> None:
-    from swarmctl.experiment.campaign import PLAN_STATES, status_of
+    from swarmctl.experiment.campaign import status_of
 
-    states = status_of(plan, target)
+    from .json_output import emit, plan_document
+
+    document = plan_document(plan, status_of(plan, target), target)
     if as_json:
-        from .json_output import emit, plan_document
-
-        emit(plan_document(plan, states, target))
+        emit(document)
         return
-    counts = {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES}
+    counts = document["counts"]
     out.print(f"{plan.spec.experiment}: {plural(len(plan.tasks), 'run')} = {plural(plan.grid_points, 'grid point')} x "
               f"{plural(max(1, len(plan.spec.variants)), 'variant')} x {plural(plan.spec.repetitions, 'repetition')}",
               markup=False)
@@ -335,7 +335,3 @@ __all__ = ["app", "main", "paper_commands", "results_commands", "spec_commands",
 
 def main() -> None:
     app()
-
-
-if __name__ == "__main__":
-    main()

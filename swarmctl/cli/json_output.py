@@ -18,9 +18,7 @@ from typing import Any
 def plain(value: Any) -> Any:
     """``value`` as JSON data: non-finite numbers and missing values ``None``, numpy scalars and
     arrays their Python values, times ISO 8601 text, paths text."""
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, int):
+    if value is None or isinstance(value, (bool, str, int)):
         return value
     if isinstance(value, float):
         return value if math.isfinite(value) else None

@@ -46,16 +46,11 @@ def command_words(spec_path: Path, overrides: list[str] | None, out: str | Path 
     return words + (["--retry-failed"] if retry_failed else []) + (["--force"] if force else [])
 
 
-def resume_command(spec_path: Path, overrides: list[str] | None, target: Path, repetitions: int | None, jobs: int,
-                   scheduler: str | None, retry_failed: bool) -> str:
-    """The ``swarmctl run`` command that goes on with an interrupted sweep (never with ``--force``)."""
-    return shlex.join(command_words(spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed))
-
-
 def interrupted_line(exc: KeyboardInterrupt, spec_path: Path, overrides: list[str] | None, target: Path,
                      repetitions: int | None, jobs: int, scheduler: str | None, retry_failed: bool) -> str:
-    """What an interrupted ``swarmctl run`` prints on stderr: how many runs finished, how to resume."""
-    command = resume_command(spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed)
+    """What an interrupted ``swarmctl run`` prints on stderr: how many runs finished, how to resume
+    (the same command, never with ``--force``)."""
+    command = shlex.join(command_words(spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed))
     done, planned, new = (getattr(exc, name, None) for name in ("done", "planned", "new"))
     if done is None:  # before the sweep started, or a second interrupt while it compacted
         return (f"interrupted: run `{command}` again to resume (`swarmctl compact {shlex.quote(str(target))}` "

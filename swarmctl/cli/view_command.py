@@ -16,10 +16,6 @@ from swarmctl.core.errors import SwarmctlError
 from .common import app, err, out
 
 
-def _has_display() -> bool:
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
 def _grid_words(manifest: dict) -> dict[int, str]:
     words = {}
     for entry in manifest.get("plan") or []:
@@ -57,7 +53,7 @@ def view(
 
     if out_file is not None and out_file.suffix != ".rrd":
         raise SwarmctlError(f"--out: expected a FILE.rrd, got {out_file}")
-    if out_file is None and not web and not _has_display():
+    if out_file is None and not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise SwarmctlError("no display (DISPLAY is not set): use --web to serve the web viewer, or --out FILE.rrd "
                             "to write one file to open elsewhere")
     runs = read_dataset(results_dir, "runs")

@@ -8,7 +8,6 @@ the sample shown of a large swarm, the ``t`` timeline clipped to ``T_MAX`` and t
 from __future__ import annotations
 
 import itertools
-import os
 from pathlib import Path
 
 import numpy as np
@@ -17,25 +16,13 @@ import rerun as rr
 from swarmctl.core.goals import Goal
 from swarmctl.sim.loop import RunResult
 
+from .atomic import atomic_path
 from .recording_layout import recording_blueprint
-from .recording_views import GoalViews, step_rotations
+from .recording_views import GoalViews, evenly, step_rotations
 
 #: matplotlib's ``tab10``, as 8-bit RGB.
-PALETTE = np.array(
-    [
-        (31, 119, 180),
-        (255, 127, 14),
-        (44, 160, 44),
-        (214, 39, 40),
-        (148, 103, 189),
-        (140, 86, 75),
-        (227, 119, 194),
-        (127, 127, 127),
-        (188, 189, 34),
-        (23, 190, 207),
-    ],
-    dtype=np.uint8,
-)
+PALETTE = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                    (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)], dtype=np.uint8)
 GOAL_COLOR = (0, 200, 0)
 MEETING_COLOR = (0, 0, 0)
 
@@ -115,13 +102,6 @@ def _summary(result: RunResult, run_key: str, name: str, description: str, warni
     return "\n".join(lines) + "\n"
 
 
-def _evenly(total: int, count: int) -> np.ndarray:
-    """At most ``count`` evenly spaced indices of ``range(total)``, the first and the last included."""
-    if total <= count:
-        return np.arange(total)
-    return np.unique(np.linspace(0, total - 1, count).round().astype(np.int64))
-
-
 def _scalars(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarray) -> None:
     rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, np.float64)),
                      strict=True)
@@ -152,7 +132,7 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
                      columns=rr.Points3D.columns(positions=positions.reshape(-1, 3)).partition(np.full(count, n)),
                      strict=True)
 
-    arrows = _evenly(count, ARROW_FRAMES)
+    arrows = evenly(count, ARROW_FRAMES)
     thrust = _as_3d(frames.world_thrust[arrows])
     rec.log("world/thrust", rr.Arrows3D.from_fields(colors=colors), static=True, strict=True)
     rec.send_columns("world/thrust", indexes=_index(frames.steps[arrows], t),
@@ -164,8 +144,8 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
 
     # The trail: at most TRAIL_POINTS evenly spaced frames per agent, cut into pieces, each logged
     # at the step it ends; the blueprint shows the pieces up to the cursor.
-    kept = _evenly(count, TRAIL_POINTS)
-    pieces = kept[_evenly(len(kept), max(2, min(TRAIL_PIECES, TRAIL_STRIPS // max(n, 1)) + 1))]
+    kept = evenly(count, TRAIL_POINTS)
+    pieces = kept[evenly(len(kept), max(2, min(TRAIL_PIECES, TRAIL_STRIPS // max(n, 1)) + 1))]
     if len(pieces) > 1:
         cut = np.searchsorted(kept, pieces)
         strips = [positions[kept[a:b + 1], i] for a, b in itertools.pairwise(cut) for i in range(n)]
@@ -286,31 +266,25 @@ def write_recording(
     directory and renamed over ``path`` only once complete, so readers never see a
     partial recording and an existing file is replaced whole.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     rec = rr.RecordingStream(application_id="swarmctl", recording_id=run_key)
     if not rr.is_enabled(rec):
         # RERUN=off in the environment would silently turn save() into a no-op.
         raise RuntimeError("Rerun logging is disabled (RERUN=off?); cannot write a recording")
     name = recording_name(experiment, variant, grid_index, repetition, run_key)
-    try:
-        rec.save(tmp, default_blueprint=recording_blueprint())
-        rec.send_recording_name(name)
-        rec.send_property("swarmctl", rr.AnyValues(
-            experiment=experiment, variant=variant or "", grid_index=-1 if grid_index is None else grid_index,
-            repetition=-1 if repetition is None else repetition, run_key=run_key))
-        t, first = timeline_times(result.time)
-        # Rerun stores float32: a position past its range (a numerical_error run's) becomes inf there, as
-        # the run's status and message already say in words, so numpy's cast warning is not repeated.
-        with np.errstate(over="ignore"):
-            _log(rec, result, (run_key, name, description), t, first, goal, tol)
-        # flush() drains the batcher into the file sink; disconnect() drops the sink,
-        # which writes the footer and closes the file. Only then is the file complete.
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        rec.disconnect()
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp:
+        try:
+            rec.save(tmp, default_blueprint=recording_blueprint())
+            rec.send_recording_name(name)
+            rec.send_property("swarmctl", rr.AnyValues(
+                experiment=experiment, variant=variant or "", grid_index=-1 if grid_index is None else grid_index,
+                repetition=-1 if repetition is None else repetition, run_key=run_key))
+            t, first = timeline_times(result.time)
+            # Rerun stores float32: a position past its range (a numerical_error run's) becomes inf there, as
+            # the run's status and message already say in words, so numpy's cast warning is not repeated.
+            with np.errstate(over="ignore"):
+                _log(rec, result, (run_key, name, description), t, first, goal, tol)
+            # flush() drains the batcher into the file sink; disconnect() drops the sink,
+            # which writes the footer and closes the file. Only then is the file complete.
+            rec.flush()
+        finally:
+            rec.disconnect()

@@ -9,7 +9,6 @@ runs. Combining is ``rerun rrd merge``, which keeps every recording (and its nam
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -22,6 +21,7 @@ import rerun as rr
 
 from swarmctl.core.errors import BadInput
 
+from .atomic import atomic_path
 from .recording import timeline_times
 from .recording_layout import compare_blueprint
 
@@ -87,14 +87,9 @@ def _by_run(rows: list[dict], table):
 
 def combine(paths: list[Path], out: Path) -> None:
     """One ``.rrd`` holding every recording of ``paths`` (``rerun rrd merge``), written atomically."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_path(out) as tmp:
         done = subprocess.run([rerun_binary(), "rrd", "merge", *map(str, paths), "-o", str(tmp)],
                               capture_output=True, text=True, timeout=600, check=False)
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
             raise BadInput(f"--out: rerun rrd merge failed: {last}")
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)

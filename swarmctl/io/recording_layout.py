@@ -31,21 +31,20 @@ def _up_to_cursor() -> rrb.VisibleTimeRanges:
 
 
 def recording_blueprint() -> rrb.Blueprint:
-    names = VIEW_NAMES
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name=names["world"], overrides={"world/trails": _up_to_cursor()}),
+            rrb.Spatial3DView(origin="world", name=VIEW_NAMES["world"], overrides={"world/trails": _up_to_cursor()}),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="objective_log", name=names["objective_log"]),
-                rrb.TimeSeriesView(origin="error", name=names["error"]),
+                rrb.TimeSeriesView(origin="objective_log", name=VIEW_NAMES["objective_log"]),
+                rrb.TimeSeriesView(origin="error", name=VIEW_NAMES["error"]),
                 rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="tau", name=names["tau"]),
-                    rrb.TimeSeriesView(origin="control/angle", name=names["angle"]),
+                    rrb.TimeSeriesView(origin="tau", name=VIEW_NAMES["tau"]),
+                    rrb.TimeSeriesView(origin="control/angle", name=VIEW_NAMES["angle"]),
                 ),
                 rrb.Tabs(
-                    rrb.TextDocumentView(origin="run/summary", name=names["summary"]),
-                    rrb.TimeSeriesView(origin="objective", name=names["objective"]),
-                    rrb.TimeSeriesView(origin="control/axis", name=names["axis"]),
+                    rrb.TextDocumentView(origin="run/summary", name=VIEW_NAMES["summary"]),
+                    rrb.TimeSeriesView(origin="objective", name=VIEW_NAMES["objective"]),
+                    rrb.TimeSeriesView(origin="control/axis", name=VIEW_NAMES["axis"]),
                 ),
                 row_shares=[3, 2, 2, 2],
             ),

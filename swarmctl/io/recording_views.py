@@ -17,6 +17,13 @@ from swarmctl.core.goals import Goal
 ERROR_AGENTS = 50
 
 
+def evenly(total: int, count: int) -> np.ndarray:
+    """At most ``count`` evenly spaced indices of ``range(total)``, the first and the last included."""
+    if total <= count:
+        return np.arange(total)
+    return np.unique(np.linspace(0, total - 1, count).round().astype(np.int64))
+
+
 def step_rotations(quaternions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The rotation each step commanded, from the orientations ``(steps + 1, 4)`` (x, y, z, w):
     ``dR_k = R_k R_{k-1}^T`` (world frame) as its angle in ``[0, pi]`` rad ``(steps + 1,)`` and unit
@@ -70,11 +77,9 @@ class GoalViews:
             involved = np.unique(np.concatenate([first, second]))
             if not all(int(a) in where for a in involved):
                 self.note = "the goal's agents are not all among the shown ones: no meeting point or errors"
-            elif len(anchors) == 1 and self.kind == "agent":
-                self._meet = ("agent", where[int(anchors[0])])
-                self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second, strict=True)]
             else:
-                self._meet = ("pair", [where[int(a)] for a in involved])
+                agent = len(anchors) == 1 and self.kind == "agent"
+                self._meet = ("agent", where[int(anchors[0])]) if agent else ("pair", [where[int(a)] for a in involved])
                 self._pairs = [(where[int(f)], where[int(s)]) for f, s in zip(first, second, strict=True)]
 
     @property
@@ -119,7 +124,7 @@ class GoalViews:
                 return np.zeros(0, dtype=np.int64), np.zeros((len(positions), 0))
         self.capped = len(columns) > ERROR_AGENTS
         if self.capped:
-            keep = np.unique(np.linspace(0, len(columns) - 1, ERROR_AGENTS).round().astype(np.int64))
+            keep = evenly(len(columns), ERROR_AGENTS)
             columns, dist = columns[keep], dist[:, keep]
         return self.shown[columns], dist
 
