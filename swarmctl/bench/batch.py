@@ -35,9 +35,13 @@ def _one_by_one(inputs: list[RunInputs]) -> list:
             for p in inputs]
 
 
-def _batched(inputs: list[RunInputs]):
-    """The same runs advanced together (the same results to the bit, tests/test_batch.py)."""
-    return simulate_runs(inputs)
+def _measure(work: Callable[[list[RunInputs]], object], count: int) -> Callable[[], float]:
+    """Fresh inputs of ``count`` runs, built outside the clock, then ``work`` on them timed."""
+    def measure() -> float:
+        inputs = problems(count)
+        return clock(lambda: work(inputs))
+
+    return measure
 
 
 def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
@@ -46,16 +50,8 @@ def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
         for count in QUICK_SIZES if quick else SIZES:
             repeats = 1 if quick else (3 if count <= 50 else 2)
             progress(f"batch B={count}: {repeats} repeats")
-
-            def one_by_one(count: int = count) -> float:
-                inputs = problems(count)
-                return clock(lambda: _one_by_one(inputs))
-
-            def batched(count: int = count) -> float:
-                inputs = problems(count)
-                return clock(lambda: _batched(inputs))
-
-            timed = paired(batched, one_by_one, repeats)
+            # batched: the same runs advanced together (the same results to the bit, tests/test_batch.py)
+            timed = paired(_measure(simulate_runs, count), _measure(_one_by_one, count), repeats)
             rows.append(Row("batch", f"B={count}", "s", timed.median(), timed.reference_median(),
                             "B one-run simulations", timed.ratio(), timed.repeats, f"{SPEC} {VARIANT}"))
     return rows

@@ -32,13 +32,20 @@ def single_thread() -> Iterator[bool]:
         yield True
 
 
-def blas_threads() -> str:
-    """The BLAS libraries numpy loaded and their default thread counts."""
+def _blas_pools() -> list[dict] | None:
+    """threadpoolctl's records of the BLAS libraries numpy loaded (None without threadpoolctl)."""
     if not threadpoolctl_available():
-        return "unknown (threadpoolctl not installed: pip install threadpoolctl)"
+        return None
     from threadpoolctl import threadpool_info
 
-    pools = [p for p in threadpool_info() if p.get("user_api") == "blas"]
+    return [p for p in threadpool_info() if p.get("user_api") == "blas"]
+
+
+def blas_threads() -> str:
+    """The BLAS libraries numpy loaded and their default thread counts."""
+    pools = _blas_pools()
+    if pools is None:
+        return "unknown (threadpoolctl not installed: pip install threadpoolctl)"
     if not pools:
         return "no BLAS library found by threadpoolctl"
     facts = ([p.get("internal_api"), p.get("version"), f"{p.get('num_threads')} threads"] for p in pools)
@@ -46,12 +53,7 @@ def blas_threads() -> str:
 
 
 def default_blas_threads() -> int | None:
-    if not threadpoolctl_available():
-        return None
-    from threadpoolctl import threadpool_info
-
-    counts = [p["num_threads"] for p in threadpool_info() if p.get("user_api") == "blas"]
-    return max(counts) if counts else None
+    return max((p["num_threads"] for p in _blas_pools() or []), default=None)
 
 
 def _cpu_model() -> str:
@@ -65,16 +67,10 @@ def _cpu_model() -> str:
     return platform.processor() or "unknown CPU"
 
 
-def cores() -> tuple[int, int]:
-    """(logical cores of the machine, cores this process may run on)."""
-    total = os.cpu_count() or 1
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else total
-    return total, usable
-
-
 def describe() -> list[str]:
     """One line per fact, for the console and the head of bench.md."""
-    total, usable = cores()
+    total = os.cpu_count() or 1
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else total  # this process may use
     load = ", ".join(f"{x:.2f}" for x in os.getloadavg()) if hasattr(os, "getloadavg") else "unknown"
     return [
         f"cores: {total} ({usable} usable by this process), {_cpu_model()}; load average at start {load}",

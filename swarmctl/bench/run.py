@@ -32,18 +32,11 @@ def check_names(names: list[str] | None) -> list[str]:
     return [n for n in BENCHMARKS if n in wanted]
 
 
-def run_benchmarks(names: list[str], quick: bool, progress: Callable[[str], None] = lambda line: None) -> list[Row]:
-    rows: list[Row] = []
-    for name in names:
-        module, function, _ = BENCHMARKS[name]
-        bench = getattr(importlib.import_module(f"{__package__}.{module}"), function)
-        rows += bench(quick, progress)
-    return rows
-
-
 def run_and_write(names: list[str], quick: bool, out_dir: Path, command: str, facts: list[str],
                   progress: Callable[[str], None] = lambda line: None) -> tuple[list[Row], Path, Path]:
     """Run the benchmarks and write bench.md (with ``command`` and the machine ``facts``) and bench.csv."""
-    rows = run_benchmarks(names, quick, progress)
-    md, csv = write(rows, facts, command, out_dir)
-    return rows, md, csv
+    rows: list[Row] = []
+    for name in names:
+        module, function, _ = BENCHMARKS[name]
+        rows += getattr(importlib.import_module(f"{__package__}.{module}"), function)(quick, progress)
+    return rows, *write(rows, facts, command, out_dir)
