@@ -38,12 +38,6 @@ def commands(quick: bool) -> list[tuple[str, list[str]]]:
     return found
 
 
-def _environment() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
-    return env
-
-
 def timed_run(argv: list[str], env: dict[str, str]) -> float:
     """Wall seconds of one subprocess, which must exit 0."""
     start = time.perf_counter()
@@ -56,7 +50,7 @@ def timed_run(argv: list[str], env: dict[str, str]) -> float:
 
 
 def run(quick: bool, progress: Callable[[str], None]) -> list[Row]:
-    env = _environment()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
     bare = [sys.executable, "-c", "pass"]
     repeats = 1 if quick else 7
     if not quick:

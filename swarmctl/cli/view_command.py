@@ -16,14 +16,6 @@ from swarmctl.core.errors import SwarmctlError
 from .common import app, err, out
 
 
-def _grid_words(manifest: dict) -> dict[int, str]:
-    words = {}
-    for entry in manifest.get("plan") or []:
-        params = entry.get("params") or {}
-        words[int(entry["grid_index"])] = ", ".join(f"{k}={v}" for k, v in sorted(params.items()))
-    return words
-
-
 @app.command()
 def view(
     results_dir: Annotated[Path, typer.Argument(help="A results directory (what `swarmctl run` wrote).",
@@ -70,7 +62,9 @@ def view(
             steps = read_dataset(results_dir, "steps", ["run_key", "step", "t", "objective"])
             if steps is not None:
                 compare = Path(scratch) / "compare.rrd"
-                write_compare(compare, experiment, rows, steps, _grid_words(manifest))
+                words = {int(e["grid_index"]): ", ".join(f"{k}={v}" for k, v in sorted((e.get("params") or {}).items()))
+                         for e in manifest.get("plan") or []}  # each grid point's parameters, in its view's title
+                write_compare(compare, experiment, rows, steps, words)
                 paths.append(compare)
         if out_file is not None:
             combine(paths, out_file)

@@ -29,6 +29,9 @@ from concurrent.futures import Executor, Future, ProcessPoolExecutor
 from swarmctl.core.errors import BadInput
 from swarmctl.io import store
 
+#: Seconds to wait for a running scheduler (``--scheduler ADDRESS``) before giving up; Dask's
+#: own default retries for 30 s and then raises an OSError with a traceback.
+CONNECT_TIMEOUT_S = 10
 #: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                      "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
@@ -108,29 +111,20 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
                                    dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     else:
-        client = _connect(Client, scheduler)
+        try:
+            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:  # refused, no answer in time, or a malformed address
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            expected = "a Dask scheduler address such as tcp://HOST:8786" if isinstance(exc, ValueError) else \
+                "a reachable Dask scheduler"
+            # bad input (exit 2), not a failed run
+            raise BadInput(f"--scheduler: expected {expected}, got {scheduler} ({reason})") from None
     try:
         yield client.get_executor(), client.dashboard_link
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
-
-
-#: Seconds to wait for a running scheduler (``--scheduler ADDRESS``) before giving up; Dask's
-#: own default retries for 30 s and then raises an OSError with a traceback.
-CONNECT_TIMEOUT_S = 10
-
-
-def _connect(client_class, address: str):
-    try:
-        return client_class(address, timeout=CONNECT_TIMEOUT_S)
-    except (OSError, TimeoutError, ValueError) as exc:  # refused, no answer in time, or a malformed address
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        expected = "a Dask scheduler address such as tcp://HOST:8786" if isinstance(exc, ValueError) else \
-            "a reachable Dask scheduler"
-        # bad input (exit 2), not a failed run
-        raise BadInput(f"--scheduler: expected {expected}, got {address} ({reason})") from None
 
 
 #: Linux ``prctl(PR_SET_PDEATHSIG, sig)``: the kernel sends ``sig`` to this process when its parent dies.

@@ -114,28 +114,19 @@ def _shared_keys(before: list[type[BaseModel]], after: list[type[BaseModel]], ta
     return {f for f in old.model_fields if f != tag and f in new.model_fields and _owner(old, f) is _owner(new, f)}
 
 
-def _tags(data: Any, loc: tuple, key: str) -> list[str]:
-    """The values that the tag ``key`` of the union at ``loc`` accepts."""
-    models: list[type[BaseModel]] = [ExperimentSpec]
-    for part in loc:
-        if isinstance(part, int):
-            continue
-        models = [m for model in models if part in model.model_fields
-                  for m in _model_members(model.model_fields[part].annotation)]
-    tags: list[str] = []
-    for model in models:
-        if key in model.model_fields:
-            tags.extend(typing.get_args(model.model_fields[key].annotation))
-    return tags
+def _tags(loc: tuple, key: str) -> list[str]:
+    """The values that the tag ``key`` of the union at ``loc`` accepts (of every member: no data to choose by)."""
+    return [tag for model in _models(None, loc) if key in model.model_fields
+            for tag in typing.get_args(model.model_fields[key].annotation)]
 
 
-def _mapping_hint(raw: RawSpec, loc: tuple, given: Any) -> str:
+def _mapping_hint(loc: tuple, given: Any) -> str:
     """``; did you mean {kind: mean}?`` for a kind (or a sampler) written where its mapping goes
     (``goal: mean``, ``controller: greedy``, ``positions: normal``); empty for anything else."""
     if not isinstance(given, str):
         return ""
     for key in ("kind", "sample"):
-        tags = [t for t in _tags(raw.data, loc, key) if isinstance(t, str)]
+        tags = [t for t in _tags(loc, key) if isinstance(t, str)]
         close = [given] if given in tags else difflib.get_close_matches(given, tags, n=1)
         if close:
             return f"; did you mean {{{key}: {close[0]}}}?"
@@ -174,15 +165,15 @@ def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
     if kind == "union_tag_not_found":
         key = str(ctx.get("discriminator", "kind")).strip("'")
         if isinstance(given, dict):
-            tags = _tags(raw.data, loc, key)
+            tags = _tags(loc, key)
             return loc + (key,), f"required key is missing (expected one of {', '.join(map(repr, tags))})"
-        return loc, f"expected a mapping with key {key}, got {describe_value(given)}{_mapping_hint(raw, loc, given)}"
+        return loc, f"expected a mapping with key {key}, got {describe_value(given)}{_mapping_hint(loc, given)}"
     if kind == "finite_number":
         return loc, f"expected a finite number, got {given!r}"
     if kind in _EXPECTED:
         return loc, f"expected {_EXPECTED[kind]}, got {describe_value(given)}"
     if kind in ("model_type", "model_attributes_type", "dict_type"):
-        return loc, f"expected a mapping, got {describe_value(given)}{_mapping_hint(raw, loc, given)}"
+        return loc, f"expected a mapping, got {describe_value(given)}{_mapping_hint(loc, given)}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
         bound = next(iter(ctx.values()))
@@ -192,9 +183,8 @@ def _message(error: ErrorDetails, raw: RawSpec) -> tuple[tuple, str]:
         return loc, f"expected at least {least} item{'' if least == 1 else 's'}, got {ctx.get('actual_length')}"
     if kind == "vectors_type":
         return loc, f"expected a list of rows or a sampler mapping such as {{sample: normal, scale: 1}}, " \
-                    f"got {describe_value(given)}{_mapping_hint(raw, loc, given)}"
-    message = error["msg"]
-    message = message.removeprefix("Value error, ")
+                    f"got {describe_value(given)}{_mapping_hint(loc, given)}"
+    message = error["msg"].removeprefix("Value error, ")
     return loc, message if "got" in message else f"{message[0].lower()}{message[1:]}, got {describe_value(given)}"
 
 
