@@ -44,18 +44,15 @@ def number(value: float | None) -> str:
     return f"{value:.3e}"
 
 
-def cells(row: Row) -> list[str]:
-    """The row as Markdown cells, in COLUMNS order."""
-    reference = "" if row.reference is None and not row.reference_is else number(row.reference)
-    ratio = "" if row.ratio is None and row.reference is None else number(row.ratio)
-    return [row.benchmark, row.case, row.unit, number(row.value), reference, row.reference_is, ratio,
-            str(row.repeats), row.note]
-
-
 def markdown_table(rows: list[Row]) -> str:
-    escape = lambda text: text.replace("|", "\\|")  # noqa: E731 - a pipe inside a cell would split it
+    """The rows as a Markdown table, in COLUMNS order; a reference or ratio that was never meant is blank."""
     lines = ["| " + " | ".join(COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
-    lines += ["| " + " | ".join(escape(c) for c in cells(row)) + " |" for row in rows]
+    for row in rows:
+        reference = "" if row.reference is None and not row.reference_is else number(row.reference)
+        ratio = "" if row.ratio is None and row.reference is None else number(row.ratio)
+        cells = [row.benchmark, row.case, row.unit, number(row.value), reference, row.reference_is, ratio,
+                 str(row.repeats), row.note]
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")  # a pipe would split a cell
     return "\n".join(lines) + "\n"
 
 

@@ -103,12 +103,11 @@ def show(
             table.add_row(row["run_key"], "" if pd.isna(row["variant"]) else row["variant"], *params, row["status"],
                           str(row["steps"]), _fmt(row["total_time"]), _fmt(row["initial_objective"]),
                           _fmt(row["final_objective"]), f"{row['wall_seconds']:.3f}")
-        console.print(table)
-        return
-    summary = aggregate(runs)
-    table = Table(*summary.columns, box=None, pad_edge=False)
-    for _, row in summary.iterrows():
-        table.add_row(*[_fmt(v) for v in row])
+    else:
+        summary = aggregate(runs)
+        table = Table(*summary.columns, box=None, pad_edge=False)
+        for _, row in summary.iterrows():
+            table.add_row(*[_fmt(v) for v in row])
     console.print(table)
 
 

@@ -68,10 +68,7 @@ def _model_members(annotation: Any) -> list[type[BaseModel]]:
     """All BaseModel classes inside an annotation (through Annotated, Union, Optional, list)."""
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return [annotation]
-    members: list[type[BaseModel]] = []
-    for arg in typing.get_args(annotation):
-        members.extend(_model_members(arg))
-    return members
+    return [member for arg in typing.get_args(annotation) for member in _model_members(arg)]
 
 
 def _models(data: Any, path: tuple) -> list[type[BaseModel]]:
@@ -98,10 +95,7 @@ def _models(data: Any, path: tuple) -> list[type[BaseModel]]:
 
 def _owner(model: type[BaseModel], field: str) -> type | None:
     """The class that declares ``field`` (a base class shared by several kinds, or the kind itself)."""
-    for cls in model.__mro__:
-        if field in inspect.get_annotations(cls):
-            return cls
-    return None
+    return next((cls for cls in model.__mro__ if field in inspect.get_annotations(cls)), None)
 
 
 def _shared_keys(before: list[type[BaseModel]], after: list[type[BaseModel]], tag: str) -> set[str]:
@@ -317,12 +311,9 @@ def validate_experiment(raw: RawSpec) -> Experiment:
 
 def _flat_keys(data: Any, path: tuple = ()) -> list[tuple]:
     """Every key path (as text) in a nested mapping."""
-    keys = []
-    if isinstance(data, dict):
-        for key, value in data.items():
-            keys.append(key_of(path + (key,)))
-            keys.extend(_flat_keys(value, path + (key,)))
-    return keys
+    if not isinstance(data, dict):
+        return []
+    return [k for key, value in data.items() for k in (key_of(path + (key,)), *_flat_keys(value, path + (key,)))]
 
 
 def load_experiment(path: str | Path, overrides: list[str] | None = None) -> Experiment:

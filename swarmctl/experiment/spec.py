@@ -443,17 +443,6 @@ def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list
     return problems
 
 
-def _controller_problems(n: int, dim: int, goal: Any, controller: dict) -> list[tuple[tuple, str]]:
-    """The registered controller's own rules (:meth:`swarmctl.control.base.Controller.problems`)."""
-    kind = controller.get("kind")
-    entry = registry.kinds().get(kind) if isinstance(kind, str) else None
-    if entry is None:
-        return []  # an unknown kind (or a list, a mapping) is reported by the discriminated union
-    goal_kind = goal.get("kind") if isinstance(goal, dict) else None
-    goal_kind = goal_kind if isinstance(goal_kind, str) else None
-    return entry.controller.problems(n, dim, goal_kind, controller)
-
-
 def _agent_problem(loc: tuple, agent: int, n: int) -> tuple[tuple, str]:
     return loc, f"expected an agent index in [0, {n - 1}] (swarm.n = {n}), got {agent}"
 
@@ -466,11 +455,15 @@ def consistency_problems(n: int, dim: int, swarm: dict, goal: dict, controller: 
     and report everything at once."""
     problems = _row_problems(("swarm", "positions"), swarm.get("positions"), n, dim, thrust=False)
     problems += _row_problems(("swarm", "thrust"), swarm.get("thrust"), n, dim, thrust=True)
-    if isinstance(controller, dict):
-        problems += _controller_problems(n, dim, goal, controller)
+    # The registered controller's own rules (Controller.problems); an unknown kind (or a list, a mapping)
+    # is reported by the discriminated union.
+    kind = goal.get("kind") if isinstance(goal, dict) else None
+    if isinstance(controller, dict) and isinstance(controller.get("kind"), str):
+        entry = registry.kinds().get(controller["kind"])
+        if entry is not None:
+            problems += entry.controller.problems(n, dim, kind if isinstance(kind, str) else None, controller)
     if not isinstance(goal, dict):
         return problems
-    kind = goal.get("kind")
     if kind == "points":
         problems += _row_problems(("goal", "targets"), goal.get("targets"), n, dim, thrust=False)
     if kind == "pair" and isinstance(goal.get("agents"), (list, tuple)):

@@ -49,12 +49,6 @@ def timeline_times(time: np.ndarray) -> tuple[np.ndarray, int | None]:
     return np.where(fits, time, np.where(time < 0.0, 0.0, T_MAX)), int(np.flatnonzero(~fits)[0])
 
 
-def _clip_warning(result: RunResult, first: int) -> str:
-    return (f"timeline t clipped: the actuation time {float(result.time[first]):.6g} at step {first} (and "
-            f"{float(result.time[-1]):.6g} at the end) is past {T_MAX:g} s, the most Rerun's nanosecond "
-            f"durations hold; from step {first} on, t shows {T_MAX:g} (use the step timeline)")
-
-
 def _as_3d(points: np.ndarray) -> np.ndarray:
     """Pad the last axis with zeros up to 3 (planar runs live in ``z = 0``)."""
     points = np.asarray(points, dtype=np.float64)
@@ -234,7 +228,10 @@ def _log(rec: rr.RecordingStream, result: RunResult, header: tuple, t: np.ndarra
     _log_body(rec, result, t)
     notes += _log_series(rec, result, t, views, tol)
     run_key, name, description = header
-    warning = None if first is None else _clip_warning(result, first)
+    warning = None if first is None else (
+        f"timeline t clipped: the actuation time {float(result.time[first]):.6g} at step {first} (and "
+        f"{float(result.time[-1]):.6g} at the end) is past {T_MAX:g} s, the most Rerun's nanosecond "
+        f"durations hold; from step {first} on, t shows {T_MAX:g} (use the step timeline)")
     summary = _summary(result, run_key, name, description, warning, notes)
     rec.log("run/summary", rr.TextDocument(summary, media_type=rr.MediaType.MARKDOWN), static=True, strict=True)
     if first is not None and warning is not None:

@@ -47,13 +47,6 @@ class Report:
         return [p for p in self.problems if p.kind in kinds]
 
 
-def rerun_hint(root: Path, manifest: dict) -> str:
-    source = manifest.get("spec_source")
-    spec = source if isinstance(source, str) else "SPEC"
-    overrides = [o for o in manifest.get("overrides") or [] if isinstance(o, str)]
-    return f"rerun swarmctl run {' '.join([spec, *overrides])} --out {root}"
-
-
 def foreign_files(root: Path) -> list[Path]:
     """Entries of the dataset folders that swarmctl did not write and ``pandas.read_parquet(DIR)``
     would read (names starting with ``.`` or ``_`` are skipped by the readers, so they are left alone)."""
@@ -62,14 +55,9 @@ def foreign_files(root: Path) -> list[Path]:
         folder = root / name
         if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
             found.append(folder)
-            continue
-        if not folder.is_dir():
-            continue
-        for entry in sorted(folder.iterdir()):
-            if entry.name.startswith((".", "_")):
-                continue
-            if entry.name != PART or entry.is_symlink() or not entry.is_file():
-                found.append(entry)
+        elif folder.is_dir():
+            found += [entry for entry in sorted(folder.iterdir()) if not entry.name.startswith((".", "_"))
+                      and (entry.name != PART or entry.is_symlink() or not entry.is_file())]
     return found
 
 
@@ -137,7 +125,9 @@ def inspect(store: ResultsDir, manifest: dict) -> Report:
     """Everything that is wrong with ``store`` for its plan ``manifest`` (already read and valid)."""
     root = store.path
     report = Report(manifest)
-    hint = rerun_hint(root, manifest)
+    source = manifest.get("spec_source")
+    overrides = [o for o in manifest.get("overrides") or [] if isinstance(o, str)]
+    hint = f"rerun swarmctl run {' '.join([source if isinstance(source, str) else 'SPEC', *overrides])} --out {root}"
     compact = f"run swarmctl compact {root}"
     report.problems += [Problem(p, f"expected only swarmctl's {PART}, got a file swarmctl did not write", "move it "
                                 "out of the results directory (readers of the folder would merge it in)", "foreign")
@@ -224,11 +214,8 @@ def check_results(root: Path) -> CheckResult:
         manifest = store.manifest()
     except Damaged as exc:
         path = root / "manifest.json"
-        problems = []
-        for line in exc.lines:
-            what, _, fix = line.removeprefix(f"{path}: ").partition("; ")
-            problems.append(Problem(path, what, fix, "manifest"))
-        return CheckResult(root, problems, {})
+        parts = (line.removeprefix(f"{path}: ").partition("; ") for line in exc.lines)
+        return CheckResult(root, [Problem(path, what, fix, "manifest") for what, _, fix in parts], {})
     if manifest is None:  # removed since it was seen above
         raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json, got {root}")
     report = inspect(store, manifest)
