@@ -17,7 +17,7 @@ def parse_key(text: str, override: str) -> tuple:
     if len(parts) > depth:
         raise SpecError([f"override '{override}': expected a key path of at most {depth} parts (set "
                          f"SWARMCTL_MAX_YAML_DEPTH to allow more), got {len(parts)}"])
-    return tuple(int(p) if p.isdigit() else p for p in parts)
+    return tuple(int(p) if p.isascii() and p.isdigit() else p for p in parts)  # not "²": a digit int() refuses
 
 
 def split_top_level(text: str) -> list[str]:
