@@ -19,9 +19,9 @@ from swarmctl.paper.results import (
     Results,
     converged_times,
     fig4_variants,
-    goal_distances,
     lp_complete,
     lp_table,
+    max_deviation,
     meeting_point,
 )
 from swarmctl.theory import meeting
@@ -49,12 +49,8 @@ class Claim:
     figure_png: str  # relative to the report
     recordings: str  # relative to the report
 
-    @property
-    def result(self) -> str:
-        return "pass" if self.passed else "FAIL"
-
     def __str__(self) -> str:
-        return f"{self.id} ({self.result}): {self.statement} -- measured: {self.measured}"
+        return f"{self.id} ({'pass' if self.passed else 'FAIL'}): {self.statement} -- measured: {self.measured}"
 
 
 def _fmt(x: float, digits: int = 4) -> str:
@@ -143,12 +139,8 @@ def check_fig4(r: Results) -> dict[str, Measurement]:
         f"largest distance of any of the seven agents from its start at the end: {_fmt(back, 2)} "
         f"({len(variants)} runs: w = {', '.join(f'{w:g}' for _, w, f in variants if f == 'body')} about body axes"
         f"{', w = 1 about world axes' if 'world' in frames else ''})", back <= 1e-9, back)}
-    rates, devs = [], []
-    for variant, w, frame in variants:
-        if frame == "body":
-            p = r.positions(r.run(variant).run_key)
-            rates.append(w)
-            devs.append(float(np.linalg.norm(p - p[0], axis=-1).max()))
+    rates = [w for _, w, frame in variants if frame == "body"]
+    devs = [max_deviation(r, variant) for variant, _, frame in variants if frame == "body"]
     slope = float(np.polyfit(np.log(rates), np.log(devs), 1)[0])
     product = np.array(devs) * np.array(rates)
     out["fig4.inverse_w"] = Measurement(
@@ -166,9 +158,9 @@ def check_fig5(r: Results) -> dict[str, Measurement]:
         run = r.run(variant)
         key = run.run_key
         n = int(run.n_agents)
-        dist = goal_distances(r, key)
+        pos = r.positions(key)
         _, v = r.curve(key)
-        end = float(dist[-1].max())
+        end = float(np.linalg.norm(pos[-1] - r.goal_points(key), axis=-1).max())
         before = float(v[:-1].min()) if len(v) > 1 else math.nan
         # Pass: at the plan's end every agent is at its goal (1e-6), and before the last
         # segment V was still at least 1e-6 V0 (nobody's plan was complete earlier).
@@ -176,7 +168,6 @@ def check_fig5(r: Results) -> dict[str, Measurement]:
         worst_end = max(worst_end, end)
         words_time.append(f"{n} agents: at the end every agent is within {_fmt(end, 2)} of its goal, before the "
                           f"last segment V >= {_fmt(before, 3)} (V0 = {_fmt(v[0], 3)})")
-        pos = r.positions(key)
         length = np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
         speed = np.linalg.norm(r.thrust(key)[0], axis=-1)
         expected = float(run.total_time) * speed

@@ -36,7 +36,7 @@ from swarmctl.paper.drawing import (
     plain_log_ticks,
     save,
 )
-from swarmctl.paper.results import Results, converged_times, lp_complete, lp_table, meeting_point, resample, time_grid
+from swarmctl.paper.results import Results, converged_times, lp_complete, lp_table, meeting_point, resample
 from swarmctl.paper.style import PAGE, VERMILLION, styled
 
 # --- Fig. 5 --------------------------------------------------------------------------
@@ -266,7 +266,7 @@ def _mc_panel(ax, results: Results, variants: list[str]) -> list[str]:
     """The objective of the variants' runs, median and 10-90 % band; what was drawn, in words."""
     keys = {v: list(results.select(v)["run_key"]) for v in variants}
     tol = float(results.task(keys[variants[0]][0]).spec.controller.tol)
-    grid = time_grid(results, [k for ks in keys.values() for k in ks])
+    grid = np.linspace(0.0, max(results.curve(k)[0][-1] for ks in keys.values() for k in ks), 600)
     words = []
     for v in variants:
         values = resample(results, keys[v], grid)

@@ -28,7 +28,7 @@ from swarmctl.paper.drawing import (
     plain_log_ticks,
     save,
 )
-from swarmctl.paper.results import Results, fig4_variants
+from swarmctl.paper.results import Results, fig4_variants, max_deviation
 from swarmctl.paper.style import COLUMN, PAGE, VERMILLION, styled
 from swarmctl.theory import meeting
 
@@ -184,20 +184,13 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     ax.view_init(elev=25, azim=-50)
     panel(ax, "a")
     right = fig.add_subplot(1, 2, 2)
-
-    def deviation(variant: str) -> float:
-        p = results.positions(results.run(variant).run_key)
-        return float(np.linalg.norm(p - p[0], axis=-1).max())
-
-    rates, devs = np.array([w for _, w in body]), np.array([deviation(v) for v, _ in body])
+    rates, devs = np.array([w for _, w in body]), np.array([max_deviation(results, v) for v, _ in body])
     right.loglog(rates, devs, "o", color="black", ms=5, label="largest distance from start (any agent)")
     ref = np.geomspace(rates.min() / 1.3, rates.max() * 1.3, 50)
     right.loglog(ref, devs[0] * rates[0] / ref, "--", color=VERMILLION, lw=1.0, label=r"$\propto 1/w$")
     world = [(w, v) for v, w, f in variants if f == "world"]
-    for w, variant_frame in world:
-        k = results.run(variant_frame).run_key
-        p = results.positions(k)
-        right.loglog([w], [np.linalg.norm(p - p[0], axis=-1).max()], "s", mfc="none", color=agent_color(0), ms=7,
+    for w, variant in world:
+        right.loglog([w], [max_deviation(results, variant)], "s", mfc="none", color=agent_color(0), ms=7,
                      label="fixed world axes")
     plain_log_ticks(right, minor_y=True)
     right.set_xlabel("revolution rate w (rad per time unit)")

@@ -43,21 +43,12 @@ class Results(LoadedResults):
             raise ResultsError(f"{self.path}: no run of variant {variant!r}, repetition {repetition}")
         return runs.iloc[0]
 
-    @staticmethod
-    def _by_run(table: pd.DataFrame | None) -> dict[str, pd.DataFrame]:
-        return {} if table is None else {str(key): frame for key, frame in table.groupby("run_key", sort=False)}
-
     @cached_property
-    def _steps_by_run(self) -> dict[str, pd.DataFrame]:
-        return self._by_run(self.steps)
-
-    @cached_property
-    def _traj_by_run(self) -> dict[str, pd.DataFrame]:
-        return self._by_run(self.trajectories)
-
-    @cached_property
-    def _goals_by_run(self) -> dict[str, pd.DataFrame]:
-        return self._by_run(self.goals)
+    def _by_run(self) -> dict[str, dict[str, pd.DataFrame]]:
+        """The steps, trajectories and goals tables, each split by run key (empty without the table)."""
+        tables = {"steps": self.steps, "trajectories": self.trajectories, "goals": self.goals}
+        return {name: {} if table is None else {str(key): frame for key, frame in table.groupby("run_key", sort=False)}
+                for name, table in tables.items()}
 
     @cached_property
     def _run_rows(self) -> dict[str, dict]:
@@ -65,19 +56,19 @@ class Results(LoadedResults):
 
     def curve(self, key: str) -> tuple[np.ndarray, np.ndarray]:
         """``(t, V)`` after each step of a run, step 0 first."""
-        frame = self._steps_by_run[key]
+        frame = self._by_run["steps"][key]
         return frame["t"].to_numpy(), frame["objective"].to_numpy()
 
     def orientation(self, key: str, step: int = 0) -> np.ndarray:
         """The orientation R (body -> world) after ``step``, from the steps table's quaternion."""
-        frame = self._steps_by_run[key]
+        frame = self._by_run["steps"][key]
         row = frame[frame["step"] == step].iloc[0]
         return Rotation.from_quat([row.qx, row.qy, row.qz, row.qw]).as_matrix()
 
     def _agents(self, key: str, columns: list[str]) -> np.ndarray:
-        if key not in self._traj_by_run:
+        if key not in self._by_run["trajectories"]:
             raise ResultsError(f"{self.path}: run {key} has no trajectories (record.trajectories: false?)")
-        frame = self._traj_by_run[key]
+        frame = self._by_run["trajectories"][key]
         n = int(frame["agent"].max()) + 1
         values = frame[columns].to_numpy()
         return values.reshape(-1, n, len(columns))
@@ -122,7 +113,7 @@ class Results(LoadedResults):
 
         task = self.task(key)
         problem = build(task.spec, task.spawn_key)
-        if key in self._traj_by_run:
+        if key in self._by_run["trajectories"]:
             dim = task.spec.swarm.dim
             start = self.positions(key, dim)[0]
             if not np.allclose(start, problem.state.positions, rtol=0, atol=1e-9):
@@ -136,7 +127,7 @@ class Results(LoadedResults):
         if self.goals is None:  # an older results directory: only the rebuilt goal knows them
             return np.asarray(self.problem(key).goal.markers, dtype=float)
         dim = int(self._run_rows[key]["dim"])
-        frame = self._goals_by_run.get(key)
+        frame = self._by_run["goals"].get(key)
         if frame is not None and "kind" in frame:  # a meeting goal's meeting point is no fixed goal point
             frame = frame[frame["kind"] == "target"]
         if frame is None or frame.empty:
@@ -175,11 +166,6 @@ def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
     return np.array(rows)
 
 
-def time_grid(results: Results, keys: list[str], points: int = 600) -> np.ndarray:
-    end = max(results.curve(k)[0][-1] for k in keys)
-    return np.linspace(0.0, end, points)
-
-
 def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
     """``(variant, rate, frame)`` of the eq. (7) runs."""
     out = []
@@ -189,9 +175,10 @@ def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
     return sorted(out, key=lambda v: (v[2], v[1]))
 
 
-def goal_distances(results: Results, key: str) -> np.ndarray:
-    """Distance of each agent to its goal after every step, ``(steps + 1, n)`` (points goals)."""
-    return np.linalg.norm(results.positions(key) - results.goal_points(key)[None], axis=-1)
+def max_deviation(results: Results, variant: str) -> float:
+    """The largest distance of any agent from its start over the run of ``variant`` (Fig. 4)."""
+    p = results.positions(results.run(variant).run_key)
+    return float(np.linalg.norm(p - p[0], axis=-1).max())
 
 
 def meeting_point(results: Results, key: str) -> np.ndarray:
