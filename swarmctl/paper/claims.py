@@ -375,7 +375,7 @@ def check_fig7d(r: Results) -> dict[str, Measurement]:
 
 
 def check_scaling(r: Results) -> dict[str, Measurement]:
-    from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_slope
+    from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_fit
 
     table = by_agents(r)
     budget = int(table["max_steps"].max())
@@ -384,7 +384,7 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
     rows = table.to_dict("records")
     per_n = ", ".join(f"n = {row['n_agents']:,}: {row['converged']}/{row['runs']} (median V/V0 "
                       f"{_fmt(row['v_ratio'], 3)})" for row in rows)
-    slope = step_slope(table)
+    slope = step_fit(table)[0]
     costs = ", ".join(f"{_fmt(row['ms_per_step'], 3)} ms at n = {row['n_agents']:,}" for row in rows)
     return {
         # Pass: every run of the smallest swarm converges.

@@ -30,7 +30,6 @@ from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from swarmctl.paper.style import AGENT_COLORS, BLUE, GREEN, GREY, PNG_DPI, VERMILLION
 
-GOAL_COLOR = GREEN
 T_LABEL = "actuation time t (time units)"
 V_LABEL = "objective V (length units$^2$)"
 LEN = "(length units)"
@@ -61,7 +60,6 @@ class Drawn:
 
 
 def agent_color(i: int):
-    """Agent ``i``'s (0-based) colour."""
     return AGENT_COLORS[int(i) % len(AGENT_COLORS)]
 
 
@@ -125,14 +123,13 @@ def place_labels(ax, points: np.ndarray, texts: list[str], avoid: np.ndarray | N
         others = np.delete(marks, k, axis=0)
         away = shown[k] - others[np.argmin(np.linalg.norm(others - shown[k], axis=1))] if len(others) else (1, 1)
         order = sorted(_OFFSETS, key=lambda o: -np.dot(np.array(o[:2], float) / np.hypot(*o[:2]), away))
+        obstacles = [b for b in boxes if not np.allclose((b[:2] + b[2:]) / 2, shown[k])]  # not its own marker
         best = None
         for dx, dy, ha, va in order:
             label = ax.annotate(text, p, xytext=(dx, dy), textcoords="offset points", ha=ha, va=va, **kwargs)
             e = label.get_window_extent(rend)
             box = np.array([e.x0, e.y0, e.x1, e.y1])
-            own = ax.transData.transform(p)
-            overlap = sum(_area(box, b) for b in placed + [b for b in boxes
-                                                           if not np.allclose((b[:2] + b[2:]) / 2, own)])
+            overlap = sum(_area(box, b) for b in placed + obstacles)
             if best is None or overlap < best[0]:
                 if best is not None:
                     best[1].remove()
@@ -155,8 +152,7 @@ def _area(a: np.ndarray, b: np.ndarray) -> float:
 def equal_3d(ax, points: np.ndarray, pad: float = 0.05) -> None:
     """Equal scale on the three axes, around ``points`` ``(k, 3)``."""
     lo, hi = points.min(axis=0), points.max(axis=0)
-    span = np.maximum(hi - lo, 1e-9)
-    margin = pad * span.max()
+    margin = pad * max(float((hi - lo).max()), 1e-9)
     lo, hi = lo - margin, hi + margin
     ax.set_xlim(lo[0], hi[0])
     ax.set_ylim(lo[1], hi[1])
@@ -193,7 +189,7 @@ def paths_3d(ax, positions: np.ndarray, *, ends: bool = True, lw: float = 1.1, s
 
 def goals_3d(ax, goals: np.ndarray) -> None:
     if len(goals):
-        ax.scatter(goals[:, 0], goals[:, 1], goals[:, 2], s=60, facecolors="none", edgecolors=[GOAL_COLOR],
+        ax.scatter(goals[:, 0], goals[:, 1], goals[:, 2], s=60, facecolors="none", edgecolors=[GREEN],
                    linewidths=1.4, depthshade=False)
 
 
@@ -206,13 +202,13 @@ def plain_log_ticks(ax, minor_y: bool = False) -> None:
         axis.set_minor_formatter(FuncFormatter(lambda y, _: f"{y:g}" if f"{y:.1g}"[0] in "25" else ""))
 
 
-def marker_handles(goal: bool = True, extra: list | None = None) -> list:
+def marker_handles(goal: bool = True) -> list:
     handles = [Line2D([], [], ls="", marker="o", color="white", markeredgecolor="black", markersize=5,
                       label="start")]
     if goal:
-        handles.append(Line2D([], [], ls="", marker="o", markerfacecolor="none", markeredgecolor=GOAL_COLOR,
+        handles.append(Line2D([], [], ls="", marker="o", markerfacecolor="none", markeredgecolor=GREEN,
                               markeredgewidth=1.4, markersize=7, label="goal"))
-    return handles + (extra or [])
+    return handles
 
 
 def agent_handles(n: int) -> list:

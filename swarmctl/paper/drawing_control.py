@@ -56,17 +56,17 @@ def draw_fig5(results: Results, stem: Path) -> Drawn:
         most = max(most, pos.shape[1])
         ax = fig.add_subplot(2, len(variants), col + 1, projection="3d")
         paths_3d(ax, pos)
-        scale = 0.08 * np.ptp(np.vstack([pos.reshape(-1, 3), goals]), axis=0).max()
+        cloud = np.vstack([pos.reshape(-1, 3), goals])
+        scale = 0.08 * np.ptp(cloud, axis=0).max()
         for k in range(len(pos) - 1):  # the frame's z-axis during the coming segment (shared by all agents)
             z = results.orientation(key, k + 1)[:, 2]
             for i in range(pos.shape[1]):
                 ax.quiver(*pos[k, i], *(scale * z), color="black", lw=0.6, arrow_length_ratio=0.35)
-        ax.scatter(pos[1:-1, :, 0].ravel(), pos[1:-1, :, 1].ravel(), pos[1:-1, :, 2].ravel(), s=3, color="0.2",
-                   depthshade=False)
+        ax.scatter(*pos[1:-1].reshape(-1, 3).T, s=3, color="0.2", depthshade=False)
         goals_3d(ax, goals)
-        equal_3d(ax, np.vstack([pos.reshape(-1, 3), goals]))
+        equal_3d(ax, cloud)
         label_3d(ax)
-        auto_view(ax, np.vstack([pos.reshape(-1, 3), goals]))
+        auto_view(ax, cloud)
         panel(ax, "ab"[col])
         bottom = fig.add_subplot(2, len(variants), len(variants) + col + 1)
         t, _ = results.curve(key)
@@ -84,9 +84,9 @@ def draw_fig5(results: Results, stem: Path) -> Drawn:
         panel(bottom, "cd"[col])
         words.append(f"({'ab'[col]}) {run.n_agents} agents, a plan of N_k = {int(run.segments)} segments "
                      f"and duration T = {run.plan_duration:.4g}")
-    figure_legend(fig, agent_handles(most) + marker_handles(extra=[
+    figure_legend(fig, agent_handles(most) + marker_handles() + [
         Line2D([], [], ls="", marker="o", color="0.2", markersize=2.5, label="segment ends"),
-        Line2D([], [], color="black", lw=0.8, label="local frame's z-axis for the next segment")]), ncol=4)
+        Line2D([], [], color="black", lw=0.8, label="local frame's z-axis for the next segment")], ncol=4)
     caption = (
         "Fig. 5: open-loop control by linear programming (eq. 27) from N = 200 candidate rotations: "
         + "; ".join(words) + ". Coloured lines are the agents' paths, green rings their goals; the black "
@@ -99,12 +99,21 @@ def draw_fig5(results: Results, stem: Path) -> Drawn:
 # --- Fig. 6 --------------------------------------------------------------------------
 
 
-def _objective_axes(ax, tol: float) -> None:
-    ax.axhline(tol, color="0.5", lw=0.8, ls=":", label="tol")
+def _objective_axes(ax, tol: float, tol_label: str = "tol") -> None:
+    ax.axhline(tol, color="0.5", lw=0.8, ls=":", label=tol_label)
     ax.set_xlabel(T_LABEL)
     ax.set_ylabel(V_LABEL)
+    ax.set_yscale("log")
     ax.grid(alpha=0.3)
     legend_above(ax, ncol=2)
+
+
+def _objective_panel(ax, results: Results, curves: list[tuple[str, dict]]) -> None:
+    """The objective against time of the runs ``(run key, style)``, with the first one's tol."""
+    for key, style in curves:
+        t, v = results.curve(key)
+        ax.semilogy(t, v, color=style["color"], ls=style["ls"], lw=1.4, label=style["label"])
+    _objective_axes(ax, float(results.task(curves[0][0]).spec.controller.tol))
 
 
 @styled
@@ -124,12 +133,8 @@ def draw_fig6ab(results: Results, stem: Path) -> Drawn:
         ax.set_xticks([float(np.round(np.mean(ax.get_xlim())))])
     panel(ax, "a")
     right = fig.add_subplot(1, 2, 2)
-    for variant in ("exact", "nelder_mead"):
-        if variant in set(results.runs["variant"]):
-            t, v = results.curve(results.run(variant).run_key)
-            style = METHOD_STYLE[variant]
-            right.semilogy(t, v, color=style["color"], ls=style["ls"], lw=1.4, label=style["label"])
-    _objective_axes(right, float(results.task(key).spec.controller.tol))
+    _objective_panel(right, results, [(results.run(v).run_key, METHOD_STYLE[v]) for v in ("exact", "nelder_mead")
+                                      if v in set(results.runs["variant"])])
     panel(right, "b")
     figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(), ncol=5)
     caption = (
@@ -156,13 +161,11 @@ def draw_fig6cd(results: Results, stem: Path) -> Drawn:
     auto_view(ax, pos.reshape(-1, 3))
     panel(ax, "c")
     right = fig.add_subplot(1, 2, 2)
-    t, v = results.curve(key)
-    right.semilogy(t, v, color="black", lw=1.4, label=METHOD_STYLE["exact"]["label"])
-    _objective_axes(right, float(results.task(key).spec.controller.tol))
+    _objective_panel(right, results, [(key, METHOD_STYLE["exact"])])
     panel(right, "d")
-    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False, extra=[
+    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False) + [
         Line2D([], [], ls="", marker="*", color="white", markeredgecolor="black", markersize=9,
-               label="meeting point, eq. (26)")]), ncol=6)
+               label="meeting point, eq. (26)")], ncol=6)
     caption = (
         f"Fig. 6c-d: greedy feedback, four agents move towards their running mean until they meet "
         f"({int(run.steps)} steps). (c) Their paths and the unique meeting point of eq. (26) (star). (d) The "
@@ -209,7 +212,6 @@ def draw_fig7a(results: Results, stem: Path) -> Drawn:
                                                                            "lw": 0.6})
     right.set_xlabel("number N of candidate rotations")
     right.set_ylabel("LP(N) path length above T* (%)")
-    left.set_xscale("log")
     for ax in (left, right):
         plain_log_ticks(ax)
     right.grid(alpha=0.3)
@@ -233,11 +235,7 @@ def draw_fig7b(results: Results, stem: Path) -> Drawn:
     methods = [m for m in ("random", "lp_select", "greedy") if m in set(results.runs["variant"])]
     fig = Figure(figsize=(PAGE, 2.8), layout="constrained")
     left, right = fig.subplots(1, 2)
-    for m in methods:
-        t, v = results.curve(results.run(m).run_key)
-        style = METHOD_STYLE[m]
-        left.semilogy(t, v, color=style["color"], ls=style["ls"], lw=1.4, label=style["label"])
-    _objective_axes(left, float(results.task(results.run(methods[0]).run_key).spec.controller.tol))
+    _objective_panel(left, results, [(results.run(m).run_key, METHOD_STYLE[m]) for m in methods])
     panel(left, "a")
     times = converged_times(results, methods)
     both = times.dropna()
@@ -285,12 +283,7 @@ def _mc_panel(ax, results: Results, variants: list[str]) -> list[str]:
             median_band(ax, grid, values, style, label=f"{style['label']}: median of {len(keys[v])} runs")
             words.append(f"{style['label']}: the median over {len(keys[v])} runs (line) and the "
                          f"{100 * BAND[0]:g}-{100 * BAND[1]:g} % quantile band (shaded)")
-    ax.axhline(tol, color="0.5", ls=":", lw=0.8, label=f"tol = {tol:g}")
-    ax.set_xlabel(T_LABEL)
-    ax.set_ylabel(V_LABEL)
-    ax.set_yscale("log")
-    ax.grid(alpha=0.3)
-    legend_above(ax, ncol=2)
+    _objective_axes(ax, tol, f"tol = {tol:g}")
     return words
 
 

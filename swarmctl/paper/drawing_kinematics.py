@@ -47,7 +47,8 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
     pairs = meeting.pairwise_meeting_points(pos[0], thrust[0])
     a, b = results.task(key).spec.goal.agents
     n = pos.shape[1]
-    everything = np.vstack([pos.reshape(-1, 2), np.array([p for _, _, p, _ in pairs]).reshape(-1, 2)])
+    points = np.array([p for _, _, p, _ in pairs])
+    everything = np.vstack([pos.reshape(-1, 2), points.reshape(-1, 2)])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     span = float((hi - lo).max())
     lo, hi = lo - 0.1 * span, hi + 0.1 * span
@@ -67,7 +68,6 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
         ax.set_xlabel(f"x {LEN}")
         ax.set_ylabel(f"y {LEN}")
         ax.grid(alpha=0.25)
-    points = np.array([p for _, _, p, _ in pairs])
     left.scatter(points[:, 0], points[:, 1], s=55, color="0.72", alpha=0.9, edgecolor="0.35", lw=0.6, zorder=2)
     meet = next(p for i, j, p, _ in pairs if {i, j} == {a, b})
     for i in range(n):
@@ -146,9 +146,8 @@ def draw_fig3(results: Results, stem: Path) -> Drawn:
     ax.set_zlabel("z", labelpad=-3)
     ax.view_init(elev=18, azim=-72)
     panel(ax, "b")
-    figure_legend(fig, agent_handles(p3.shape[1]) + marker_handles(goal=False, extra=[
-        Line2D([], [], color="black", marker=r"$\rightarrow$", ls="", markersize=9, label="initial thrust")]),
-        ncol=3)
+    figure_legend(fig, agent_handles(p3.shape[1]) + marker_handles(goal=False) + [
+        Line2D([], [], color="black", marker=r"$\rightarrow$", ls="", markersize=9, label="initial thrust")], ncol=3)
     caption = (
         f"Fig. 3: revolving about one local axis. (a) In the plane, one revolution about the local z-axis at "
         f"w = {rate:g} rad per time unit moves each agent on a circle of radius r = |v|/w. (b) In space, "
@@ -198,8 +197,8 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     right.grid(alpha=0.3, which="both")
     right.legend(loc="lower left")
     panel(right, "b")
-    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False, extra=[
-        Line2D([], [], color="black", lw=0.8, label="thrust at t = k$\\pi$/w")]), ncol=9)
+    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False) + [
+        Line2D([], [], color="black", lw=0.8, label="thrust at t = k$\\pi$/w")], ncol=9)
     caption = (
         f"Fig. 4: closed orbits of {pos.shape[1]} agents under the open-loop input of eq. (7). (a) The orbits at "
         f"w = {base_rate:g} rad per time unit, about body axes; the agents (dots) and their current thrust "

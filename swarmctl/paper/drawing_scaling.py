@@ -49,12 +49,15 @@ def marginal_cost(table: pd.DataFrame) -> np.ndarray:
     return table["ms_per_step"].to_numpy() - float(table["ms_per_step"].iloc[0])
 
 
-def step_slope(table: pd.DataFrame) -> float:
-    """Least-squares log-log slope of :func:`marginal_cost` against n for n >= FIT_FROM (nan if < 2 points)."""
-    keep = (table["n_agents"].to_numpy() >= FIT_FROM) & (marginal_cost(table) > 0)
+def step_fit(table: pd.DataFrame) -> tuple[float, float, np.ndarray]:
+    """Least-squares log-log line of :func:`marginal_cost` against n for n >= FIT_FROM: its slope,
+    its intercept (log10 ms) and the n it fits; nan slope and intercept if < 2 points."""
+    n, cost = table["n_agents"].to_numpy(), marginal_cost(table)
+    keep = (n >= FIT_FROM) & (cost > 0)
     if keep.sum() < 2:
-        return float("nan")
-    return float(np.polyfit(np.log10(table["n_agents"].to_numpy()[keep]), np.log10(marginal_cost(table)[keep]), 1)[0])
+        return float("nan"), float("nan"), n[keep]
+    slope, intercept = np.polyfit(np.log10(n[keep]), np.log10(cost[keep]), 1)
+    return float(slope), float(intercept), n[keep]
 
 
 @styled
@@ -94,12 +97,10 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
     extra = marginal_cost(table)
     c.loglog(n[extra > 0], extra[extra > 0], "s", mfc="none", color=VERMILLION, ms=3.5,
              label=f"minus the cost at n = {n[0]:,}")
-    slope = step_slope(table)
+    slope, intercept, fitted = step_fit(table)
     if np.isfinite(slope):
-        keep = (n >= FIT_FROM) & (extra > 0)
-        k = np.log10(extra[keep]).mean() - slope * np.log10(n[keep]).mean()
-        xs = np.array([n[keep].min(), n[keep].max()])
-        c.loglog(xs, 10 ** (k + slope * np.log10(xs)), "--", color=VERMILLION, lw=1.0,
+        xs = np.array([fitted.min(), fitted.max()])
+        c.loglog(xs, 10 ** (intercept + slope * np.log10(xs)), "--", color=VERMILLION, lw=1.0,
                  label=f"fit for n >= {FIT_FROM:,}: slope {slope:.2f}")
     c.set_xlabel("agents n")
     c.set_ylabel("wall time per step (ms)")
