@@ -60,13 +60,10 @@ def _fmt(x: float, digits: int = 4) -> str:
 def _monotone_measurement(results: Results, keys: list[str]) -> Measurement:
     """The largest step-to-step increase of V relative to V0 over the runs ``keys``.
     Pass: no step raises V by more than 1e-12 V0 (round-off), in any run."""
-    worst, count = -math.inf, len(keys)
-    for key in keys:
-        _, v = results.curve(key)
-        if len(v) > 1:
-            worst = max(worst, float(np.max(np.diff(v)) / v[0]))
+    curves = [results.curve(key)[1] for key in keys]
+    worst = max((float(np.max(np.diff(v)) / v[0]) for v in curves if len(v) > 1), default=-math.inf)
     verdict = "V never rises" if worst <= 1e-12 else "V rises"
-    return Measurement(f"over {count} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
+    return Measurement(f"over {len(keys)} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
                        worst <= 1e-12, worst)
 
 
@@ -81,8 +78,8 @@ def check_fig2(r: Results) -> dict[str, Measurement]:
                                      len(pairs) == expected, float(len(pairs)))}
     # Corrected eq. (3) against the direct solve x1 + t R v1 = x2 + t R v2, every pair.
     worst = 0.0
+    phi = np.arctan2(thrust[0, :, 1], thrust[0, :, 0])
     for i, j, _, _ in pairs:
-        phi = np.arctan2(thrust[0, :, 1], thrust[0, :, 0])
         eq3 = meeting.planar_meeting_point(pos[0, i], pos[0, j], phi[i], phi[j])
         direct, _, _ = meeting.planar_fastest_meeting(pos[0, i], pos[0, j], thrust[0, i], thrust[0, j])
         worst = max(worst, float(np.linalg.norm(eq3 - direct)) / max(1.0, float(np.linalg.norm(direct))))

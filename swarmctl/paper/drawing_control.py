@@ -39,8 +39,6 @@ from swarmctl.paper.drawing import (
 from swarmctl.paper.results import Results, converged_times, lp_complete, lp_table, meeting_point, resample
 from swarmctl.paper.style import PAGE, VERMILLION, styled
 
-# --- Fig. 5 --------------------------------------------------------------------------
-
 
 @styled
 def draw_fig5(results: Results, stem: Path) -> Drawn:
@@ -94,9 +92,6 @@ def draw_fig5(results: Results, stem: Path) -> Drawn:
         "subsequent segment, drawn at every agent. (c, d) Each agent's distance to its goal against actuation "
         "time (dots: segment ends): all agents reach their goals at the same time, after the same total distance.")
     return save(fig, stem, caption)
-
-
-# --- Fig. 6 --------------------------------------------------------------------------
 
 
 def _objective_axes(ax, tol: float, tol_label: str = "tol") -> None:
@@ -171,9 +166,6 @@ def draw_fig6cd(results: Results, stem: Path) -> Drawn:
         f"({int(run.steps)} steps). (c) Their paths and the unique meeting point of eq. (26) (star). (d) The "
         "spread V = 1/2 sum_i |x_i - mean(x)|^2 against actuation time decreases monotonically.")
     return save(fig, stem, caption)
-
-
-# --- Fig. 7 --------------------------------------------------------------------------
 
 
 @styled

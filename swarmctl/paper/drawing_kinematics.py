@@ -34,8 +34,6 @@ from swarmctl.theory import meeting
 
 _ARROW = {"arrowstyle": "-|>", "color": "black", "lw": 0.8, "shrinkA": 0, "shrinkB": 0, "mutation_scale": 7}
 
-# --- Fig. 2 --------------------------------------------------------------------------
-
 
 @styled
 def draw_fig2(results: Results, stem: Path) -> Drawn:
@@ -100,9 +98,6 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
     return save(fig, stem, caption)
 
 
-# --- Fig. 3 --------------------------------------------------------------------------
-
-
 @styled
 def draw_fig3(results: Results, stem: Path) -> Drawn:
     """Top: planar circles of radius |v|/w; bottom: 3D helices under revolutions about local x."""
@@ -155,9 +150,6 @@ def draw_fig3(results: Results, stem: Path) -> Drawn:
         f"[2 pi v_x / w, 0, 0] per revolution, so a single-axis rotation does not return the agents to their "
         "starts (x axis compressed; arrows: initial thrust).")
     return save(fig, stem, caption)
-
-
-# --- Fig. 4 --------------------------------------------------------------------------
 
 
 @styled

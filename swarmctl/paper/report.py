@@ -13,8 +13,6 @@ from dataclasses import asdict, dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 
-import numpy as np
-
 from swarmctl.paper.claims import Claim
 from swarmctl.paper.registry import FIGURES
 
@@ -62,8 +60,7 @@ def claim_rows(name: str, evaluated: dict, out_dir: Path) -> list[Claim]:
             error = (evaluated["error"] or "no measurement").strip().splitlines()[-1]
             rows.append(Claim(name, claim_id, statement, f"not measured: {error}", False, None, png, recordings))
         else:
-            value = m["value"]
-            value = float(value) if value is not None and np.isfinite(value) else value
+            value = None if m["value"] is None else float(m["value"])
             rows.append(Claim(name, claim_id, statement, m["measured"], bool(m["passed"]), value, png, recordings))
     failures = evaluated.get("failed_runs") or []
     if failures:
@@ -121,15 +118,13 @@ def write_report(report: PaperReport) -> Path:
     return report.path
 
 
-def write_captions(report: PaperReport) -> Path:
+def write_captions(report: PaperReport) -> None:
     """captions.md beside report.md: each drawn figure's caption, under its file names."""
     lines = ["# Figure captions", "", "Written by `swarmctl reproduce` with the figures in `figures/` (PNG and PDF, "
              "drawn at their printed width with 8 pt text; see docs/validation.md).", ""]
     for name, caption in report.captions.items():
         lines += [f"## {name} (`figures/{name}.pdf`)", "", caption, ""]
-    path = report.path.parent / "captions.md"
-    path.write_text("\n".join(lines))
-    return path
+    (report.path.parent / "captions.md").write_text("\n".join(lines))
 
 
 def assemble(out_dir: Path, names: list[str], evaluated: dict[str, dict], quick: bool | None, wall: float,

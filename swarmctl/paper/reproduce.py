@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -66,9 +65,6 @@ def evaluate(name: str, out_dir: str | Path) -> dict:
     return result
 
 
-# --- the two entry points ------------------------------------------------------------------
-
-
 def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: str | Path = DEFAULT_OUT,
               jobs: int = 1, progress: Callable[[str], None] | None = None) -> PaperReport:
     """Run the figures' specs, draw the figures, check the claims, write ``out_dir/report.md``.
@@ -95,12 +91,10 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
         mode = fig.quick if quick else fig.full
         plans[name] = (load_plan(fig.spec, list(mode.overrides), mode.repetitions), mode)
     start = time.perf_counter()
-    timings: dict[str, float] = {}
-    evaluated: dict[str, dict] = {}
-    lock = threading.Lock()
     executor_name = f"processes:{jobs}" if jobs > 1 else "inline"
 
-    def one(name: str, executor: Executor) -> None:
+    def one(name: str, executor: Executor) -> tuple[float, dict]:
+        """Run one figure's plan, then draw and check it: its simulation seconds and what was evaluated."""
         plan, mode = plans[name]
         overrides = list(mode.overrides) + ([f"--repetitions {mode.repetitions}"] if mode.repetitions else [])
         base = environment(source=str(FIGURES[name].spec), overrides=overrides, executor=executor_name)
@@ -115,20 +109,17 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
         passed = sum(bool(m["passed"]) for m in ev["measurements"].values())
         say(f"{name}: drawn and checked, {passed}/{len(FIGURES[name].claims)} claims pass"
             + (" (errors, see the report)" if ev["error"] else ""))
-        with lock:
-            timings[name] = seconds
-            evaluated[name] = ev
+        return seconds, ev
 
     with make_executor(jobs) as (executor, _):
         if jobs > 1:  # every figure at once: the pool's workers are never idle waiting for one figure
             with ThreadPoolExecutor(max_workers=len(selected)) as threads:
-                for future in [threads.submit(one, name, executor) for name in selected]:
-                    future.result()
+                done = dict(zip(selected, threads.map(lambda name: one(name, executor), selected), strict=True))
         else:
-            for name in selected:
-                one(name, executor)
+            done = {name: one(name, executor) for name in selected}
     wall = time.perf_counter() - start
-    report = assemble(out_dir, selected, evaluated, quick, wall, {n: timings[n] for n in selected})
+    report = assemble(out_dir, selected, {n: ev for n, (_, ev) in done.items()}, quick, wall,
+                      {n: seconds for n, (seconds, _) in done.items()})
     with contextlib.suppress(OSError):
         (out_dir / "reproduce.json").write_text(json.dumps({"quick": quick, "figures": selected,
                                                             "wall_seconds": wall, "jobs": jobs}, indent=1) + "\n")

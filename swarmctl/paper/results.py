@@ -29,8 +29,6 @@ class Results(LoadedResults):
 
     _cache: dict = field(default_factory=dict, repr=False)
 
-    # --- rows -------------------------------------------------------------------
-
     def select(self, variant: str | None = None) -> pd.DataFrame:
         """The runs of one variant (all runs for None), by repetition."""
         runs = self.runs if variant is None else self.runs[self.runs["variant"] == variant]
@@ -69,9 +67,7 @@ class Results(LoadedResults):
         if key not in self._by_run["trajectories"]:
             raise ResultsError(f"{self.path}: run {key} has no trajectories (record.trajectories: false?)")
         frame = self._by_run["trajectories"][key]
-        n = int(frame["agent"].max()) + 1
-        values = frame[columns].to_numpy()
-        return values.reshape(-1, n, len(columns))
+        return frame[columns].to_numpy().reshape(-1, int(frame["agent"].max()) + 1, len(columns))
 
     def positions(self, key: str, dim: int = 3) -> np.ndarray:
         """Positions ``(steps + 1, n, dim)`` of a run (planar runs: ``dim = 2``)."""
@@ -80,8 +76,6 @@ class Results(LoadedResults):
     def thrust(self, key: str, dim: int = 3) -> np.ndarray:
         """World-frame thrust ``R v_i`` ``(steps + 1, n, dim)``."""
         return self._agents(key, ["thrust_x", "thrust_y", "thrust_z"][:dim])
-
-    # --- the problem behind a run -------------------------------------------------
 
     @cached_property
     def _tasks(self) -> dict:
