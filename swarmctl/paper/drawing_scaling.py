@@ -24,23 +24,16 @@ FIT_FROM = 1_000
 
 def by_agents(results: Results) -> pd.DataFrame:
     """One row per n: runs, converged fraction, time-to-converge quantiles, wall ms per step."""
-    runs = results.select().copy()
-    runs["ms_per_step"] = 1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1)
-    rows = []
-    for _, group in runs.groupby("n_agents"):
-        done = group[group["status"] == "converged"]
-        t = done["total_time"].to_numpy()
-        rows.append({
-            "n_agents": int(group["n_agents"].iloc[0]), "runs": len(group), "converged": len(done),
-            "fraction": len(done) / len(group),
-            "t_median": float(np.median(t)) if len(t) else np.nan,
-            "t_low": float(np.quantile(t, 0.1)) if len(t) else np.nan,
-            "t_high": float(np.quantile(t, 0.9)) if len(t) else np.nan,
-            "v_ratio": float(np.median(group["final_objective"] / group["initial_objective"])),
-            "ms_per_step": float(group["ms_per_step"].median()),
-            "max_steps": int(group["steps"].max()),
-        })
-    return pd.DataFrame(rows).sort_values("n_agents").reset_index(drop=True)
+    runs = results.select()
+    converged = runs["status"] == "converged"
+    runs = runs.assign(converged=converged, t=runs["total_time"].where(converged),  # t: NaN unless converged
+                       v_ratio=runs["final_objective"] / runs["initial_objective"],
+                       ms_per_step=1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1))
+    return runs.groupby("n_agents").agg(
+        runs=("run_key", "size"), converged=("converged", "sum"), fraction=("converged", "mean"),
+        t_median=("t", "median"), t_low=("t", lambda t: t.quantile(0.1)), t_high=("t", lambda t: t.quantile(0.9)),
+        v_ratio=("v_ratio", "median"), ms_per_step=("ms_per_step", "median"), max_steps=("steps", "max"),
+    ).reset_index()
 
 
 def marginal_cost(table: pd.DataFrame) -> np.ndarray:

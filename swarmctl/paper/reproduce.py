@@ -1,13 +1,11 @@
 """``swarmctl reproduce``: the paper's figures regenerated from runs, with its claims checked.
 
-:func:`reproduce` runs each figure's spec (:data:`swarmctl.paper.registry.FIGURES`)
-through the normal runner (:func:`swarmctl.experiment.sweep.load_plan` +
-:func:`swarmctl.experiment.campaign.run_plan`, so ``OUT/<figure>/`` is exactly what
-``swarmctl run`` writes), draws every figure as PNG and PDF into ``OUT/figures/``, checks
-the claims from the Parquet tables (:mod:`swarmctl.paper.claims`) and writes
-``OUT/report.md``, ``OUT/captions.md`` and ``OUT/report.json``
-(:mod:`swarmctl.paper.report`). :func:`redraw`
-does the last three steps on existing results, without running anything
+:func:`reproduce` runs each figure's spec (:data:`swarmctl.paper.registry.FIGURES`) through the
+normal runner (:func:`swarmctl.experiment.sweep.load_plan` + :func:`swarmctl.experiment.campaign.run_plan`,
+so ``OUT/<figure>/`` is exactly what ``swarmctl run`` writes), draws every figure as PNG and PDF
+into ``OUT/figures/``, checks the claims from the Parquet tables (:mod:`swarmctl.paper.claims`) and
+writes ``OUT/report.md``, ``OUT/captions.md`` and ``OUT/report.json`` (:mod:`swarmctl.paper.report`).
+:func:`redraw` does the last three steps on existing results, without running anything
 (``swarmctl figures OUT``).
 """
 
@@ -41,8 +39,7 @@ def evaluate(name: str, out_dir: str | Path) -> dict:
     """
     fig = FIGURES[name]
     out_dir = Path(out_dir)
-    result: dict[str, Any] = {"name": name, "paths": [], "caption": None, "measurements": {}, "error": None,
-                              "failed_runs": []}
+    result: dict[str, Any] = {"paths": [], "caption": None, "measurements": {}, "error": None, "failed_runs": []}
     try:
         results = Results.load(out_dir / name)
     except Exception as exc:  # noqa: BLE001 - reported in the report, not raised

@@ -150,8 +150,8 @@ def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
     up. Each run is linearly interpolated between its recorded steps (``np.interp``:
     within one hold V is a convex quadratic in t, so the straight segment lies on or
     above the true curve) and, after its last step, held at its final value (a run that
-    converged or stalled stays there). Means and standard deviations over runs are taken
-    on these rows, point by point.
+    converged or stalled stays there). Medians and quantiles over runs are taken on these
+    rows, point by point.
     """
     rows = []
     for key in keys:

@@ -4,16 +4,11 @@ Figures are drawn at their printed size: a journal column (:data:`COLUMN`, 3.5 i
 the page width (:data:`PAGE`, 7.16 in, IEEE two-column), with every text 8 pt
 (:data:`FONT_PT`), so that nothing is scaled when the figure is placed. PDFs embed
 TrueType fonts (``pdf.fonttype: 42``; matplotlib's default Type 3 fonts are rejected by
-IEEE PDF checks). Figures carry no titles: captions are written to ``report.md`` and
-``captions.md`` by :mod:`swarmctl.paper.report`; a panel is marked by its letter only
-(:func:`swarmctl.paper.drawing.panel`).
+IEEE PDF checks).
 
 Colours are the Okabe-Ito palette (safe for the common colour-vision deficiencies),
 without its yellow, which is too faint on white; black is kept for arrows, starts'
-outlines and the reference method.
-
-Every draw function is wrapped in :func:`styled`, which applies :data:`RC` with
-``matplotlib.rc_context`` while the figure is built and saved.
+outlines and the reference method. Every draw function is wrapped in :func:`styled`.
 """
 
 from __future__ import annotations
@@ -34,8 +29,8 @@ FONT_PT = 8
 #: Resolution of the PNG copies (the PDF is vector).
 PNG_DPI = 300
 
-#: Okabe-Ito, in the order the agents take them (yellow left out: too faint on white); the
-#: seventh is Paul Tol's wine, so that seven agents (Figs. 3 and 4) get seven colours.
+#: Okabe-Ito in the order the agents take them; the seventh is Paul Tol's wine, so that seven
+#: agents (Figs. 3 and 4) get seven colours.
 BLUE, VERMILLION, PURPLE, ORANGE, SKY, GREEN, WINE = (
     "#0072B2", "#D55E00", "#CC79A7", "#E69F00", "#56B4E9", "#009E73", "#882255")
 AGENT_COLORS = (BLUE, VERMILLION, PURPLE, ORANGE, SKY, GREEN, WINE)
@@ -85,7 +80,8 @@ RC: dict = {
 
 
 def styled(draw: Callable) -> Callable:
-    """``draw`` run under :data:`RC` (figure built and saved in the paper's style)."""
+    """``draw`` run under :data:`RC` (``matplotlib.rc_context``: the figure is built and saved in the paper's
+    style, and the caller's rcParams are restored after)."""
 
     @functools.wraps(draw)
     def wrapper(*args, **kwargs):
