@@ -38,10 +38,8 @@ _ARROW = {"arrowstyle": "-|>", "color": "black", "lw": 0.8, "shrinkA": 0, "shrin
 @styled
 def draw_fig2(results: Results, stem: Path) -> Drawn:
     """Planar pairwise meeting points (left) and a run bringing two agents together (right)."""
-    run = results.run()
-    key = run.run_key
-    pos = results.positions(key, 2)
-    thrust = results.thrust(key, 2)
+    key = results.run().run_key
+    pos, thrust = results.positions(key, 2), results.thrust(key, 2)
     pairs = meeting.pairwise_meeting_points(pos[0], thrust[0])
     a, b = results.task(key).spec.goal.agents
     n = pos.shape[1]
@@ -101,14 +99,10 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
 @styled
 def draw_fig3(results: Results, stem: Path) -> Drawn:
     """Top: planar circles of radius |v|/w; bottom: 3D helices under revolutions about local x."""
-    planar_key = results.run("planar").run_key
-    helix_key = results.run("helix").run_key
-    p2 = results.positions(planar_key, 2)
-    t2 = results.thrust(planar_key, 2)
-    p3 = results.positions(helix_key)
-    t3 = results.thrust(helix_key)
-    rate = results.task(helix_key).spec.controller.rate
-    cycles = results.task(helix_key).spec.controller.cycles
+    planar_key, helix_key = results.run("planar").run_key, results.run("helix").run_key
+    p2, t2 = results.positions(planar_key, 2), results.thrust(planar_key, 2)
+    p3, t3 = results.positions(helix_key), results.thrust(helix_key)
+    revolutions = results.task(helix_key).spec.controller
 
     fig = Figure(figsize=(COLUMN, 5.3), layout="constrained")
     top_fig, bottom_fig = fig.subfigures(2, 1, squeeze=False, height_ratios=[1, 0.85])[:, 0]
@@ -145,10 +139,10 @@ def draw_fig3(results: Results, stem: Path) -> Drawn:
         Line2D([], [], color="black", marker=r"$\rightarrow$", ls="", markersize=9, label="initial thrust")], ncol=3)
     caption = (
         f"Fig. 3: revolving about one local axis. (a) In the plane, one revolution about the local z-axis at "
-        f"w = {rate:g} rad per time unit moves each agent on a circle of radius r = |v|/w. (b) In space, "
-        f"{cycles} revolutions about the local x-axis at w = {rate:g}: the paths are helices, each drifting by "
-        f"[2 pi v_x / w, 0, 0] per revolution, so a single-axis rotation does not return the agents to their "
-        "starts (x axis compressed; arrows: initial thrust).")
+        f"w = {revolutions.rate:g} rad per time unit moves each agent on a circle of radius r = |v|/w. (b) In "
+        f"space, {revolutions.cycles} revolutions about the local x-axis at w = {revolutions.rate:g}: the paths "
+        "are helices, each drifting by [2 pi v_x / w, 0, 0] per revolution, so a single-axis rotation does not "
+        "return the agents to their starts (x axis compressed; arrows: initial thrust).")
     return save(fig, stem, caption)
 
 
@@ -159,8 +153,7 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     body = [(v, w) for v, w, frame in variants if frame == "body"]
     base_variant, base_rate = body[0]
     key = results.run(base_variant).run_key
-    pos = results.positions(key)
-    thrust = results.thrust(key)
+    pos, thrust = results.positions(key), results.thrust(key)
     substeps = results.task(key).spec.controller.substeps
 
     fig = Figure(figsize=(PAGE, 3.4), layout="constrained")
