@@ -19,9 +19,9 @@ from swarmctl.paper.results import (
     Results,
     converged_times,
     fig4_variants,
-    goal_distances,
     lp_complete,
     lp_table,
+    max_deviation,
     meeting_point,
 )
 from swarmctl.theory import meeting
@@ -49,12 +49,8 @@ class Claim:
     figure_png: str  # relative to the report
     recordings: str  # relative to the report
 
-    @property
-    def result(self) -> str:
-        return "pass" if self.passed else "FAIL"
-
     def __str__(self) -> str:
-        return f"{self.id} ({self.result}): {self.statement} -- measured: {self.measured}"
+        return f"{self.id} ({'pass' if self.passed else 'FAIL'}): {self.statement} -- measured: {self.measured}"
 
 
 def _fmt(x: float, digits: int = 4) -> str:
@@ -64,13 +60,10 @@ def _fmt(x: float, digits: int = 4) -> str:
 def _monotone_measurement(results: Results, keys: list[str]) -> Measurement:
     """The largest step-to-step increase of V relative to V0 over the runs ``keys``.
     Pass: no step raises V by more than 1e-12 V0 (round-off), in any run."""
-    worst, count = -math.inf, len(keys)
-    for key in keys:
-        _, v = results.curve(key)
-        if len(v) > 1:
-            worst = max(worst, float(np.max(np.diff(v)) / v[0]))
+    curves = [results.curve(key)[1] for key in keys]
+    worst = max((float(np.max(np.diff(v)) / v[0]) for v in curves if len(v) > 1), default=-math.inf)
     verdict = "V never rises" if worst <= 1e-12 else "V rises"
-    return Measurement(f"over {count} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
+    return Measurement(f"over {len(keys)} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
                        worst <= 1e-12, worst)
 
 
@@ -85,8 +78,8 @@ def check_fig2(r: Results) -> dict[str, Measurement]:
                                      len(pairs) == expected, float(len(pairs)))}
     # Corrected eq. (3) against the direct solve x1 + t R v1 = x2 + t R v2, every pair.
     worst = 0.0
+    phi = np.arctan2(thrust[0, :, 1], thrust[0, :, 0])
     for i, j, _, _ in pairs:
-        phi = np.arctan2(thrust[0, :, 1], thrust[0, :, 0])
         eq3 = meeting.planar_meeting_point(pos[0, i], pos[0, j], phi[i], phi[j])
         direct, _, _ = meeting.planar_fastest_meeting(pos[0, i], pos[0, j], thrust[0, i], thrust[0, j])
         worst = max(worst, float(np.linalg.norm(eq3 - direct)) / max(1.0, float(np.linalg.norm(direct))))
@@ -143,12 +136,8 @@ def check_fig4(r: Results) -> dict[str, Measurement]:
         f"largest distance of any of the seven agents from its start at the end: {_fmt(back, 2)} "
         f"({len(variants)} runs: w = {', '.join(f'{w:g}' for _, w, f in variants if f == 'body')} about body axes"
         f"{', w = 1 about world axes' if 'world' in frames else ''})", back <= 1e-9, back)}
-    rates, devs = [], []
-    for variant, w, frame in variants:
-        if frame == "body":
-            p = r.positions(r.run(variant).run_key)
-            rates.append(w)
-            devs.append(float(np.linalg.norm(p - p[0], axis=-1).max()))
+    rates = [w for _, w, frame in variants if frame == "body"]
+    devs = [max_deviation(r, variant) for variant, _, frame in variants if frame == "body"]
     slope = float(np.polyfit(np.log(rates), np.log(devs), 1)[0])
     product = np.array(devs) * np.array(rates)
     out["fig4.inverse_w"] = Measurement(
@@ -166,9 +155,9 @@ def check_fig5(r: Results) -> dict[str, Measurement]:
         run = r.run(variant)
         key = run.run_key
         n = int(run.n_agents)
-        dist = goal_distances(r, key)
+        pos = r.positions(key)
         _, v = r.curve(key)
-        end = float(dist[-1].max())
+        end = float(np.linalg.norm(pos[-1] - r.goal_points(key), axis=-1).max())
         before = float(v[:-1].min()) if len(v) > 1 else math.nan
         # Pass: at the plan's end every agent is at its goal (1e-6), and before the last
         # segment V was still at least 1e-6 V0 (nobody's plan was complete earlier).
@@ -176,7 +165,6 @@ def check_fig5(r: Results) -> dict[str, Measurement]:
         worst_end = max(worst_end, end)
         words_time.append(f"{n} agents: at the end every agent is within {_fmt(end, 2)} of its goal, before the "
                           f"last segment V >= {_fmt(before, 3)} (V0 = {_fmt(v[0], 3)})")
-        pos = r.positions(key)
         length = np.linalg.norm(np.diff(pos, axis=0), axis=-1).sum(axis=0)
         speed = np.linalg.norm(r.thrust(key)[0], axis=-1)
         expected = float(run.total_time) * speed
@@ -384,7 +372,7 @@ def check_fig7d(r: Results) -> dict[str, Measurement]:
 
 
 def check_scaling(r: Results) -> dict[str, Measurement]:
-    from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_slope
+    from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_fit
 
     table = by_agents(r)
     budget = int(table["max_steps"].max())
@@ -393,7 +381,7 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
     rows = table.to_dict("records")
     per_n = ", ".join(f"n = {row['n_agents']:,}: {row['converged']}/{row['runs']} (median V/V0 "
                       f"{_fmt(row['v_ratio'], 3)})" for row in rows)
-    slope = step_slope(table)
+    slope = step_fit(table)[0]
     costs = ", ".join(f"{_fmt(row['ms_per_step'], 3)} ms at n = {row['n_agents']:,}" for row in rows)
     return {
         # Pass: every run of the smallest swarm converges.

@@ -28,26 +28,23 @@ from swarmctl.paper.drawing import (
     plain_log_ticks,
     save,
 )
-from swarmctl.paper.results import Results, fig4_variants
+from swarmctl.paper.results import Results, fig4_variants, max_deviation
 from swarmctl.paper.style import COLUMN, PAGE, VERMILLION, styled
 from swarmctl.theory import meeting
 
 _ARROW = {"arrowstyle": "-|>", "color": "black", "lw": 0.8, "shrinkA": 0, "shrinkB": 0, "mutation_scale": 7}
 
-# --- Fig. 2 --------------------------------------------------------------------------
-
 
 @styled
 def draw_fig2(results: Results, stem: Path) -> Drawn:
     """Planar pairwise meeting points (left) and a run bringing two agents together (right)."""
-    run = results.run()
-    key = run.run_key
-    pos = results.positions(key, 2)
-    thrust = results.thrust(key, 2)
+    key = results.run().run_key
+    pos, thrust = results.positions(key, 2), results.thrust(key, 2)
     pairs = meeting.pairwise_meeting_points(pos[0], thrust[0])
     a, b = results.task(key).spec.goal.agents
     n = pos.shape[1]
-    everything = np.vstack([pos.reshape(-1, 2), np.array([p for _, _, p, _ in pairs]).reshape(-1, 2)])
+    points = np.array([p for _, _, p, _ in pairs])
+    everything = np.vstack([pos.reshape(-1, 2), points.reshape(-1, 2)])
     lo, hi = everything.min(axis=0), everything.max(axis=0)
     span = float((hi - lo).max())
     lo, hi = lo - 0.1 * span, hi + 0.1 * span
@@ -67,7 +64,6 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
         ax.set_xlabel(f"x {LEN}")
         ax.set_ylabel(f"y {LEN}")
         ax.grid(alpha=0.25)
-    points = np.array([p for _, _, p, _ in pairs])
     left.scatter(points[:, 0], points[:, 1], s=55, color="0.72", alpha=0.9, edgecolor="0.35", lw=0.6, zorder=2)
     meet = next(p for i, j, p, _ in pairs if {i, j} == {a, b})
     for i in range(n):
@@ -100,20 +96,13 @@ def draw_fig2(results: Results, stem: Path) -> Drawn:
     return save(fig, stem, caption)
 
 
-# --- Fig. 3 --------------------------------------------------------------------------
-
-
 @styled
 def draw_fig3(results: Results, stem: Path) -> Drawn:
     """Top: planar circles of radius |v|/w; bottom: 3D helices under revolutions about local x."""
-    planar_key = results.run("planar").run_key
-    helix_key = results.run("helix").run_key
-    p2 = results.positions(planar_key, 2)
-    t2 = results.thrust(planar_key, 2)
-    p3 = results.positions(helix_key)
-    t3 = results.thrust(helix_key)
-    rate = results.task(helix_key).spec.controller.rate
-    cycles = results.task(helix_key).spec.controller.cycles
+    planar_key, helix_key = results.run("planar").run_key, results.run("helix").run_key
+    p2, t2 = results.positions(planar_key, 2), results.thrust(planar_key, 2)
+    p3, t3 = results.positions(helix_key), results.thrust(helix_key)
+    revolutions = results.task(helix_key).spec.controller
 
     fig = Figure(figsize=(COLUMN, 5.3), layout="constrained")
     top_fig, bottom_fig = fig.subfigures(2, 1, squeeze=False, height_ratios=[1, 0.85])[:, 0]
@@ -146,19 +135,15 @@ def draw_fig3(results: Results, stem: Path) -> Drawn:
     ax.set_zlabel("z", labelpad=-3)
     ax.view_init(elev=18, azim=-72)
     panel(ax, "b")
-    figure_legend(fig, agent_handles(p3.shape[1]) + marker_handles(goal=False, extra=[
-        Line2D([], [], color="black", marker=r"$\rightarrow$", ls="", markersize=9, label="initial thrust")]),
-        ncol=3)
+    figure_legend(fig, agent_handles(p3.shape[1]) + marker_handles(goal=False) + [
+        Line2D([], [], color="black", marker=r"$\rightarrow$", ls="", markersize=9, label="initial thrust")], ncol=3)
     caption = (
         f"Fig. 3: revolving about one local axis. (a) In the plane, one revolution about the local z-axis at "
-        f"w = {rate:g} rad per time unit moves each agent on a circle of radius r = |v|/w. (b) In space, "
-        f"{cycles} revolutions about the local x-axis at w = {rate:g}: the paths are helices, each drifting by "
-        f"[2 pi v_x / w, 0, 0] per revolution, so a single-axis rotation does not return the agents to their "
-        "starts (x axis compressed; arrows: initial thrust).")
+        f"w = {revolutions.rate:g} rad per time unit moves each agent on a circle of radius r = |v|/w. (b) In "
+        f"space, {revolutions.cycles} revolutions about the local x-axis at w = {revolutions.rate:g}: the paths "
+        "are helices, each drifting by [2 pi v_x / w, 0, 0] per revolution, so a single-axis rotation does not "
+        "return the agents to their starts (x axis compressed; arrows: initial thrust).")
     return save(fig, stem, caption)
-
-
-# --- Fig. 4 --------------------------------------------------------------------------
 
 
 @styled
@@ -168,8 +153,7 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     body = [(v, w) for v, w, frame in variants if frame == "body"]
     base_variant, base_rate = body[0]
     key = results.run(base_variant).run_key
-    pos = results.positions(key)
-    thrust = results.thrust(key)
+    pos, thrust = results.positions(key), results.thrust(key)
     substeps = results.task(key).spec.controller.substeps
 
     fig = Figure(figsize=(PAGE, 3.4), layout="constrained")
@@ -184,20 +168,13 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     ax.view_init(elev=25, azim=-50)
     panel(ax, "a")
     right = fig.add_subplot(1, 2, 2)
-
-    def deviation(variant: str) -> float:
-        p = results.positions(results.run(variant).run_key)
-        return float(np.linalg.norm(p - p[0], axis=-1).max())
-
-    rates, devs = np.array([w for _, w in body]), np.array([deviation(v) for v, _ in body])
+    rates, devs = np.array([w for _, w in body]), np.array([max_deviation(results, v) for v, _ in body])
     right.loglog(rates, devs, "o", color="black", ms=5, label="largest distance from start (any agent)")
     ref = np.geomspace(rates.min() / 1.3, rates.max() * 1.3, 50)
     right.loglog(ref, devs[0] * rates[0] / ref, "--", color=VERMILLION, lw=1.0, label=r"$\propto 1/w$")
     world = [(w, v) for v, w, f in variants if f == "world"]
-    for w, variant_frame in world:
-        k = results.run(variant_frame).run_key
-        p = results.positions(k)
-        right.loglog([w], [np.linalg.norm(p - p[0], axis=-1).max()], "s", mfc="none", color=agent_color(0), ms=7,
+    for w, variant in world:
+        right.loglog([w], [max_deviation(results, variant)], "s", mfc="none", color=agent_color(0), ms=7,
                      label="fixed world axes")
     plain_log_ticks(right, minor_y=True)
     right.set_xlabel("revolution rate w (rad per time unit)")
@@ -205,8 +182,8 @@ def draw_fig4(results: Results, stem: Path) -> Drawn:
     right.grid(alpha=0.3, which="both")
     right.legend(loc="lower left")
     panel(right, "b")
-    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False, extra=[
-        Line2D([], [], color="black", lw=0.8, label="thrust at t = k$\\pi$/w")]), ncol=9)
+    figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False) + [
+        Line2D([], [], color="black", lw=0.8, label="thrust at t = k$\\pi$/w")], ncol=9)
     caption = (
         f"Fig. 4: closed orbits of {pos.shape[1]} agents under the open-loop input of eq. (7). (a) The orbits at "
         f"w = {base_rate:g} rad per time unit, about body axes; the agents (dots) and their current thrust "

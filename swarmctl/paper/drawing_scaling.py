@@ -24,23 +24,16 @@ FIT_FROM = 1_000
 
 def by_agents(results: Results) -> pd.DataFrame:
     """One row per n: runs, converged fraction, time-to-converge quantiles, wall ms per step."""
-    runs = results.select().copy()
-    runs["ms_per_step"] = 1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1)
-    rows = []
-    for _, group in runs.groupby("n_agents"):
-        done = group[group["status"] == "converged"]
-        t = done["total_time"].to_numpy()
-        rows.append({
-            "n_agents": int(group["n_agents"].iloc[0]), "runs": len(group), "converged": len(done),
-            "fraction": len(done) / len(group),
-            "t_median": float(np.median(t)) if len(t) else np.nan,
-            "t_low": float(np.quantile(t, 0.1)) if len(t) else np.nan,
-            "t_high": float(np.quantile(t, 0.9)) if len(t) else np.nan,
-            "v_ratio": float(np.median(group["final_objective"] / group["initial_objective"])),
-            "ms_per_step": float(group["ms_per_step"].median()),
-            "max_steps": int(group["steps"].max()),
-        })
-    return pd.DataFrame(rows).sort_values("n_agents").reset_index(drop=True)
+    runs = results.select()
+    converged = runs["status"] == "converged"
+    runs = runs.assign(converged=converged, t=runs["total_time"].where(converged),  # t: NaN unless converged
+                       v_ratio=runs["final_objective"] / runs["initial_objective"],
+                       ms_per_step=1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1))
+    return runs.groupby("n_agents").agg(
+        runs=("run_key", "size"), converged=("converged", "sum"), fraction=("converged", "mean"),
+        t_median=("t", "median"), t_low=("t", lambda t: t.quantile(0.1)), t_high=("t", lambda t: t.quantile(0.9)),
+        v_ratio=("v_ratio", "median"), ms_per_step=("ms_per_step", "median"), max_steps=("steps", "max"),
+    ).reset_index()
 
 
 def marginal_cost(table: pd.DataFrame) -> np.ndarray:
@@ -49,12 +42,15 @@ def marginal_cost(table: pd.DataFrame) -> np.ndarray:
     return table["ms_per_step"].to_numpy() - float(table["ms_per_step"].iloc[0])
 
 
-def step_slope(table: pd.DataFrame) -> float:
-    """Least-squares log-log slope of :func:`marginal_cost` against n for n >= FIT_FROM (nan if < 2 points)."""
-    keep = (table["n_agents"].to_numpy() >= FIT_FROM) & (marginal_cost(table) > 0)
+def step_fit(table: pd.DataFrame) -> tuple[float, float, np.ndarray]:
+    """Least-squares log-log line of :func:`marginal_cost` against n for n >= FIT_FROM: its slope,
+    its intercept (log10 ms) and the n it fits; nan slope and intercept if < 2 points."""
+    n, cost = table["n_agents"].to_numpy(), marginal_cost(table)
+    keep = (n >= FIT_FROM) & (cost > 0)
     if keep.sum() < 2:
-        return float("nan")
-    return float(np.polyfit(np.log10(table["n_agents"].to_numpy()[keep]), np.log10(marginal_cost(table)[keep]), 1)[0])
+        return float("nan"), float("nan"), n[keep]
+    slope, intercept = np.polyfit(np.log10(n[keep]), np.log10(cost[keep]), 1)
+    return float(slope), float(intercept), n[keep]
 
 
 @styled
@@ -94,12 +90,10 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
     extra = marginal_cost(table)
     c.loglog(n[extra > 0], extra[extra > 0], "s", mfc="none", color=VERMILLION, ms=3.5,
              label=f"minus the cost at n = {n[0]:,}")
-    slope = step_slope(table)
+    slope, intercept, fitted = step_fit(table)
     if np.isfinite(slope):
-        keep = (n >= FIT_FROM) & (extra > 0)
-        k = np.log10(extra[keep]).mean() - slope * np.log10(n[keep]).mean()
-        xs = np.array([n[keep].min(), n[keep].max()])
-        c.loglog(xs, 10 ** (k + slope * np.log10(xs)), "--", color=VERMILLION, lw=1.0,
+        xs = np.array([fitted.min(), fitted.max()])
+        c.loglog(xs, 10 ** (intercept + slope * np.log10(xs)), "--", color=VERMILLION, lw=1.0,
                  label=f"fit for n >= {FIT_FROM:,}: slope {slope:.2f}")
     c.set_xlabel("agents n")
     c.set_ylabel("wall time per step (ms)")
