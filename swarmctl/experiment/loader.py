@@ -24,8 +24,6 @@ from .plugins import load_spec_plugins
 from .source import RawSpec, SpecError, describe_value, key_of, read_yaml, shown
 from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
 
-# --- validation and the wording of errors -----------------------------------------
-
 
 def _tag(node: Any) -> Any:
     return node.get("kind", node.get("sample")) if isinstance(node, dict) else None

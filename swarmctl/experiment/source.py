@@ -25,9 +25,8 @@ class SpecError(SwarmctlError):
     """Bad input: one line per problem; the CLI prints them and exits with code 2."""
 
 
-# --- limits on the file itself (a spec cannot raise these: they guard reading it) ----
-
-#: Default bounds; each can be raised with the environment variable of the same name.
+#: Bounds on the spec file itself (a spec cannot raise them: they guard reading it); each can be
+#: raised with the environment variable of the same name.
 FILE_LIMITS = {
     "SWARMCTL_MAX_SPEC_BYTES": 10 * 1024 * 1024,  # far above any hand-written spec
     "SWARMCTL_MAX_YAML_DEPTH": 64,  # specs nest 5 levels; the composer and pydantic recurse

@@ -16,14 +16,7 @@ import math
 import re
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args
 
-from pydantic import (
-    BaseModel,
-    Discriminator,
-    Field,
-    Tag,
-    field_validator,
-    model_validator,
-)
+from pydantic import BaseModel, Discriminator, Field, Tag, field_validator, model_validator
 from pydantic.fields import FieldInfo
 
 from swarmctl.control import registry
@@ -32,8 +25,6 @@ from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.strict import StrictModel
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
-
-# --- vectors: explicit or sampled -------------------------------------------------
 
 
 class NormalSampler(StrictModel):
@@ -99,8 +90,6 @@ Vectors = Annotated[
 ]
 
 
-# --- the swarm --------------------------------------------------------------------
-
 #: Thrust lengths the engine can take: |v|^2 must be a normal float (docs/limits.md), else
 #: the norm underflows to 0 (a "zero" thrust) or overflows to inf (a zero direction).
 THRUST_RANGE = (1e-150, 1e150)
@@ -133,9 +122,6 @@ class SwarmSpec(StrictModel):
                 if isinstance(rows, list) and rows:
                     return {**data, "n": len(rows)}
         return data
-
-
-# --- goals ------------------------------------------------------------------------
 
 
 class PointsGoal(StrictModel):
@@ -204,9 +190,6 @@ GoalSection = Annotated[
 ]
 
 
-# --- controllers ------------------------------------------------------------------
-
-
 def _controller_section() -> Any:
     """One settings model per registered controller kind (swarmctl.control.registry), told apart by ``kind``."""
     # Union over a tuple built at run time: ruff's X | Y rewrite of it is no expression.
@@ -229,9 +212,6 @@ class NoiseSpec(StrictModel):
     thrust_sigma: float = Field(0.0, ge=0, description="eq. (36): std of the thrust-vector perturbation per agent "
                                 "and step")
     position_sigma: float = Field(0.0, ge=0, description="std of the position process noise per agent and step")
-
-
-# --- records ----------------------------------------------------------------------
 
 
 #: ``record.every: auto`` keeps a run's trajectories table within this many rows (agent-steps,
@@ -286,8 +266,6 @@ class RecordSpec(StrictModel):
                              f"got {value!r}{hint}")
         return value
 
-
-# --- the whole spec ---------------------------------------------------------------
 
 #: Not part of the spec hash: a directory's grid may grow, and limits bound what may run.
 UNHASHED = frozenset({"sweep", "repetitions", "limits"})

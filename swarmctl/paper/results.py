@@ -140,9 +140,6 @@ class Results(LoadedResults):
         return self.problem(key).goal
 
 
-# --- what several figures and claims derive from a run -------------------------------------
-
-
 def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
     """Objective of each run on a common time grid, ``(len(keys), len(grid))``.
 

@@ -99,9 +99,6 @@ class LPSolution:
         return SegmentPlan(np.asarray(rotations)[self.support], self.durations[self.support].astype(float))
 
 
-# --- why an LP has no solution ------------------------------------------------------
-
-
 def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = None,
                        equations: int | None = None, controllable: int | None = None) -> str:
     """Why ``M t = b, t >= 0`` has no solution, in words (rank analysis of eq. 14).
@@ -126,9 +123,6 @@ def explain_infeasible(M: np.ndarray, b: np.ndarray, *, n_agents: int | None = N
     return (f"the goal equations are consistent (rank(C R_v) = rank([C R_v | d - C x0]) = {rank_m}) but no "
             f"non-negative durations satisfy them: the {M.shape[1]} candidate rotations do not positively "
             f"span the needed displacement; more candidates may help")
-
-
-# --- polishing ----------------------------------------------------------------------
 
 
 def _drop_small(t: np.ndarray) -> np.ndarray:
@@ -216,9 +210,6 @@ def _residual(M: np.ndarray, b: np.ndarray, t: np.ndarray) -> float:
     """``|M t - b|`` (a dot product: np.linalg.norm costs more than the product on this size)."""
     r = M @ t - b
     return math.sqrt(float(r @ r))
-
-
-# --- the LP -------------------------------------------------------------------------
 
 
 class _HighsLP:

@@ -44,9 +44,6 @@ class SingularMeetingError(SwarmctlError, ValueError):
     """The 9x9 matrix of eq. (24) is singular: no unique four-agent meeting point."""
 
 
-# --- four agents in space (eq. 22-26) --------------------------------------------
-
-
 def meeting_matrix(thrust: np.ndarray) -> np.ndarray:
     """``R_{Lambda v}`` of eq. (24)-(25), 9x9, acting on R_t flattened row-major.
 
@@ -86,9 +83,6 @@ def four_agent_meeting_point(positions: np.ndarray, thrust: np.ndarray) -> np.nd
     thrust = check_agents("thrust", thrust, dim=3)
     R_t = four_agent_integrated_rotation(positions, thrust)
     return np.asarray(positions, dtype=float)[0] + R_t @ thrust[0]
-
-
-# --- two agents (§II, and the least time in space) --------------------------------
 
 
 def _vector(name: str, value, dims=(2, 3)) -> np.ndarray:
@@ -205,9 +199,6 @@ def pairwise_meeting_points(positions: np.ndarray, thrust: np.ndarray) -> list[t
         point = planar_meeting_point_from_thrust(positions[i], positions[j], thrust[i], thrust[j])
         pairs.append((i, j, point, fastest_meeting_time(positions[i], positions[j], thrust[i], thrust[j])))
     return pairs
-
-
-# --- two agents in space: the fastest meeting and its circle ----------------------
 
 
 def least_turn_rotation(u, w, orientation=None) -> np.ndarray:

@@ -45,12 +45,10 @@ def special_svd(S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise ValueError(f"Expected S to have shape (3, 3), got {S.shape}")
     U, s, Wt = finite_svd(S, "the integrated rotation S")
     W = Wt.T
-    if np.linalg.det(U) < 0:
-        U[:, 2] = -U[:, 2]
-        s[2] = -s[2]
-    if np.linalg.det(W) < 0:
-        W[:, 2] = -W[:, 2]
-        s[2] = -s[2]
+    for M in (U, W):  # a reflection in either factor moves into the sign of s3
+        if np.linalg.det(M) < 0:
+            M[:, 2] = -M[:, 2]
+            s[2] = -s[2]
     return U, s, W
 
 
@@ -72,9 +70,6 @@ def tetrahedron_plan(S) -> SegmentPlan:
     keep = durations > 1e-15 * max(durations.max(initial=0.0), 0.0)
     rotations = np.stack([U @ np.diag(d) @ W.T for d in _VERTICES[:3]])
     return SegmentPlan(rotations[keep], durations[keep])
-
-
-# --- everything for a state and a goal ---------------------------------------------------
 
 
 @dataclass(frozen=True, eq=False)
