@@ -54,7 +54,6 @@ def plan_document(plan, states: dict[str, str], target: Path) -> dict:
     """``swarmctl plan --json``: the counts, the grid, the notes and each run's state."""
     from swarmctl.experiment.campaign import PLAN_STATES
 
-    counts = {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES}
     return {
         "experiment": plan.spec.experiment,
         "spec_hash": plan.spec.spec_hash(),
@@ -65,7 +64,7 @@ def plan_document(plan, states: dict[str, str], target: Path) -> dict:
         "axes": plan.axes,
         "variants": list(plan.spec.variants),
         "notes": list(plan.notes),
-        "counts": counts,
+        "counts": {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES},
         "plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
                   "params": t.params, "state": states[t.key]} for t in plan.tasks],
     }

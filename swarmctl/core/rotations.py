@@ -40,8 +40,6 @@ _THREE_HALVES = {2: 1.5 * np.eye(2), 3: 1.5 * np.eye(3)}
 # The elementary rotations are written out (the standard matrices of docs/model.md): the
 # Nelder-Mead greedy builds three per objective evaluation, and scipy's from_rotvec costs
 # twenty times as much for one matrix. They agree with it to round-off (tests/test_model.py).
-
-
 def rx(angle: float) -> np.ndarray:
     """Rotation by ``angle`` about the x axis: ``[[1, 0, 0], [0, c, -s], [0, s, c]]``."""
     c, s = math.cos(angle), math.sin(angle)

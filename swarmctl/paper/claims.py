@@ -387,8 +387,7 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
         # Pass: every run of the smallest swarm converges.
         "scaling.small": Measurement(
             f"{int(small.converged)}/{int(small.runs)} runs at n = {int(small.n_agents)} converge within {budget} "
-            "steps, median "
-            f"time {_fmt(small.t_median, 4)}", small.fraction == 1.0, float(small.fraction)),
+            f"steps, median time {_fmt(small.t_median, 4)}", small.fraction == 1.0, float(small.fraction)),
         # Pass: the fraction never rises with n.
         "scaling.large": Measurement(
             f"converged within {budget} steps: {per_n}", bool(np.all(np.diff(fractions) <= 0)),

@@ -150,20 +150,14 @@ def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
     converged or stalled stays there). Medians and quantiles over runs are taken on these
     rows, point by point.
     """
-    rows = []
-    for key in keys:
-        t, v = results.curve(key)
-        rows.append(np.interp(grid, t, v, right=v[-1]))
-    return np.array(rows)
+    curves = [results.curve(key) for key in keys]
+    return np.array([np.interp(grid, t, v, right=v[-1]) for t, v in curves])
 
 
 def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
     """``(variant, rate, frame)`` of the eq. (7) runs."""
-    out = []
-    for variant in results.runs["variant"].unique():
-        spec = results.task(results.run(variant).run_key).spec
-        out.append((variant, spec.controller.rate, spec.controller.frame))
-    return sorted(out, key=lambda v: (v[2], v[1]))
+    controllers = {v: results.task(results.run(v).run_key).spec.controller for v in results.runs["variant"].unique()}
+    return sorted(((v, c.rate, c.frame) for v, c in controllers.items()), key=lambda v: (v[2], v[1]))
 
 
 def max_deviation(results: Results, variant: str) -> float:

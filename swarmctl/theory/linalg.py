@@ -41,6 +41,5 @@ def matrix_rank(M: np.ndarray, rtol: float = RANK_RTOL) -> int:
 def range_basis(M: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
     """``(U, s, r)``: the full left singular vectors ``U`` of ``M`` (square), its singular
     values and its rank; ``U[:, :r]`` is an orthonormal basis of the range."""
-    # U is (rows, rows) either way
     U, s, _ = finite_svd(M, "the matrix whose range is taken", full_matrices=M.shape[0] > M.shape[1])
     return U, s, rank_from_singular_values(s)
