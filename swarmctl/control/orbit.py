@@ -116,19 +116,15 @@ class Orbit(Controller):
         c = self.config
         completed = min(result.steps // self._cycle_steps, c.cycles)
         drift = self._cycle_drift[completed] / completed if completed else None
-        max_deviation = self._deviation
-        metrics = {
-            "drift_per_cycle": drift,
-            "max_deviation": max_deviation,
-            "max_deviation_x_rate": max_deviation * c.rate,
-        }
+        deviation = self._deviation
+        metrics = {"drift_per_cycle": drift, "max_deviation": deviation, "max_deviation_x_rate": deviation * c.rate}
         what = f"{c.sequence} orbit" if c.sequence == "eq7" else f"single-axis orbit about {c.axis}"
         cycles = f"{completed} cycle{'s' if completed != 1 else ''}"
         if completed != c.cycles:
             cycles += f" of {c.cycles} planned"
         drift_words = f"drift per cycle {drift:.2g}" if drift is not None else "no complete cycle"
         message = (f"{what}, {cycles} at rate {c.rate:g} ({c.frame} axes): {drift_words}, "
-                   f"max deviation {max_deviation:.3g} (x rate = {max_deviation * c.rate:.3g})")
+                   f"max deviation {deviation:.3g} (x rate = {deviation * c.rate:.3g})")
         return ControllerReport(status=None, message=message, metrics=metrics)
 
 
