@@ -15,9 +15,7 @@ from .common import JsonOption, ResultsArg, app, out
 
 
 @app.command()
-def compact(
-    results_dir: ResultsArg,
-) -> None:
+def compact(results_dir: ResultsArg) -> None:
     """Rebuild the datasets of a results directory from its run records (after a crash).
 
     `swarmctl run` compacts at its end; this is for a sweep that was killed before.

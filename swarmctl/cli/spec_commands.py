@@ -82,8 +82,7 @@ def init(
 
 @app.command()
 def describe(
-    dataset: Annotated[str | None, typer.Argument(help="runs, steps, trajectories, goals or agents "
-                                                     "[default: all].",
+    dataset: Annotated[str | None, typer.Argument(help="runs, steps, trajectories, goals or agents [default: all].",
                                                      show_default=False)] = None,
     markdown: Annotated[bool, typer.Option("--markdown", help="Print the dictionary as Markdown "
                                            "(docs/data-dictionary.md is this output).")] = False,

@@ -29,8 +29,7 @@ from .spec import AXIS_INDEX, ExperimentSpec
 def _vectors(value, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
     if isinstance(value, list):
         return np.array(value, dtype=float)
-    params = value.model_dump(exclude={"sample"})
-    return VECTOR_SAMPLERS[value.sample](rng, n, dim, **params)
+    return VECTOR_SAMPLERS[value.sample](rng, n, dim, **value.model_dump(exclude={"sample"}))
 
 
 def _directions(vectors: np.ndarray) -> np.ndarray:
