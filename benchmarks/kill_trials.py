@@ -1,12 +1,12 @@
 """Kill a sweep at random moments and check that no run is lost, duplicated or corrupted (docs/signals.md).
 
-Each trial starts ``swarmctl run`` on a small sweep (inline or ``--jobs 2``), sends one of
+Each trial starts ``swarmctl run`` on a sweep of 2,000 small runs (inline or ``--jobs 2``), sends one of
 SIGKILL, SIGTERM, SIGINT or SIGTERM to the whole process group at a random moment, checks
 what the signal left (exit code 130 and datasets that hold exactly the finished records for
 SIGINT/SIGTERM; no worker alive and no record written after a SIGKILL), then runs the same
 command again and compares every table with an uninterrupted run (wall-clock and grouping columns left out).
 
-    PYTHONPATH=. python benchmarks/kill_trials.py --trials 12 --seed 1
+    PYTHONPATH=. python benchmarks/kill_trials.py --trials 20 --seed 1
 """
 
 from __future__ import annotations
@@ -34,10 +34,10 @@ experiment: trials
 seed: 7
 swarm: {n: 20, dim: 3, positions: {sample: normal, scale: 5}, thrust: {sample: sphere}}
 goal: {kind: points, targets: {sample: normal, scale: 2}}
-controller: {kind: greedy, solver: exact, tol: 0, max_steps: 1000, stall_steps: 100000}
+controller: {kind: greedy, solver: exact, tol: 0, max_steps: 100, stall_steps: 100000}
 record: {trajectories: true, rerun: none}
 """
-SWEEP = ["swarm.speed=1,2,3,4,5,6,7,8", "--repetitions", "2"]
+SWEEP = ["swarm.speed=1,2,3,4,5,6,7,8", "--repetitions", "250"]
 TABLES = ("runs", "steps", "goals", "trajectories")
 HOW = ("SIGKILL", "SIGTERM", "SIGINT", "SIGTERM to the group")
 
@@ -50,7 +50,17 @@ def swarmctl(spec: Path, out: Path, jobs: int, **popen) -> subprocess.Popen:
 
 
 def records(out: Path) -> dict[str, dict]:
-    return {p.parent.name: json.loads(p.read_text()) for p in (out / "parts").glob("*/record.json")}
+    """The committed records, by run key (the latest of a run computed again)."""
+    found = {}
+    for path in sorted((out / "parts").glob("*/records.jsonl"), key=lambda p: p.stat().st_mtime_ns):
+        for line in path.read_bytes().splitlines():
+            record = json.loads(line)
+            found[record["run_key"]] = record
+    return found
+
+
+def committed(out: Path) -> dict[Path, int]:
+    return {path: path.stat().st_mtime_ns for path in (out / "parts").glob("*/records.jsonl")}
 
 
 def tables(out: Path) -> dict[str, pd.DataFrame]:
@@ -72,7 +82,7 @@ def trial(spec: Path, out: Path, reference: dict[str, pd.DataFrame], how: str, j
     except ProcessLookupError:  # the sweep ended first
         pass
     _, stderr = process.communicate(timeout=120)
-    seen = {k: (out / "parts" / k / "record.json").stat().st_mtime_ns for k in records(out)}
+    seen, written = records(out), committed(out)
     problems = []
     deadline = time.monotonic() + 30
     while [c for c in children if _alive(c)]:
@@ -81,7 +91,7 @@ def trial(spec: Path, out: Path, reference: dict[str, pd.DataFrame], how: str, j
             break
         time.sleep(0.05)
     time.sleep(1.0)
-    if {k: (out / "parts" / k / "record.json").stat().st_mtime_ns for k in records(out)} != seen:
+    if committed(out) != written:
         problems.append("a record was written after the parent ended")
     failed = [r["run_key"] for r in records(out).values() if r["status"] == "failed"]
     if failed:
@@ -90,8 +100,11 @@ def trial(spec: Path, out: Path, reference: dict[str, pd.DataFrame], how: str, j
         if "again to resume" not in stderr:
             problems.append(f"no resume line: {stderr[-300:]!r}")
         for name in TABLES:
-            if (out / name).is_dir() and set(pd.read_parquet(out / name)["run_key"]) != set(seen):
+            part = out / name / "part-00000.parquet"
+            if (out / name).is_dir() and (not part.is_file() or set(pd.read_parquet(part)["run_key"]) != set(seen)):
                 problems.append(f"{name} does not hold exactly the {len(seen)} finished records")
+        if not (out / "history.jsonl").is_file():
+            problems.append("no history line for the interrupted invocation")
     elif how != "SIGKILL" and process.returncode != 0:  # 0: the sweep ended before the signal
         problems.append(f"exit code {process.returncode}: {stderr[-300:]!r}")
     resumed = swarmctl(spec, out, jobs)

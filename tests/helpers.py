@@ -85,3 +85,25 @@ def octant_state(rng: np.random.Generator, n: int, dim: int = 3) -> SwarmState:
     v = rng.random((n, dim))
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     return SwarmState.create(x, v)
+
+
+# --- results directories -------------------------------------------------------------
+
+
+def records(out: Path) -> dict[str, dict]:
+    """Every committed run record of a results directory (``parts/<batch>/records.jsonl``), by run key."""
+    import json
+
+    found = {}
+    for path in sorted((out / "parts").glob("*/records.jsonl")):
+        for line in path.read_bytes().splitlines():
+            record = json.loads(line)
+            found[record["run_key"]] = record
+    return found
+
+
+def plan_keys(out: Path) -> list[str]:
+    """The run keys of a results directory's plan, in order (``plan.parquet``)."""
+    import pyarrow.parquet as pq
+
+    return pq.read_table(out / "plan.parquet", columns=["run_key"])["run_key"].to_pylist()

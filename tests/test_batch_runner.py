@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
+
 import pandas as pd
 import pytest
 from helpers import EXPERIMENTS, invoke, run_spec
@@ -41,14 +43,26 @@ def test_identical_repetitions_are_computed_once_and_say_so(tmp_path):
     assert runs.loc["unperturbed", "final_objective"].nunique() == 1
 
 
-def test_groups_follow_workers_and_the_memory_budget():
-    plan = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", [], 10)
-    sizes = [len(g) for g in batching.batches(plan.tasks, workers=1)]
-    assert sizes == [10, 10]  # one group per variant: 10 x 20001 x 10 agent-steps fit
-    assert [len(g) for g in batching.batches(plan.tasks, workers=3)] == [4, 4, 2] * 2
-    assert all({t.variant for t in g} == {g[0].variant} for g in batching.batches(plan.tasks, workers=3))
-    big = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", ["swarm.n=1000"], 10)
-    assert {len(g) for g in batching.batches(big.tasks, workers=1)} == {1}  # 1000 x 20001 each: alone
+def test_batches_are_cut_from_the_seconds_per_run_the_workers_and_the_memory_budget():
+    plan = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", [], 30)  # two variants x 30 repetitions
+    batcher = batching.Batcher(list(plan.tasks), workers=1)
+    first = batcher.next()
+    assert len(first) == 30  # nothing is known yet: one group, the repetitions of one variant
+    batcher.learn([_timed(task, 0.5) for task in first])  # 1/2 s per run of this grid point and variant
+    second = batcher.next()
+    assert len(second) == batching.BATCH_SECONDS * 2  # the other variant's runs: guessed from the first's
+    assert [t.key for t in first + second + [t for b in batcher for t in b]] == plan.keys  # plan order
+    shared = batching.Batcher(list(plan.tasks), workers=3)
+    shared.learn([_timed(task, 1e-6) for task in plan.tasks])  # cheap runs: only the share of each worker limits
+    assert [len(b) for b in shared] == [20, 14, 9, 6, 4, 3, 2, 1, 1]
+    big = load_plan(EXPERIMENTS / "paper" / "fig7d.yaml", ["swarm.n=1000"], 10)  # 1000 x 20001 agent-steps each
+    assert {len(b) for b in batching.Batcher(list(big.tasks))} == {1}
+
+
+def _timed(task, seconds):
+    from swarmctl.experiment.worker import record_of
+
+    return record_of(task, "h", "converged", "", datetime.now(UTC), wall_seconds=seconds)
 
 
 def test_a_batch_that_fails_fails_its_runs_with_the_traceback(tmp_path, monkeypatch):

@@ -14,7 +14,7 @@ import helpers
 import pandas as pd
 import pytest
 import yaml
-from helpers import DATA, ROOT
+from helpers import DATA, ROOT, plan_keys
 
 BASE = (DATA / "base.yaml").read_text()
 SWARMCTL = Path(sys.executable).with_name("swarmctl")
@@ -133,7 +133,7 @@ def test_run_with_overrides_takes_effect(cwd):
     assert manifest["spec"]["controller"]["tol"] == 0.01
     assert manifest["spec"]["swarm"]["n"] == 4
     assert manifest["overrides"] == ["controller.tol=0.01", "swarm.n=4"]
-    assert manifest["run_keys"] == runs.run_key.tolist()
+    assert plan_keys(out) == runs.run_key.tolist()
     assert not (cwd / "results").exists()
 
 
@@ -348,7 +348,7 @@ def test_show_of_a_directory_never_compacted_suggests_compact(cwd, monkeypatch):
     with monkeypatch.context() as patch:
         patch.setattr(store.ResultsDir, "compact", lambda self, *a, **k: (_ for _ in ()).throw(KeyboardInterrupt))
         assert invoke("run", "spec.yaml", "--out", "out", "-q").exit_code == 130  # killed before compacting
-    assert not (cwd / "out" / "runs").exists() and list((cwd / "out" / "parts").glob("*/record.json"))
+    assert not (cwd / "out" / "runs").exists() and list((cwd / "out" / "parts").glob("*/records.jsonl"))
     result = invoke("show", "out")
     assert result.exit_code == 2 and result.stdout == ""
     assert result.stderr == ("error: RESULTS_DIR: expected a results directory with manifest.json and "

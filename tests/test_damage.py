@@ -10,10 +10,10 @@ import json
 
 import pandas as pd
 import pyarrow.parquet as pq
-from helpers import EXPERIMENTS, invoke, run_spec
+from helpers import EXPERIMENTS, invoke, records, run_spec
 
 from swarmctl.io import store as store_module
-from swarmctl.io.store import PART, ResultsDir
+from swarmctl.io.store import PART, RECORDS, STEPS_SCHEMA, ResultsDir
 
 SPEC = EXPERIMENTS / "steer.yaml"
 
@@ -40,7 +40,7 @@ def test_a_truncated_steps_file_is_reported_refused_by_compact_and_recomputed_by
     _one_line_error(check, 1, steps, "rerun swarmctl run", f"steps rows of run {key}")
     compact = invoke("compact", out)
     _one_line_error(compact, 1, steps, "rerun swarmctl run")
-    assert (out / "parts" / key / "record.json").is_file()  # nothing was thrown away
+    assert key in records(out)  # nothing was thrown away
     again = invoke("run", SPEC, "--out", out)
     assert again.exit_code == 0, again.output
     assert "1 run executed (0 failed), 0 already done" in again.stdout
@@ -52,7 +52,8 @@ def test_a_truncated_steps_file_is_reported_refused_by_compact_and_recomputed_by
 
 def test_an_empty_record_is_damage_not_done(tmp_path):
     out = run_spec(SPEC, tmp_path / "d")
-    record = out / "parts" / _key(out) / "record.json"
+    (batch,) = ResultsDir(out).batches()
+    record = batch / RECORDS
     record.write_text("{}\n")
     plan = invoke("plan", SPEC, "--out", out)
     assert "0 done, 0 failed, 1 to run" in plan.stdout, plan.output
@@ -111,13 +112,13 @@ def test_compaction_writes_checksums_and_check_finds_a_changed_byte(tmp_path):
 
 
 def test_parts_are_kept_until_the_new_dataset_reads_back(tmp_path, monkeypatch):
-    real = store_module.ResultsDir._concatenate
+    real = store_module.copy_runs
 
-    def short(self, tmp, name, *args):
-        counts = real(self, tmp, name, *args)
-        return {k: n + (name == "steps") for k, n in counts.items()}  # claims a row it did not write
+    def short(tmp, schema, sources, fix, damaged):
+        counts = real(tmp, schema, sources, fix, damaged)
+        return {k: n + (schema is STEPS_SCHEMA) for k, n in counts.items()}  # claims a row it did not write
 
-    monkeypatch.setattr(store_module.ResultsDir, "_concatenate", short)
+    monkeypatch.setattr(store_module, "copy_runs", short)
     out = tmp_path / "d"
     result = invoke("run", SPEC, "--out", out, "--quiet")
     _one_line_error(result, 1, out / "steps" / PART, "read back")
@@ -138,7 +139,7 @@ def test_a_run_that_failed_on_a_full_disk_is_rerun_by_a_plain_rerun(tmp_path, mo
     out = tmp_path / "d"
     first = invoke("run", SPEC, "--out", out)
     assert first.exit_code == 1 and "writing outputs: OSError" in first.stderr, first.output
-    record = json.loads(next((out / "parts").glob("*/record.json")).read_text())
+    (record,) = records(out).values()
     assert record["status"] == "failed" and record["cause"] == "outputs"
     still = invoke("run", SPEC, "--out", out)  # the disk is still full: tried again, fails again
     assert still.exit_code == 1 and "1 run executed (1 failed)" in still.stdout, still.output
@@ -152,7 +153,8 @@ def test_a_run_that_failed_on_a_full_disk_is_rerun_by_a_plain_rerun(tmp_path, mo
 def test_force_removes_only_swarmctls_own_files(tmp_path):
     out = run_spec(SPEC, tmp_path / "d")
     key = _key(out)
-    theirs = [out / "notes.txt", out / "parts" / "notes.txt", out / "parts" / key / "notes.txt",
+    (batch,) = ResultsDir(out).batches()
+    theirs = [out / "notes.txt", out / "parts" / "notes.txt", batch / "notes.txt",
               out / "recordings" / "mine.rrd", out / "steps" / ".mine", out / "runs" / "_README"]
     for path in theirs:
         path.write_text("mine\n")
@@ -160,7 +162,7 @@ def test_force_removes_only_swarmctls_own_files(tmp_path):
                     "controller.max_steps=3", "record.rerun=none")
     assert forced.exit_code == 0, forced.output
     assert all(p.read_text() == "mine\n" for p in theirs)
-    assert not (out / "recordings" / f"{key}.rrd").exists() and not (out / "parts" / key / "record.json").exists()
+    assert not (out / "recordings" / f"{key}.rrd").exists() and not (batch / RECORDS).exists()
     ResultsDir(out).clear()
     assert all(p.read_text() == "mine\n" for p in theirs)
     assert not (out / "manifest.json").exists() and not (out / "checksums.json").exists()
@@ -183,20 +185,16 @@ def test_a_foreign_file_in_a_dataset_folder_is_refused_and_never_read(tmp_path):
     assert invoke("show", out).exit_code == 0
 
 
-def test_a_record_is_checked_key_by_key():
-    from swarmctl.io.records import output_failure, record_problem
+def test_only_a_failure_in_writing_outputs_is_computed_again_by_a_plain_rerun():
+    from swarmctl.io.records import RunRecord
 
-    key = "0123456789abcdef"
-    good = {"run_key": key, "experiment": "e", "variant": None, "spec_hash": "h", "seed": 1, "grid_index": 0,
-            "repetition": 0, "params": {}, "controller": "steer", "goal": "points", "n_agents": 1, "dim": 3,
-            "status": "converged", "message": "ok", "steps": 1, "total_time": 1.0, "initial_objective": 1.0,
-            "final_objective": 0.0, "wall_seconds": 0.1, "started_at": "2026-01-01T00:00:00+00:00", "error": None,
-            "metrics": {}, "recorded": False, "engine": "single", "batch_size": 1, "values": {"seed": 1}}
-    assert record_problem(key, good) is None
-    assert "JSON object" in record_problem(key, [1, 2])
-    assert "without params" in record_problem(key, {k: v for k, v in good.items() if k != "params"})
-    assert "steps of type int, got bool" in record_problem(key, {**good, "steps": True})
-    assert "expected run_key" in record_problem("fedcba9876543210", good)
-    assert "expected status" in record_problem(key, {**good, "status": "done-ish"})
-    assert output_failure({**good, "status": "failed", "message": "writing outputs: OSError: full"})
-    assert not output_failure({**good, "status": "failed", "message": "RuntimeError: boom"})
+    good = RunRecord.model_validate_json(json.dumps({
+        "run_key": "0123456789abcdef", "experiment": "e", "variant": None, "spec_hash": "h", "seed": 1,
+        "grid_index": 0, "repetition": 0, "params": {}, "controller": "steer", "goal": "points", "n_agents": 1,
+        "dim": 3, "status": "failed", "message": "writing outputs: OSError: full", "steps": 1, "total_time": 1.0,
+        "initial_objective": 1.0, "final_objective": 0.0, "wall_seconds": 0.1,
+        "started_at": "2026-01-01T00:00:00+00:00", "error": None, "metrics": {}, "recorded": False,
+        "engine": "single", "batch_size": 1}))
+    assert not good.output_failure  # the words alone are not the cause
+    assert good.model_copy(update={"cause": "outputs"}).output_failure
+    assert not good.model_copy(update={"cause": "outputs", "status": "converged"}).output_failure

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pyarrow.parquet as pq
-from helpers import EXPERIMENTS, ROOT, invoke, run_spec
+from helpers import EXPERIMENTS, ROOT, invoke, plan_keys, run_spec
 
 from swarmctl.io import dictionary, tables
 
@@ -56,7 +56,7 @@ def test_load_reads_a_results_directory(tmp_path):
     out = run_spec(EXPERIMENTS / "perturbation.yaml", tmp_path / "out", "-r", "2", "controller.max_steps=50")
     results = swarmctl.io.load(out)
     assert results.experiment == "perturbation" and len(results.runs) == 4
-    assert results.manifest["run_keys"] == results.runs.run_key.tolist()
+    assert plan_keys(out) == results.runs.run_key.tolist()
     key = results.runs.run_key.iloc[0]
     steps = results.steps_of(key)
     assert steps.step.tolist() == list(range(len(steps))) and len(steps) == results.runs.steps.iloc[0] + 1

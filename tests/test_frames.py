@@ -18,7 +18,7 @@ from swarmctl.core.commands import Hold, Rotate, Translate, apply
 from swarmctl.core.goals import Goal
 from swarmctl.core.rotations import rx, ry
 from swarmctl.core.swarm import SwarmState
-from swarmctl.io.stream import TrajectoryWriter
+from swarmctl.io.stream import TrajectoryPart
 from swarmctl.io.tables import trajectories_table
 from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
 from swarmctl.sim.loop import simulate
@@ -94,9 +94,9 @@ def test_stride_fits_the_row_budget():
 
 def test_streamed_trajectories_equal_the_table_built_in_memory(tmp_path):
     path = tmp_path / "t.parquet"
-    writer = TrajectoryWriter(path, "key", 12, every=3, chunk_rows=50)  # several row groups
-    result = _run([FrameRecorder(every=3), writer])
-    writer.close()
+    part = TrajectoryPart(path, chunk_rows=50)  # several row groups
+    result = _run([FrameRecorder(every=3), part.recorder("key", every=3)])
+    part.close()
     streamed = pq.read_table(path)
     assert pq.ParquetFile(path).num_row_groups > 1
     assert streamed.equals(trajectories_table("key", result))
@@ -104,9 +104,9 @@ def test_streamed_trajectories_equal_the_table_built_in_memory(tmp_path):
 
 
 def test_an_aborted_writer_leaves_nothing(tmp_path):
-    writer = TrajectoryWriter(tmp_path / "t.parquet", "key", 12, chunk_rows=10)
-    _run([writer], max_steps=5)
-    writer.abort()
+    part = TrajectoryPart(tmp_path / "t.parquet", chunk_rows=10)
+    _run([part.recorder("key", every=1)], max_steps=5)
+    part.abort()
     assert list(tmp_path.iterdir()) == []
 
 

@@ -112,7 +112,7 @@ def test_initial_conditions_come_from_the_seed():
 def test_manifest_records_what_ran(outputs):
     manifest = json.loads((outputs / "manifest.json").read_text())
     for key in ("spec", "spec_hash", "swarmctl_version", "git", "packages", "host", "started_at", "finished_at",
-                "run_keys", "python"):
+                "plan", "python"):
         assert key in manifest
     assert manifest["spec"] == load(GREEDY, ["variants={}"]).model_dump(mode="json")
     assert manifest["packages"]["rerun-sdk"].startswith("0.41.")

@@ -31,7 +31,7 @@ def test_start_up_removes_only_its_own_temporaries(tmp_path):
     (out / "steps").mkdir()
     theirs = [out / "x" / ".notes.tmp-1", out / ".todo.tmp-2", out / "steps" / ".mine.parquet.tmp-3"]
     ours = [out / ".manifest.json.tmp-77", out / "steps" / ".part-00000.parquet.tmp-78",
-            out / "parts" / "0123456789abcdef" / ".record.json.tmp-79"]
+            out / "parts" / "0123456789abcdef" / ".records.jsonl.tmp-79"]
     for path in theirs + ours:
         path.write_text("x")
     with ResultsDir(out).lock():

@@ -25,7 +25,7 @@ def test_no_bar_on_a_pipe_even_for_a_long_run(monkeypatch):
     sweep.start(10, 0)
     for k in range(1, 5):
         step(k, 1.0 / k)
-        sweep.finished({"status": "converged"})
+        sweep.finished("converged")
     step.close()
     sweep.close()
     assert sink.getvalue() == "" and step.bar is None and sweep.bar is None

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 from helpers import EXPERIMENTS, invoke, run_spec
 
-from swarmctl.experiment import campaign
+from swarmctl.experiment import worker
 from swarmctl.experiment.source import SpecError
 from swarmctl.experiment.sweep import load_plan, resolved_values
 from swarmctl.io.manifest import read_history
@@ -52,8 +52,10 @@ def test_a_variant_that_sets_a_swept_key_records_the_value_it_used(tmp_path):
         assert row.noise_thrust_sigma == used[(row.variant, row.grid_index)]
     assert (runs["spec.noise.thrust_sigma"] == runs["noise_thrust_sigma"]).all()
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert [e["params"]["noise.thrust_sigma"] for e in manifest["plan"]] == \
+    rows = pd.read_parquet(tmp_path / "out" / "plan.parquet")
+    assert [json.loads(p)["noise.thrust_sigma"] for p in rows["params"]] == \
         [used[(t.variant, t.grid_index)] for t in plan.tasks]
+    assert rows["run_key"].tolist() == plan.keys and manifest["plan"]["runs"] == len(plan.keys)
     assert manifest["notes"] == [note]
 
 
@@ -125,7 +127,7 @@ def test_growing_a_plan_keeps_the_first_provenance(tmp_path):
     run_spec(EXPERIMENTS / "steer.yaml", out, "-r", "2")
     grown = json.loads((out / "manifest.json").read_text())
     assert grown["started_at"] == first["started_at"] and grown["overrides"] == first["overrides"]
-    assert len(grown["plan"]) == 2 and grown["run_keys"] == [e["run_key"] for e in grown["plan"]]
+    assert grown["plan"]["runs"] == 2 and len(pd.read_parquet(out / "plan.parquet")) == 2
     assert grown["finished_at"] > first["finished_at"]
     assert [h["executed"] for h in read_history(out / "history.jsonl")] == [1, 1]
 
@@ -175,5 +177,6 @@ def test_unusable_output_paths_are_refused_before_any_work(tmp_path, monkeypatch
 
 def test_a_dead_worker_record_names_its_values(tmp_path):
     (task,) = load_plan(EXPERIMENTS / "steer.yaml").tasks
-    record = campaign._failure_record(task, "0" * 16, RuntimeError("gone"))
-    assert record["values"] == resolved_values(task.spec) and record["status"] == "failed"
+    record = worker.failure(task, "0" * 16, RuntimeError("gone"))
+    assert record.values == resolved_values(task.spec) and record.status == "failed"
+    assert "RuntimeError: gone" in record.message and "RuntimeError" in record.error

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from helpers import plan_keys
 
 from swarmctl.paper.registry import CLAIMS, FIGURES, QUICK_CLAIMS, figure_names
 from swarmctl.paper.reproduce import redraw, reproduce
@@ -118,7 +119,7 @@ def test_results_are_what_swarmctl_run_writes(quick, name):
     assert manifest["spec_source"].endswith(f"experiments/paper/{name}.yaml")
     runs = pd.read_parquet(out / "runs")
     steps = pd.read_parquet(out / "steps")
-    assert list(runs["run_key"]) == manifest["run_keys"]
+    assert list(runs["run_key"]) == plan_keys(out) and manifest["plan"]["runs"] == len(runs)
     assert set(steps["run_key"]) == set(runs["run_key"])
     assert (runs["status"] != "failed").all()
     assert not (out / "parts").exists() or not any((out / "parts").glob("*/steps.parquet"))  # compacted

@@ -8,7 +8,6 @@ repeat another with more processes are marked slow.
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import signal
@@ -20,7 +19,7 @@ from pathlib import Path
 import pandas as pd
 import psutil
 import pytest
-from helpers import ROOT, invoke, run_spec
+from helpers import ROOT, invoke, records, run_spec
 
 from swarmctl.io.tables import WALL_CLOCK_COLUMNS
 
@@ -56,8 +55,9 @@ def tables(out: Path) -> dict[str, pd.DataFrame]:
     return found
 
 
-def records(out: Path) -> dict[str, dict]:
-    return {path.parent.name: json.loads(path.read_text()) for path in (out / "parts").glob("*/record.json")}
+def committed(out: Path) -> dict[Path, int]:
+    """When each batch's records were written (their files' modification times)."""
+    return {path: path.stat().st_mtime_ns for path in (out / "parts").glob("*/records.jsonl")}
 
 
 def start(spec: Path, out: Path, *args: str, new_session: bool = False) -> subprocess.Popen:
@@ -121,13 +121,13 @@ def test_the_workers_of_a_killed_sweep_die_with_it_and_write_nothing(spec, tmp_p
     assert len(children) >= 2, children
     process.kill()
     process.communicate(timeout=GUARD)
-    written = {key: (out / "parts" / key / "record.json").stat().st_mtime_ns for key in records(out)}
+    written = committed(out)
     deadline = time.monotonic() + 30
     while alive := [c.pid for c in children if _alive(c)]:
         assert time.monotonic() < deadline, f"workers {alive} outlived their parent"
         time.sleep(0.05)
     time.sleep(1.0)  # a worker that escaped would be writing its record about now
-    assert {key: (out / "parts" / key / "record.json").stat().st_mtime_ns for key in records(out)} == written
+    assert committed(out) == written
 
 
 def _alive(process: psutil.Process) -> bool:
@@ -154,14 +154,14 @@ def test_an_orphaned_worker_exits_before_writing_a_record(tmp_path):
     code = ("import os, sys; from swarmctl.experiment.executors import _worker_start; "
             "from swarmctl.io.store import ResultsDir; _worker_start(os.getppid()); "
             "os.getppid = (lambda: 1) if sys.argv[1] == 'orphan' else os.getppid; "  # as if re-parented
-            "ResultsDir(sys.argv[2]).write_record('k', {}); print('wrote')")
+            "ResultsDir(sys.argv[2]).commit('0123456789abcdef', []); print('wrote')")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     ran = {how: subprocess.run([sys.executable, "-c", code, how, tmp_path / how], env=env, capture_output=True,
                                text=True, timeout=GUARD, check=False) for how in ("orphan", "child")}
     assert ran["orphan"].returncode == 1 and "wrote" not in ran["orphan"].stdout, ran["orphan"].stderr
     assert ran["child"].returncode == 0 and "wrote" in ran["child"].stdout, ran["child"].stderr
     assert not (tmp_path / "orphan" / "parts").exists()
-    assert (tmp_path / "child" / "parts" / "k" / "record.json").is_file()
+    assert (tmp_path / "child" / "parts" / "0123456789abcdef" / "records.jsonl").is_file()
 
 
 def test_an_interrupt_inside_a_run_is_not_its_failure(spec, tmp_path):

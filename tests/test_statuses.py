@@ -54,7 +54,9 @@ def test_the_runs_table_and_the_dictionary_describe_every_status():
 
 
 def _records(out) -> dict[str, bytes]:
-    return {p.parent.name: p.read_bytes() for p in sorted((out / "parts").glob("*/record.json"))}
+    """Each run's committed record line, by run key."""
+    return {json.loads(line)["run_key"]: line for path in sorted((out / "parts").glob("*/records.jsonl"))
+            for line in path.read_bytes().splitlines()}
 
 
 def _last_invocation(out) -> dict:

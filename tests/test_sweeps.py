@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -13,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from helpers import DATA, invoke
+from helpers import DATA, invoke, records
 
 from swarmctl.experiment.build import build
 from swarmctl.experiment.sweep import load_plan
@@ -118,7 +117,7 @@ def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
     assert runs.loc[1.0, "status"] == "failed" and "boom at tol 1" in runs.loc[1.0, "error"]
     assert (runs.drop(index=1.0)["status"] != "failed").all()
     failed_key = runs.loc[1.0, "run_key"]
-    record = json.loads((out / "parts" / failed_key / "record.json").read_text())
+    record = records(out)[failed_key]
     assert "Traceback" in record["error"]
 
     monkeypatch.setattr(runner, "simulate_runs", real)
@@ -135,7 +134,7 @@ def test_a_failing_run_does_not_stop_the_others(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_kill_minus_nine_then_resume_equals_an_uninterrupted_sweep(tmp_path):
-    grid = ["noise.thrust_sigma=0.05,0.1,0.15", "controller.tol=0.5,1", "-r", "4"]
+    grid = ["noise.thrust_sigma=0.05,0.1,0.15", "controller.tol=0.5,1", "-r", "40"]  # batches of about 2 s
     reference = tmp_path / "reference"
     assert invoke("run", SPEC, *grid, "--out", reference).exit_code == 0
 
@@ -143,18 +142,18 @@ def test_kill_minus_nine_then_resume_equals_an_uninterrupted_sweep(tmp_path):
     process = subprocess.Popen([SWARMCTL, "run", str(SPEC), *grid, "--out", str(out), "--quiet"],
                                start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
-    while len(list(out.glob("parts/*/record.json"))) < 5:
+    while len(records(out)) < 5:
         assert process.poll() is None, "the sweep finished before it could be killed"
         assert time.monotonic() < deadline
         time.sleep(0.01)
     os.killpg(process.pid, signal.SIGKILL)
     process.wait()
-    done = len(list(out.glob("parts/*/record.json")))
-    assert 5 <= done < 24
+    done = len(records(out))
+    assert 5 <= done < 240
 
     resumed = invoke("run", SPEC, *grid, "--out", out)
     assert resumed.exit_code == 0, resumed.output
-    assert f"{24 - done} runs executed (0 failed), {done} already done" in resumed.stdout
+    assert f"{240 - done} runs executed (0 failed), {done} already done" in resumed.stdout
     for name in ("runs", "steps", "trajectories"):
         pd.testing.assert_frame_equal(dataset(out, name), dataset(reference, name))
     assert not [p for p in out.rglob(".*") if p.name != ".lock"]  # no temporaries left

@@ -17,6 +17,7 @@ BENCHMARKS: dict[str, tuple[str, str, str]] = {
     "batch": ("batch", "run", "Monte Carlo of Fig. 7d: B runs batched against B one-run simulations"),
     "controllers": ("controllers", "run", "greedy nelder-mead and lp_select, per step and per run"),
     "lp": ("lp", "run", "open-loop LP planning, N = 200 and 5000: first solve against repeated"),
+    "sweep": ("sweep", "run", "a sweep of many small runs, inline: the whole run_plan against its simulation"),
     "startup": ("startup", "run", "swarmctl --help, validate, import swarmctl.cli: subprocesses against python"),
 }
 

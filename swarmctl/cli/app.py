@@ -141,8 +141,7 @@ def run(
     step_progress = StepProgress(plan.tasks[0].spec.controller.max_steps, plan.spec.experiment, enabled=not quiet,
                                  console=err)
 
-    def done(record: dict) -> None:
-        sweep_progress.finished(record)
+    def done(record) -> None:
         if few and not quiet:
             step_progress.close()
             _summarize(record)
@@ -154,6 +153,7 @@ def run(
             create_output_dir(target)  # once the executor is up: a refused --scheduler leaves nothing behind
             summary = run_plan(plan, target, executor, manifest=base, force=force, retry_failed=retry_failed,
                                on_start=sweep_progress.start, on_done=done,
+                               on_computed=lambda record: sweep_progress.finished(record.status),
                                on_step=step_progress if few else None)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the finished runs are compacted (docs/signals.md)
         sweep_progress.close()
@@ -169,17 +169,17 @@ def run(
         raise typer.Exit(code)
 
 
-def _summarize(record: dict) -> None:
-    label = record["experiment"] + (f" [{record['variant']}]" if record["variant"] else "")
-    if record["params"]:
-        label += " " + " ".join(f"{k}={v}" for k, v in record["params"].items())
-    if record["total_time"] is not None:
-        out.print(f"{label} run {record['run_key']}: {record['status']} after {record['steps']} steps, "
-                  f"actuation time {record['total_time']:.6g}, objective {record['initial_objective']:.6g} -> "
-                  f"{record['final_objective']:.6g} ({record['wall_seconds']:.3f} s)", markup=False)
+def _summarize(record) -> None:
+    label = record.experiment + (f" [{record.variant}]" if record.variant else "")
+    if record.params:
+        label += " " + " ".join(f"{k}={v}" for k, v in record.params.items())
+    if record.total_time is not None:
+        out.print(f"{label} run {record.run_key}: {record.status} after {record.steps} steps, "
+                  f"actuation time {record.total_time:.6g}, objective {record.initial_objective:.6g} -> "
+                  f"{record.final_objective:.6g} ({record.wall_seconds:.3f} s)", markup=False)
     else:
-        out.print(f"{label} run {record['run_key']}: {record['status']}", markup=False)
-    out.print(f"  {record['message']}", markup=False)
+        out.print(f"{label} run {record.run_key}: {record.status}", markup=False)
+    out.print(f"  {record.message}", markup=False)
 
 
 def _print_plan(plan, target: Path, as_json: bool = False) -> None:
@@ -187,7 +187,7 @@ def _print_plan(plan, target: Path, as_json: bool = False) -> None:
 
     from .json_output import emit, plan_document
 
-    document = plan_document(plan, status_of(plan, target), target)
+    document = plan_document(plan, status_of(plan, target), target, runs=as_json)
     if as_json:
         emit(document)
         return

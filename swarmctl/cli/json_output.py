@@ -50,10 +50,14 @@ def emit(document: dict) -> None:
     sys.stdout.flush()
 
 
-def plan_document(plan, states: dict[str, str], target: Path) -> dict:
-    """``swarmctl plan --json``: the counts, the grid, the notes and each run's state."""
+def plan_document(plan, states: list[str], target: Path, runs: bool = True) -> dict:
+    """``swarmctl plan --json``: the counts, the grid, the notes and (``runs``) each run's state;
+    ``states`` are the runs' states in plan order."""
+    from collections import Counter
+
     from swarmctl.experiment.campaign import PLAN_STATES
 
+    found = Counter(states)
     return {
         "experiment": plan.spec.experiment,
         "spec_hash": plan.spec.spec_hash(),
@@ -64,9 +68,10 @@ def plan_document(plan, states: dict[str, str], target: Path) -> dict:
         "axes": plan.axes,
         "variants": list(plan.spec.variants),
         "notes": list(plan.notes),
-        "counts": {state: sum(1 for s in states.values() if s == state) for state in PLAN_STATES},
-        "plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
-                  "params": t.params, "state": states[t.key]} for t in plan.tasks],
+        "counts": {state: found[state] for state in PLAN_STATES},
+        **({"plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,
+                      "params": t.params, "state": state} for t, state in zip(plan.tasks, states, strict=True)]}
+           if runs else {}),
     }
 
 

@@ -21,7 +21,7 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
     every rerun, as a failed run is)."""
     from swarmctl.sim.stop import NUMERICAL_ERROR
 
-    faulty = [r for r in summary.executed if r["status"] == NUMERICAL_ERROR]
+    faulty = [r for r in summary.executed if r.status == NUMERICAL_ERROR]
     _first_ten(err, [f"warning: {line}" for line in summary.recomputed],
                lambda more: f"warning: ... and {more} more damaged files or runs")
     before = summary.failed_before
@@ -35,7 +35,7 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
                       f"{target} are done and {len(before)} failed (--retry-failed reruns failed ones, --force "
                       "starts over)", markup=False)
         else:
-            recorded = [r for r in summary.executed if r.get("recorded")]
+            recorded = [r for r in summary.executed if r.recorded]
             wrote = ["runs/", "steps/"] + (["trajectories/"] if (target / "trajectories").is_dir() else []) + \
                 ["goals/", "agents/", "manifest.json"] + (["recordings/"] if recorded else [])
             earlier = f" ({len(before)} of them failed: --retry-failed reruns them)" if before else ""
@@ -43,16 +43,16 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
             out.print(f"{plural(len(summary.executed), 'run')} executed ({len(summary.failed)} failed{faults}), "
                       f"{summary.skipped} already done{earlier}; wrote {target}/ ({', '.join(wrote)})", markup=False)
             if len(recorded) == 1:
-                out.print(f"view: rerun {target / 'recordings' / (recorded[0]['run_key'] + '.rrd')}", markup=False)
+                out.print(f"view: rerun {target / 'recordings' / (recorded[0].run_key + '.rrd')}", markup=False)
             elif recorded:
                 out.print(f"view: rerun {target / 'recordings'}/*.rrd", markup=False)
     failed = [(r, "failed") for r in summary.failed] + [(r, "failed before (--retry-failed runs it again)")
                                                         for r in before]
-    _first_ten(err, [f"error: run {record['run_key']} {how}: {record['message']} (traceback in "
-                     f"{target}/parts/{record['run_key']}/record.json)" for record, how in failed],
+    _first_ten(err, [f"error: run {record.run_key} {how}: {record.message} (traceback in the error column of "
+                     f"{target}/runs/)" for record, how in failed],
                lambda more: f"error: ... and {plural(more, 'more failed run')}")
     faulty += summary.faulty_before
-    _first_ten(err, [f"error: run {r['run_key']} stopped on a numerical error: {r['message']}" for r in faulty],
+    _first_ten(err, [f"error: run {r.run_key} stopped on a numerical error: {r.message}" for r in faulty],
                lambda more: f"error: ... and {more} more runs with status {NUMERICAL_ERROR}")
     return 1 if failed or faulty else 0
 

@@ -48,16 +48,17 @@ class StepProgress:
 
 
 class SweepProgress:
-    """Done, failed, skipped, running and ETA for a plan of many runs (rich)."""
+    """Done, failed, skipped, running, runs per second and ETA for a plan of many runs (rich)."""
 
     def __init__(self, label: str, enabled: bool, workers: int, console: Console):
         self.label, self.workers, self.console = label, workers, console
         self.enabled = enabled and console.is_terminal
         self.bar: Progress | None = None
         self.done = self.failed = self.skipped = self.todo = 0
+        self.started = time.perf_counter()
 
     def start(self, todo: int, skipped: int) -> None:
-        self.todo, self.skipped = todo, skipped
+        self.todo, self.skipped, self.started = todo, skipped, time.perf_counter()
         if not self.enabled or todo <= 1:
             return
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
@@ -70,12 +71,14 @@ class SweepProgress:
 
     def _counts(self) -> str:
         running = min(self.workers, self.todo - self.done - self.failed)
-        return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}"
+        rate = (self.done + self.failed) / max(time.perf_counter() - self.started, 1e-9)
+        return f"done {self.done}, failed {self.failed}, skipped {self.skipped}, running {running}, {rate:.3g} runs/s"
 
-    def finished(self, record: dict) -> None:
+    def finished(self, status: str) -> None:
+        """A run ended with ``status``."""
         from swarmctl.sim.stop import FAILED  # loaded by the run by now; not at the CLI's start-up
 
-        if record["status"] == FAILED:
+        if status == FAILED:
             self.failed += 1
         else:
             self.done += 1

@@ -62,8 +62,9 @@ def view(
             steps = read_dataset(results_dir, "steps", ["run_key", "step", "t", "objective"])
             if steps is not None:
                 compare = Path(scratch) / "compare.rrd"
-                words = {int(e["grid_index"]): ", ".join(f"{k}={v}" for k, v in sorted((e.get("params") or {}).items()))
-                         for e in manifest.get("plan") or []}  # each grid point's parameters, in its view's title
+                plan = ResultsDir(results_dir).plan_points()
+                words = {point: ", ".join(f"{k}={v}" for k, v in sorted(params.items()))
+                         for point, params in plan.items()}  # each grid point's parameters, in its view's title
                 write_compare(compare, experiment, rows, steps, words)
                 paths.append(compare)
         if out_file is not None:

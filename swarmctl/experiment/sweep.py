@@ -19,9 +19,11 @@ import hashlib
 import itertools
 import json
 import math
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 from . import plugins
 from .grid import axis_values
@@ -49,13 +51,65 @@ class RunTask:
 
 
 @dataclass(frozen=True)
+class Cell:
+    """The runs of one grid point and variant: one resolved spec, repeated with other seeds."""
+
+    variant: str | None
+    grid_index: int
+    params: dict[str, Any]  # swept key path -> the value these runs use (a variant may set it)
+    spec: ExperimentSpec  # resolved: no variants, no sweep, one repetition
+
+    def task(self, key: str, repetition: int) -> RunTask:
+        record = self.spec.record.rerun == "all" or (self.spec.record.rerun == "first" and repetition == 0)
+        return RunTask(key, self.variant, self.grid_index, repetition, self.params, self.spec, record)
+
+
+class Tasks(Sequence[RunTask]):
+    """A plan's runs in order, made when asked for: a plan of a million runs holds its cells and
+    its keys, not a million task objects."""
+
+    def __init__(self, cells: tuple[Cell, ...], repetitions: int, keys: list[str]):
+        self.cells, self.repetitions, self.keys = cells, repetitions, keys
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    @overload
+    def __getitem__(self, index: int) -> RunTask: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[RunTask]: ...
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        if index < 0:
+            index += len(self)
+        if not 0 <= index < len(self):
+            raise IndexError(index)
+        cell, repetition = divmod(index, self.repetitions)
+        return self.cells[cell].task(self.keys[index], repetition)
+
+    def __iter__(self) -> Iterator[RunTask]:
+        keys = iter(self.keys)
+        for cell in self.cells:
+            for repetition in range(self.repetitions):
+                yield cell.task(next(keys), repetition)
+
+
+@dataclass(frozen=True)
 class RunPlan:
-    """A validated experiment and every run it asks for, in a fixed order."""
+    """A validated experiment and every run it asks for, in a fixed order: grid point, then
+    variant, then repetition."""
 
     spec: ExperimentSpec  # the whole spec, with its variants and grid
     axes: dict[str, list]  # swept key path -> values
-    tasks: list[RunTask]
+    cells: tuple[Cell, ...]
+    keys: list[str]  # every run's key, in order
     notes: tuple[str, ...] = ()  # variants whose runs do not use a swept value (they set the key themselves)
+
+    @cached_property
+    def tasks(self) -> Tasks:
+        return Tasks(self.cells, self.spec.repetitions, self.keys)
 
     @property
     def grid_points(self) -> int:
@@ -66,12 +120,20 @@ def run_key(spec: ExperimentSpec, grid_index: int = 0, repetition: int = 0, vari
     """Hash (16 hex digits) of the resolved run spec, its seed material, its variant name (two
     variants may resolve to the same config at some grid point; they stay two runs) and the
     versions of the plugins it uses (other plugin code makes another run)."""
-    data = {"spec": json.loads(spec.canonical_json()), "seed": spec.seed, "spawn_key": [grid_index, repetition],
-            "variant": variant}
+    return run_keys(spec, grid_index, range(repetition, repetition + 1), variant)[0]
+
+
+def run_keys(spec: ExperimentSpec, grid_index: int, repetitions: Sequence[int], variant: str | None) -> list[str]:
+    """:func:`run_key` of each repetition: the canonical JSON of the spec is made once, and each
+    key hashes the same text with its own spawn key."""
+    data: dict[str, Any] = {"spec": json.loads(spec.canonical_json()), "seed": spec.seed, "spawn_key": [0, 0],
+                            "variant": variant}
     if used := plugins.used(spec):
         data["plugins"] = {p["module"]: p["version"] for p in used}
-    payload = json.dumps(data, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+    text = json.dumps(data, sort_keys=True, separators=(",", ":")).encode()
+    head, _, tail = text.partition(b'"spawn_key":[0,0]')
+    return [hashlib.sha256(b'%s"spawn_key":[%d,%d]%s' % (head, grid_index, repetition, tail)).hexdigest()[:16]
+            for repetition in repetitions]
 
 
 #: Top-level keys that are not run parameters: names, code, the grid, and what has a fixed
@@ -133,7 +195,8 @@ def expand(raw: RawSpec) -> RunPlan:
     """Validate the spec and every run of its grid; raise SpecError listing the problems."""
     whole = validate_experiment(raw).spec
     axes = {path: axis_values(axis) for path, axis in whole.sweep.items()}
-    tasks: list[RunTask] = []
+    cells: list[Cell] = []
+    keys: list[str] = []
     found: dict[str, list[int]] = {}  # problem line -> the grid points that have it
     labels: dict[int, str] = {}
     points = list(itertools.product(*axes.values())) if axes else [()]
@@ -154,14 +217,11 @@ def expand(raw: RawSpec) -> RunPlan:
             spec = declared.model_copy(update={"sweep": {}, "repetitions": 1})
             # A variant that sets a swept key wins (an unperturbed baseline stays unperturbed
             # at every noise level); the runs record the value they used, not the grid's.
-            used = {path: value_at(spec, path) for path in point}
-            for repetition in range(whole.repetitions):
-                record = spec.record.rerun == "all" or (spec.record.rerun == "first" and repetition == 0)
-                tasks.append(RunTask(run_key(spec, grid_index, repetition, variant), variant, grid_index, repetition,
-                                     used, spec, record))
+            cells.append(Cell(variant, grid_index, {path: value_at(spec, path) for path in point}, spec))
+            keys += run_keys(spec, grid_index, range(whole.repetitions), variant)
     if found:
         raise SpecError([f"{line} ({_where(at, labels, checked, len(points))})" for line, at in found.items()])
-    return RunPlan(whole, axes, tasks, _shadowed(axes, points, tasks))
+    return RunPlan(whole, axes, tuple(cells), keys, _shadowed(axes, points, cells))
 
 
 def _where(at: list[int], labels: dict[int, str], checked: int, total: int) -> str:
@@ -178,14 +238,14 @@ def _where(at: list[int], labels: dict[int, str], checked: int, total: int) -> s
     return f"sweep points {listed} of {total}"
 
 
-def _shadowed(axes: dict[str, list], points: list[tuple], tasks: list[RunTask]) -> tuple[str, ...]:
+def _shadowed(axes: dict[str, list], points: list[tuple], cells: list[Cell]) -> tuple[str, ...]:
     """One line per (variant, swept key) whose runs use another value than their grid point's."""
     notes: dict[tuple, set] = {}
-    for task in tasks:
-        grid = dict(zip(axes, points[task.grid_index], strict=True))
-        for path, used in task.params.items():
+    for cell in cells:
+        grid = dict(zip(axes, points[cell.grid_index], strict=True))
+        for path, used in cell.params.items():
             if used != grid[path]:
-                notes.setdefault((task.variant, path), set()).add(json.dumps(used))
+                notes.setdefault((cell.variant, path), set()).add(json.dumps(used))
     return tuple(
         f"variant {variant} {f'has no {path} (its kind takes no such key)' if used == {'null'} else f'sets {path}'}"
         f", which is swept: its runs use {' or '.join(sorted(used))}, not the grid's values, and record what they used"

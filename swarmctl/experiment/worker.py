@@ -1,53 +1,99 @@
-"""What a worker executes: a group of runs of one spec (a batch, or a run alone), their files, and
-their records, written last (``finish``), so that a run is done exactly when its record exists.
+"""What a worker executes: a batch of runs, computed, recorded and written as one.
 
-Any process runs it (inline, a pool worker, a Dask worker): :func:`run_group` loads the jobs'
-plugins, :func:`run_batch` builds and advances the runs (``swarmctl.sim.loop.simulate_runs``) and
-writes each one's outputs through the store. :mod:`swarmctl.experiment.campaign` only plans,
-submits and collects; :mod:`swarmctl.experiment.batching` says which runs form a group.
+A :class:`Batch` is a slice of a plan (``swarmctl.experiment.batching``): one or more groups of
+runs of one spec each (the repetitions of a grid point and variant), which the loop advances
+together (``swarmctl.sim.loop.simulate_runs``). :func:`run_batch` computes its groups, writes the
+batch's rows as one Parquet part per dataset and, last, commits its records together
+(``ResultsDir.commit``), so that a run is done exactly when its batch's records exist. Any process
+runs it (inline, a pool worker, a Dask worker); a batch crosses to it as one typed object, its
+tasks validated once, in the parent. :mod:`swarmctl.experiment.campaign` only plans, submits and
+collects.
 """
 
 from __future__ import annotations
 
+import hashlib
+import pickle
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import UTC, datetime
+from itertools import groupby
+from typing import Any
+
+import pyarrow as pa
 
 from swarmctl.io import tables
+from swarmctl.io.records import RunRecord
 from swarmctl.io.store import ResultsDir
-from swarmctl.sim.loop import simulate_runs
+from swarmctl.sim.loop import RunResult, simulate_runs
 from swarmctl.sim.runs import NotBatchable, identical_inputs
 from swarmctl.sim.stop import FAILED
 
 from . import plugins
-from .build import RunOutcome, build
+from .build import build
 from .spec import RECORDING_AGENTS, RECORDING_POINTS, ExperimentSpec
-from .sweep import resolved_values
+from .sweep import RunTask, resolved_values
 
 
-def run_group(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """What a worker executes: ``run_batch``, once the jobs' plugins are loaded (a fresh process has none)."""
-    plugins.load_recorded(jobs[0]["plugins"])
-    return run_batch(jobs, on_step)
+def batch_id(keys: Sequence[str]) -> str:
+    """The name of a batch's folder: a hash (16 hex digits) of its runs' keys."""
+    return hashlib.sha256("\n".join(keys).encode()).hexdigest()[:16]
 
 
-def run_recorders(spec: ExperimentSpec, store: ResultsDir, key: str, recording: bool):
-    """The run's frame recorders: a sample for its Rerun recording, then its streamed trajectories."""
-    from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
+@dataclass(frozen=True)
+class Batch:
+    """Runs that one worker computes and writes as one, into the results directory ``out``."""
 
-    n, steps = spec.swarm.n, spec.controller.max_steps
-    shown = writer = None
-    if recording:
-        agents = sample_agents(n, RECORDING_AGENTS)
-        m = n if agents is None else len(agents)
-        shown = FrameRecorder(stride(m, steps, RECORDING_POINTS), agents)
-    if spec.record.trajectories:
-        writer = store.trajectory_writer(key, n, spec.record.stride(n, spec.controller.max_steps))
-    return shown, writer
+    out: str
+    spec_hash: str
+    tasks: tuple[RunTask, ...]
+    plugins: tuple[dict[str, Any], ...] = ()  # the plugin modules its specs use (plugins.used)
+
+    @property
+    def id(self) -> str:
+        return batch_id([task.key for task in self.tasks])
+
+    def __reduce__(self):
+        # The tasks' settings may be classes of plugin modules that a fresh process has not
+        # imported: they are unpickled once the batch's plugins are loaded.
+        return _unpickle, (self.out, self.spec_hash, self.plugins, pickle.dumps(self.tasks))
 
 
-def _recorded_goal(spec: ExperimentSpec, result):
+def _unpickle(out: str, spec_hash: str, used: tuple[dict[str, Any], ...], tasks: bytes) -> Batch:
+    plugins.load_recorded(list(used))
+    return Batch(out, spec_hash, pickle.loads(tasks), used)
+
+
+def record_of(task: RunTask, spec_hash: str, status: str, message: str, started_at: datetime, *,
+              result: RunResult | None = None, wall_seconds: float = 0.0, error: str | None = None,
+              recorded: int | None = None, trajectory_every: int | None = None, engine: str = "single",
+              batch_size: int = 1, cause: str | None = None, values: dict[str, Any] | None = None) -> RunRecord:
+    """The record of a run of ``task``; ``recorded``: the agents its recording shows (None: no recording)."""
+    spec = task.spec
+    return RunRecord(
+        run_key=task.key, experiment=spec.experiment, variant=task.variant, spec_hash=spec_hash, seed=spec.seed,
+        grid_index=task.grid_index, repetition=task.repetition, params=task.params,
+        values=resolved_values(spec) if values is None else values,
+        controller=spec.controller.kind, goal=spec.goal.kind, n_agents=spec.swarm.n, dim=spec.swarm.dim,
+        status=status, message=message, steps=result.steps if result is not None else 0,
+        total_time=result.total_time if result is not None else None,
+        initial_objective=result.initial_objective if result is not None else None,
+        final_objective=result.final_objective if result is not None else None,
+        wall_seconds=wall_seconds, started_at=started_at, error=error,
+        metrics=dict(result.metrics) if result is not None else {}, recorded=recorded is not None,
+        trajectory_every=trajectory_every, recording_agents=recorded, engine=engine, batch_size=batch_size,
+        cause=cause)
+
+
+def failure(task: RunTask, spec_hash: str, exc: BaseException) -> RunRecord:
+    """The record of a task whose worker died or raised outside the run itself."""
+    return record_of(task, spec_hash, FAILED, f"worker: {type(exc).__name__}: {exc}", datetime.now(UTC),
+                     error="".join(traceback.format_exception(exc)))
+
+
+def _recorded_goal(spec: ExperimentSpec, result: RunResult):
     """The run's goal, for its agents table, meeting point and recording: a points goal (and
     ``start``) from the targets it drew (its markers), the others from the spec alone."""
     from swarmctl.core.goals import Goal
@@ -59,96 +105,139 @@ def _recorded_goal(spec: ExperimentSpec, result):
     return _goal(spec, None, None)  # type: ignore[arg-type]  # the spec-only kinds read neither
 
 
-def finish(store: ResultsDir, job: dict, spec: ExperimentSpec, outcome: RunOutcome, shown, writer,
-           engine: str = "single", batch_size: int = 1) -> dict:
-    """Write a run's outputs and, last, its record (which marks it done); return the record.
+def _every(spec: ExperimentSpec) -> int | None:
+    return spec.record.stride(spec.swarm.n, spec.controller.max_steps) if spec.record.trajectories else None
 
-    ``shown`` and ``writer`` are the run's recording sample and trajectory stream (or None);
-    ``engine`` and ``batch_size`` say how it was computed (``swarmctl.experiment.batching``).
+
+class _Rows:
+    """The batch's rows of the steps, goals and agents datasets, and its streamed trajectories."""
+
+    def __init__(self, store: ResultsDir, batch: Batch):
+        self.store, self.batch = store, batch
+        self.tables: dict[str, list[pa.Table]] = {"steps": [], "goals": [], "agents": []}
+        self.trajectories = store.trajectory_part(batch.id) if any(
+            task.spec.record.trajectories for task in batch.tasks) else None
+
+    def add(self, keys: list[str], results: list[RunResult], goals: list) -> None:
+        """The rows of one group's runs (one spec)."""
+        self.tables["steps"].append(tables.steps_table(keys, results))
+        self.tables["goals"].append(tables.goals_table(keys, results, goals))
+        self.tables["agents"].append(tables.agents_table(keys, results, goals))
+
+    def write(self) -> None:
+        for name, rows in self.tables.items():
+            if rows:
+                self.store.write_part(self.batch.id, name, pa.concat_tables(rows))
+        if self.trajectories is not None:
+            self.trajectories.close()
+
+    def abort(self) -> None:
+        if self.trajectories is not None:
+            self.trajectories.abort()
+        for name in self.tables:
+            (self.store.parts / self.batch.id / f"{name}.parquet").unlink(missing_ok=True)
+
+
+def run_batch(batch: Batch, on_runs: Callable[[list[RunRecord]], None] | None = None,
+              on_step: Callable[[int, float], None] | None = None) -> list[RunRecord]:
+    """Compute the batch's groups, write its rows and commit its records; the records, in task order.
+
+    Any process. A failed run is data: its record says ``failed``, with the traceback; a batch
+    whose files cannot be written (a full disk) records each run ``failed`` with ``cause:
+    outputs``, which a plain rerun computes again. An interrupt (Ctrl-C in this process) commits
+    the groups that finished before it: the run it cut off is not recorded. ``on_runs(records)``
+    is called after each group (progress); ``on_step`` is passed to the loop.
     """
-    key = job["key"]
-    result = outcome.result
-    error = outcome.error
-    status, message = outcome.status, outcome.message
-    if result is not None:
-        try:
-            store.write_part(key, "steps", tables.steps_table(key, result))
-            goal = _recorded_goal(spec, result)
-            store.write_part(key, "goals", tables.goals_table(key, result, goal))
-            store.write_part(key, "agents", tables.agents_table(key, result, goal))
-            if writer is not None:
-                writer.close()
-                writer = None
-        except Exception as exc:  # noqa: BLE001 - the run is fine, its files are not: record why
-            status, message, error = FAILED, f"writing outputs: {type(exc).__name__}: {exc}", traceback.format_exc()
-    if writer is not None:
-        writer.abort()
-    written = result is not None and status != FAILED
-    if result is not None and written and shown is not None:
+    store = ResultsDir(batch.out)
+    rows = _Rows(store, batch)
+    records: list[RunRecord] = []
+    try:
+        for _, group in groupby(batch.tasks, key=lambda task: (task.variant, task.grid_index)):
+            done = _run_group(list(group), batch, rows, on_step)
+            records += done
+            if on_runs is not None:
+                on_runs(done)
+        rows.write()
+    except Exception as exc:  # noqa: BLE001 - the runs are fine, their files are not: record why
+        rows.abort()
+        message = f"writing outputs: {type(exc).__name__}: {exc}"
+        records = [r if r.status == FAILED else r.model_copy(update={
+            "status": FAILED, "message": message, "error": traceback.format_exc(), "cause": "outputs"})
+            for r in records]
+    except BaseException:  # an interrupt (inline: pool workers are killed): keep the groups that finished
+        kept = False
+        if records:
+            try:
+                rows.write()
+                store.commit(batch.id, records)
+                kept = True
+            except Exception:  # noqa: BLE001 - then they are not kept: the interrupt is what is reported
+                pass
+        if not kept:
+            rows.abort()
+        raise
+    store.commit(batch.id, records)
+    return records
+
+
+def _run_group(tasks: list[RunTask], batch: Batch, rows: _Rows,
+               on_step: Callable[[int, float], None] | None) -> list[RunRecord]:
+    """Advance the runs of one spec together (one task: alone); their records, rows added to ``rows``."""
+    spec = tasks[0].spec
+    started_at = datetime.now(UTC)
+    from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
+
+    shown = []
+    for task in tasks:
+        recorders = []
+        if task.record:
+            agents = sample_agents(spec.swarm.n, RECORDING_AGENTS)
+            m = spec.swarm.n if agents is None else len(agents)
+            recorders.append(FrameRecorder(stride(m, spec.controller.max_steps, RECORDING_POINTS), agents))
+        if rows.trajectories is not None and spec.record.trajectories:
+            recorders.append(rows.trajectories.recorder(task.key, _every(spec) or 1))
+        shown.append(recorders)
+    engine = "single" if len(tasks) == 1 else "batched"
+    start = time.perf_counter()
+    try:
+        problems = [build(task.spec, task.spawn_key) for task in tasks]
+        engine = "shared" if len(tasks) > 1 and identical_inputs(problems) else engine
+        problems[0].controller.warm_up()
+        start = time.perf_counter()  # the simulation only: not the build, not a first import
+        results = simulate_runs(problems, on_step, shown)
+    except NotBatchable:  # not one batch after all: each run alone
+        return [record for task in tasks for record in _run_group([task], batch, rows, on_step)]
+    except Exception as exc:  # noqa: BLE001 - a failed run is data: each run of the group is recorded failed
+        seconds = (time.perf_counter() - start) / len(tasks)
+        return [record_of(task, batch.spec_hash, FAILED, f"{type(exc).__name__}: {exc}", started_at,
+                          wall_seconds=seconds, error=traceback.format_exc(), engine=engine, batch_size=len(tasks))
+                for task in tasks]
+    seconds = (time.perf_counter() - start) / len(tasks)
+    goals = [_recorded_goal(spec, result) for result in results]
+    rows.add([task.key for task in tasks], results, goals)
+    values = resolved_values(spec)  # one spec: the same values for every run of the group
+    return [_finish(task, batch, rows, result, goal, recorders[0] if task.record else None, started_at, seconds,
+                    engine, len(tasks), values)
+            for task, result, goal, recorders in zip(tasks, results, goals, shown, strict=True)]
+
+
+def _finish(task: RunTask, batch: Batch, rows: _Rows, result: RunResult, goal, shown, started_at: datetime,
+            seconds: float, engine: str, size: int, values: dict[str, Any]) -> RunRecord:
+    """A computed run's recording and record."""
+    spec, message = task.spec, result.message
+    recorded = None
+    if shown is not None:
         # The recording is a view of the run, not its result: if it cannot be written the
         # run keeps its status, and its message says why there is no recording.
         try:
             from swarmctl.io.recording import write_recording  # rerun-sdk loads slowly; only when recording
 
-            write_recording(store.recordings / f"{key}.rrd", result, run_key=key, experiment=spec.experiment,
-                            description=spec.description, variant=job["variant"], grid_index=job["grid_index"],
-                            repetition=job["repetition"], goal=goal, tol=spec.controller.tol)
+            write_recording(rows.store.recordings / f"{task.key}.rrd", result, run_key=task.key,
+                            experiment=spec.experiment, description=spec.description, variant=task.variant,
+                            grid_index=task.grid_index, repetition=task.repetition, goal=goal,
+                            tol=spec.controller.tol)
+            recorded = spec.swarm.n if shown.agents is None else len(shown.agents)
         except Exception as exc:  # noqa: BLE001 - any failure of the viewer's writer
             message = f"{message}; no recording: {type(exc).__name__}: {exc}"
-            shown = None
-    record = {
-        "run_key": key, "experiment": spec.experiment, "variant": job["variant"], "spec_hash": job["spec_hash"],
-        "seed": spec.seed,
-        "grid_index": job["grid_index"], "repetition": job["repetition"], "params": job["params"],
-        "values": resolved_values(spec), "controller": spec.controller.kind, "goal": spec.goal.kind,
-        "n_agents": spec.swarm.n, "dim": spec.swarm.dim,
-        "status": status, "message": message,
-        "steps": result.steps if result is not None else 0,
-        "total_time": result.total_time if result is not None else None,
-        "initial_objective": result.initial_objective if result is not None else None,
-        "final_objective": result.final_objective if result is not None else None,
-        "wall_seconds": outcome.wall_seconds, "started_at": outcome.started_at.isoformat(),
-        "error": error, "metrics": dict(result.metrics) if result is not None else {},
-        "recorded": bool(shown is not None and written),
-        "trajectory_every": _every(spec) if written else None,
-        "recording_agents": (spec.swarm.n if shown.agents is None else len(shown.agents))
-        if shown is not None and written else None,
-        "engine": engine, "batch_size": batch_size,
-    }
-    store.write_record(key, record)
-    return record
-
-
-def _every(spec: ExperimentSpec) -> int | None:
-    return spec.record.stride(spec.swarm.n, spec.controller.max_steps) if spec.record.trajectories else None
-
-
-def run_batch(jobs: list[dict], on_step: Callable[[int, float], None] | None = None) -> list[dict]:
-    """Run tasks of one spec together (one task: alone) and write each run's outputs; their records.
-    Any process. A failed run is data: its record says ``failed``, with the traceback."""
-    store = ResultsDir(jobs[0]["out"])
-    specs = [ExperimentSpec.model_validate(job["spec"]) for job in jobs]
-    started_at = datetime.now(UTC)
-    recorders = [run_recorders(spec, store, job["key"], bool(job["record"]))
-                 for spec, job in zip(specs, jobs, strict=True)]
-    engine = "single" if len(jobs) == 1 else "batched"
-    start = time.perf_counter()
-    try:
-        problems = [build(spec, (job["grid_index"], job["repetition"])) for spec, job in zip(specs, jobs, strict=True)]
-        engine = "shared" if len(jobs) > 1 and identical_inputs(problems) else engine
-        problems[0].controller.warm_up()
-        start = time.perf_counter()  # the simulation only: not the build, not a first import
-        results = simulate_runs(problems, on_step, [[r for r in pair if r is not None] for pair in recorders])
-        seconds = (time.perf_counter() - start) / len(jobs)
-        outcomes = [RunOutcome(result, result.status, result.message, seconds, started_at) for result in results]
-    except NotBatchable:  # not one batch after all: each run alone
-        for _, writer in recorders:
-            if writer is not None:
-                writer.abort()
-        return [record for job in jobs for record in run_batch([job], on_step)]
-    except Exception as exc:  # noqa: BLE001 - a failed run is data: each run of the batch is recorded failed
-        seconds = (time.perf_counter() - start) / len(jobs)
-        outcomes = [RunOutcome(None, FAILED, f"{type(exc).__name__}: {exc}", seconds, started_at,
-                               traceback.format_exc())] * len(jobs)
-    return [finish(store, job, spec, outcome, shown, writer, engine, len(jobs))
-            for spec, job, outcome, (shown, writer) in zip(specs, jobs, outcomes, recorders, strict=True)]
+    return record_of(task, batch.spec_hash, result.status, message, started_at, result=result, wall_seconds=seconds,
+                     recorded=recorded, trajectory_every=_every(spec), engine=engine, batch_size=size, values=values)

@@ -1,90 +1,186 @@
-"""What a run's ``record.json`` must hold, and the failures that are the environment's, not the run's.
+"""What a finished run is: :class:`RunRecord`, written once, from which the JSON line on disk, its
+validation and the runs table's fixed columns (their Arrow types and descriptions) all follow.
 
-A record is written last (``swarmctl.experiment.worker.finish``) and marks its run done or
-failed; a file there that is not a valid record (``{}``, a list, a number where text belongs)
-is damage, never "done": :func:`record_problem` says what is wrong with it in the error style's
-``expected ..., got ...``.
+A batch's records are committed together, last, as the lines of its ``records.jsonl``
+(``swarmctl.io.store``), and mark its runs done or failed; a line there that is not a valid
+record (``{}``, a list, a number where text belongs) is damage, never "done":
+:func:`record_problem` says what is wrong with it in the error style's ``expected ..., got ...``.
 """
 
 from __future__ import annotations
 
 import re
 from datetime import datetime
+from typing import Annotated, Any
 
-from swarmctl.sim.stop import FAILED, STATUSES
+import pyarrow as pa
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+
+from swarmctl.sim.stop import FAILED, STATUS_MEANINGS, STATUSES
 
 KEY = re.compile(r"[0-9a-f]{16}")
 
-_NUMBER = (int, float)
-_OPTIONAL_NUMBER = (int, float, type(None))
+_ARROW = {"string": pa.string(), "int64": pa.int64(), "float64": pa.float64(), "bool": pa.bool_(),
+          "timestamp": pa.timestamp("us", tz="UTC")}
 
-#: The keys every record has, with the types their values may take (bool is not a number here).
-RECORD_FIELDS: dict[str, tuple[type, ...]] = {
-    "run_key": (str,), "experiment": (str,), "variant": (str, type(None)), "spec_hash": (str,),
-    "seed": (int,), "grid_index": (int,), "repetition": (int,), "params": (dict,),
-    "controller": (str,), "goal": (str,), "n_agents": (int,), "dim": (int,),
-    "status": (str,), "message": (str,), "steps": (int,),
-    "total_time": _OPTIONAL_NUMBER, "initial_objective": _OPTIONAL_NUMBER, "final_objective": _OPTIONAL_NUMBER,
-    "wall_seconds": _NUMBER, "started_at": (str,), "error": (str, type(None)), "metrics": (dict,),
-    "recorded": (bool,), "engine": (str,), "batch_size": (int,),
+
+def _column(arrow: str, doc: str, **field: Any) -> Any:
+    """A record field that is also a fixed column of the runs table, of Arrow type ``arrow``."""
+    return Field(description=doc, json_schema_extra={"arrow": arrow}, **field)
+
+
+def _status(value: str) -> str:
+    if value not in STATUSES:
+        raise ValueError(f"expected status one of {', '.join(STATUSES)}, got {value[:40]!r}")
+    return value
+
+
+def _run_key(value: str) -> str:
+    if not KEY.fullmatch(value):
+        raise ValueError(f"expected run_key of 16 hex digits, got {value[:40]!r}")
+    return value
+
+
+class RunRecord(BaseModel):
+    """One finished run: how it was planned, how it ended, how it was computed.
+
+    Fields with an Arrow type are the runs table's fixed columns, in this order (with
+    ``converged`` and ``recording``, derived from the record, after ``status`` and
+    ``recording_agents``); ``params``, ``values`` and ``metrics`` become its swept, ``spec.*``
+    and metric columns (``swarmctl.io.tables.runs_table``)."""
+
+    model_config = ConfigDict(strict=True, frozen=True, extra="ignore")
+
+    run_key: Annotated[str, AfterValidator(_run_key)] = _column(
+        "string", "hash of the resolved run config and its seed; names the run's files")
+    experiment: str = _column("string", "the spec's experiment name")
+    variant: str | None = _column("string", "the spec's variant this run is (null for a spec without variants)")
+    spec_hash: str = _column("string", "SHA-256 (16 hex digits) of the canonical resolved experiment spec "
+                                       "without its grid")
+    seed: int = _column("int64", "root seed; the run's streams are SeedSequence(seed, spawn_key=(grid_index, "
+                                 "repetition))")
+    grid_index: int = _column("int64", "index of the run's grid point (0 without a sweep)")
+    repetition: int = _column("int64", "Monte Carlo repetition at the grid point, 0-based")
+    controller: str = _column("string", "controller kind")
+    goal: str = _column("string", "goal kind")
+    n_agents: int = _column("int64", "number of agents")
+    dim: int = _column("int64", "3 in space, 2 for the planar model")
+    status: Annotated[str, AfterValidator(_status)] = _column(
+        "string", "why the run stopped, one of: " + " | ".join(f"{s}: {m}" for s, m in STATUS_MEANINGS.items()))
+    message: str = _column("string", "why the run stopped, in words")
+    steps: int = _column("int64", "control steps taken")
+    total_time: float | None = _column("float64", "total actuation (translation) time")
+    initial_objective: float | None = _column("float64", "V at step 0")
+    final_objective: float | None = _column("float64", "V at the last step (the value it stalled at, if stalled)")
+    wall_seconds: float = _column("float64", "wall-clock seconds of the simulation, without building the problem "
+                                             "or a process's one-off imports (varies between runs)")
+    started_at: datetime = _column("timestamp", "wall-clock start of the run (varies between runs)")
+    error: str | None = _column("string", "the exception and traceback of a failed run, else null")
+    trajectory_every: int | None = _column("int64", "the trajectories table holds every k-th step of this run and "
+                                                    "its last (record.every); null when no trajectories were written",
+                                           default=None)
+    recording_agents: int | None = _column("int64", "agents shown in the run's Rerun recording (all, or an evenly "
+                                                    "spaced sample of a large swarm); null without a recording",
+                                           default=None)
+    engine: str = _column("string", "how the run was computed: single (one run), batched (advanced together with "
+                                    "the other repetitions of its grid point; identical results) or shared (its "
+                                    "batch's runs had identical inputs and no randomness: computed once, the same "
+                                    "numbers)")
+    batch_size: int = _column("int64", "runs advanced together with this one, itself included (1 for single); a "
+                                       "batched run's wall_seconds is its batch's time divided by this")
+    params: dict[str, Any] = Field(description="swept key path -> the value this run used")
+    values: dict[str, Any] = Field(default_factory=dict, description="every leaf value of the resolved run spec")
+    metrics: dict[str, float | int | str | None] = Field(default_factory=dict, description="the controller's report")
+    recorded: bool = Field(description="whether the run has a Rerun recording")
+    cause: str | None = Field(None, description="'outputs': the run failed only in writing its files")
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+    @property
+    def recording(self) -> str | None:
+        return f"recordings/{self.run_key}.rrd" if self.recorded else None
+
+    @property
+    def output_failure(self) -> bool:
+        """A run that failed only in writing its outputs (a full disk, a lost mount): the environment
+        failed, not the run, so a plain rerun computes it again."""
+        return self.status == FAILED and self.cause == "outputs"
+
+    def line(self) -> bytes:
+        """The record as one line of a batch's ``records.jsonl``."""
+        return self.model_dump_json().encode() + b"\n"
+
+
+#: The runs table's columns derived from a record, and the column each follows.
+DERIVED = {
+    "converged": ("status", pa.bool_(), "status == 'converged': the run reached objective <= tol (the column to "
+                                        "filter on)"),
+    "recording": ("recording_agents", pa.string(), "the run's Rerun recording, relative to the results directory "
+                                                   "(recordings/RUN_KEY.rrd); null without one"),
 }
-#: Keys a record may lack (a worker's failure record has neither of the first two; older records lack values).
-OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {
-    "trajectory_every": (int, type(None)), "recording_agents": (int, type(None)), "cause": (str,), "values": (dict,),
-}
-
-#: How ``finish`` words a run whose simulation was fine but whose files could not be written
-#: (a full disk, a lost mount): the environment failed, not the run, so a plain rerun retries it.
-OUTPUTS_FAILURE = "writing outputs:"
 
 
-def _kind(value) -> str:
+def _runs_schema() -> pa.Schema:
+    fields = []
+    for name, info in RunRecord.model_fields.items():
+        extra = info.json_schema_extra
+        if not isinstance(extra, dict):
+            continue
+        fields.append(pa.field(name, _ARROW[str(extra["arrow"])], metadata={"description": info.description or ""}))
+        fields += [pa.field(derived, kind, metadata={"description": doc})
+                   for derived, (after, kind, doc) in DERIVED.items() if after == name]
+    return pa.schema(fields)
+
+
+#: The runs table's fixed columns, from :class:`RunRecord`.
+RUNS_SCHEMA = _runs_schema()
+
+
+def _kind(value: Any) -> str:
     return "null" if value is None else type(value).__name__
 
 
-def record_problem(key: str, record) -> str | None:
-    """None for a valid record of run ``key``; else what is wrong, as ``expected ..., got ...``."""
-    if not isinstance(record, dict):
-        return f"expected a JSON object (a run's record), got {_kind(record)}"
-    missing = [name for name in RECORD_FIELDS if name not in record]
-    if missing:
-        shown = ", ".join(missing[:4]) + (f" and {len(missing) - 4} more" if len(missing) > 4 else "")
-        return (f"expected a run's record ({len(RECORD_FIELDS)} keys: {', '.join(list(RECORD_FIELDS)[:3])}, ...), "
-                f"got one without {shown}")
-    for name, kinds in {**RECORD_FIELDS, **OPTIONAL_FIELDS}.items():
-        if name not in record:
-            continue
-        value = record[name]
-        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
-            wanted = " or ".join("null" if k is type(None) else k.__name__ for k in kinds)
-            return f"expected {name} of type {wanted}, got {_kind(value)} {str(value)[:40]!r}"
-    if record["run_key"] != key:
-        return f"expected run_key {key} (its folder's name), got {record['run_key'][:40]!r}"
-    if record["status"] not in STATUSES:
-        return f"expected status one of {', '.join(STATUSES)}, got {record['status'][:40]!r}"
+def _problem(error: ValidationError) -> str:
+    """The first problem of a record's validation, in the error style."""
+    first = error.errors(include_url=False)[0]
+    where = ".".join(str(p) for p in first["loc"])
+    kind = first["type"]
+    if kind == "missing":
+        return f"expected a run's record ({len(RunRecord.model_fields)} keys: run_key, experiment, ...), got one " \
+               f"without {where}"
+    if kind in ("model_type", "model_attributes_type", "json_type"):
+        return f"expected a JSON object (a run's record), got {_kind(first.get('input'))}"
+    if kind == "json_invalid":
+        return "expected a JSON run record, got unreadable text"
+    if kind == "value_error":
+        return str(first["ctx"]["error"])
+    expected = kind.removesuffix("_type").removesuffix("_parsing").replace("_", " ")
+    value = first.get("input")
+    return f"expected {where} of type {expected}, got {_kind(value)} {str(value)[:40]!r}"
+
+
+def parse_record(line: bytes | str) -> tuple[RunRecord | None, str | None]:
+    """``(record, None)`` for a valid JSON record, else ``(None, what is wrong)``."""
     try:
-        datetime.fromisoformat(record["started_at"])
-    except ValueError:
-        return f"expected started_at an ISO time, got {record['started_at'][:40]!r}"
-    return None
+        return RunRecord.model_validate_json(line), None
+    except ValidationError as exc:
+        return None, _problem(exc)
 
 
-def output_failure(record: dict) -> bool:
-    """True for a run that failed only in writing its outputs (``cause: outputs``, or the message
-    ``finish`` writes for it): recomputed by a plain rerun."""
-    return record.get("status") == FAILED and (
-        record.get("cause") == "outputs" or str(record.get("message", "")).startswith(OUTPUTS_FAILURE))
+def record_problem(key: str, data: Any) -> str | None:
+    """None for a valid record of run ``key`` as JSON data; else what is wrong, as ``expected ..., got ...``."""
+    import json
 
-
-def marked(record: dict) -> dict:
-    """The record as it is written: a failure in writing outputs says so in ``cause``."""
-    if output_failure(record) and "cause" not in record:
-        return {**record, "cause": "outputs"}
-    return record
+    record, problem = parse_record(json.dumps(data))
+    if record is not None and record.run_key != key:
+        return f"expected run_key {key}, got {record.run_key[:40]!r}"
+    return problem
 
 
 #: The keys a manifest must have for its directory to be trusted, with their types.
-MANIFEST_FIELDS: dict[str, type] = {"experiment": str, "spec_hash": str, "spec": dict, "grid": dict, "run_keys": list}
+MANIFEST_FIELDS: dict[str, type] = {"experiment": str, "spec_hash": str, "spec": dict, "grid": dict, "plan": dict}
 
 
 def manifest_problem(manifest) -> str | None:
@@ -97,7 +193,7 @@ def manifest_problem(manifest) -> str | None:
             return f"expected {name} of type {kind.__name__}, got {got}"
     if not isinstance(manifest["grid"].get("axes"), dict):
         return f"expected grid.axes a mapping, got {_kind(manifest['grid'].get('axes'))}"
-    bad = [k for k in manifest["run_keys"] if not (isinstance(k, str) and KEY.fullmatch(k))]
-    if bad:
-        return f"expected run_keys of 16 hex digits, got {str(bad[0])[:40]!r}"
+    runs = manifest["plan"].get("runs")
+    if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
+        return f"expected plan.runs a count of runs, got {_kind(runs)}"
     return None

@@ -4,7 +4,9 @@ Its layout, which names are swarmctl's (``clear`` removes those and nothing else
 compaction replaces a dataset are docs/results-layout.md. Every file is written under a dot-name
 and renamed into place (``swarmctl.io.atomic``), so ``kill -9`` at any moment leaves only complete
 runs and stray temporaries, which the next run removes (only the names it writes, where it writes
-them: ``_TEMPORARIES``). A run is done when its ``record.json`` exists and says so.
+them: ``_TEMPORARIES``). A batch of runs is written as one: ``parts/<batch>/`` holds one Parquet part
+per dataset and, written last, ``records.jsonl``, one :class:`~swarmctl.io.records.RunRecord` per line:
+a run is done when a committed record says so.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import os
 import re
 from collections import Counter
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
@@ -25,17 +28,23 @@ import pyarrow.parquet as pq
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.atomic import atomic_path, write_bytes, write_with
 from swarmctl.io.checksums import NAME as CHECKSUMS
-from swarmctl.io.checksums import Checksums, ChecksumsError, entry_of
-from swarmctl.io.records import KEY, manifest_problem, marked, record_problem
+from swarmctl.io.checksums import Checksums, ChecksumsError, entry_of, sha256_of
+from swarmctl.io.records import KEY, RunRecord, manifest_problem, parse_record
+from swarmctl.io.rows import copy_runs, key_counts
 from swarmctl.io.tables import AGENTS_SCHEMA, GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA, parquet_options
+from swarmctl.sim.stop import FAILED
 
 PART = "part-00000.parquet"
 TABLES = ("steps", "trajectories", "goals", "agents")
 SCHEMAS = {"steps": STEPS_SCHEMA, "trajectories": TRAJECTORIES_SCHEMA, "goals": GOALS_SCHEMA, "agents": AGENTS_SCHEMA}
 DATASETS = ("runs", *TABLES)
-#: The files of ``parts/<key>/`` (and the legacy top-level files of the layout before datasets).
-PART_FILES = ("record.json", "steps.parquet", "goals.parquet", "trajectories.parquet", "agents.parquet")
+#: A batch's records, committed last (``parts/<batch>/records.jsonl``).
+RECORDS = "records.jsonl"
+#: The files of ``parts/<batch>/`` (and the legacy top-level files of the layout before datasets).
+PART_FILES = (RECORDS, "steps.parquet", "goals.parquet", "trajectories.parquet", "agents.parquet")
 LEGACY = ("runs.parquet", "steps.parquet", "trajectories.parquet")
+#: The plan's runs in order (run key, variant, grid point, repetition, swept values), beside the manifest.
+PLAN = "plan.parquet"
 
 
 #: Called before every record is written, in the writing process; a pool worker installs one
@@ -60,28 +69,22 @@ class Damaged(SwarmctlError):
 #: The temporaries this program writes (``.NAME.tmp-PID`` beside NAME, ``swarmctl.io.atomic``),
 #: by folder below the results directory: only these are removed after a crash.
 _TEMPORARIES = {
-    ".": re.compile(r"\.(manifest|checksums)\.json\.tmp-\d+"),
+    ".": re.compile(r"\.(manifest\.json|checksums\.json|plan\.parquet)\.tmp-\d+"),
     "dataset": re.compile(r"\.part-00000\.parquet\.tmp-\d+"),
-    "parts": re.compile(r"\.(record\.json|(steps|goals|trajectories|agents)\.parquet)\.tmp-\d+"),
+    "parts": re.compile(r"\.(records\.jsonl|(steps|goals|trajectories|agents)\.parquet)\.tmp-\d+"),
     "recordings": re.compile(r"\.[0-9a-f]{16}\.rrd\.tmp-\d+"),
 }
 
 
-def key_counts(source: pq.ParquetFile) -> dict[str, int]:
-    """Rows per run key of a Parquet file, in file order: from each row group's statistics when it
-    holds one run (as compaction writes them), else by reading that group's ``run_key`` column."""
-    counts: dict[str, int] = {}
-    column = source.schema_arrow.get_field_index("run_key")
-    for index in range(source.num_row_groups):
-        group = source.metadata.row_group(index)
-        stats = group.column(column).statistics if column >= 0 else None
-        if stats is not None and stats.has_min_max and stats.min == stats.max and group.num_rows:
-            key = stats.min.decode() if isinstance(stats.min, bytes) else stats.min
-            counts[key] = counts.get(key, 0) + group.num_rows
-            continue
-        for item in source.read_row_group(index, columns=["run_key"])["run_key"].value_counts().to_pylist():
-            counts[item["values"]] = counts.get(item["values"], 0) + item["counts"]
-    return counts
+@dataclass
+class Committed:
+    """The committed records of a directory: the record that counts for each run (the latest, when a
+    run was computed again), the batch that holds it, and a line per damaged records file or line."""
+
+    records: dict[str, RunRecord] = field(default_factory=dict)
+    batch_of: dict[str, str] = field(default_factory=dict)
+    problems: list[tuple[Path, str]] = field(default_factory=list)
+    untrusted: set[str] = field(default_factory=set)  # datasets whose file a check found damaged: never read
 
 
 class ResultsDir:
@@ -91,8 +94,6 @@ class ResultsDir:
         self.path = Path(path)
         self.parts = self.path / "parts"
         self.recordings = self.path / "recordings"
-        #: Dataset names whose current file the check before compaction found damaged (never read).
-        self.untrusted: set[str] = set()
 
     # --- exclusive use ----------------------------------------------------------
 
@@ -121,6 +122,7 @@ class ResultsDir:
             handle.write(f"pid {os.getpid()}\n")
             handle.flush()
             self._remove_temporaries()
+            self.remove_stray_parts()
             yield
         finally:
             handle.close()
@@ -175,27 +177,72 @@ class ResultsDir:
                        "holds runs of this spec move it away and rerun (its run records are reused), or pass "
                        "--force to start over"])
 
-    def record(self, key: str) -> dict | None:
-        """The run's record; None when it has none or when its record.json is not a valid record
-        (damage: :meth:`read_record` says what is wrong)."""
-        record, problem = self.read_record(key)
-        return record if problem is None else None
-
-    def read_record(self, key: str) -> tuple[dict | None, str | None]:
-        """``(record, None)``, ``(None, None)`` without a record, or ``(None, what is wrong)``."""
-        path = self.parts / key / "record.json"
-        if not path.exists() and not path.is_symlink():
-            return None, None
+    def plan_keys(self, manifest: dict) -> list[str]:
+        """The run keys of the manifest's plan, in order (from ``plan.parquet``); raises :class:`Damaged`
+        when that file is gone or is not the one the manifest names."""
+        path = self.path / PLAN
+        expected = manifest["plan"]
         try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError) as exc:
-            return None, f"expected a JSON run record, got unreadable text ({type(exc).__name__})"
-        problem = record_problem(key, data)
-        return (data, None) if problem is None else (None, problem)
+            if sha256_of(path) != expected.get("sha256"):
+                raise ValueError("expected the SHA-256 that manifest.json records, got another")
+            keys = pq.read_table(path, columns=["run_key"])["run_key"].to_pylist()
+            if len(keys) != expected["runs"]:
+                raise ValueError(f"expected {expected['runs']} runs, got {len(keys)}")
+        except (OSError, ValueError, pa.ArrowException) as exc:
+            raise Damaged([f"{path}: {exc}; the plan of {self.path} is lost: restore the file, or move the "
+                           "directory away and rerun (its run records are reused), or pass --force to start "
+                           "over"]) from None
+        return keys
 
-    def records(self, keys: list[str]) -> dict[str, dict]:
+    def plan_points(self) -> dict[int, dict]:
+        """Each grid point's swept values, from ``plan.parquet`` (empty without one)."""
+        path = self.path / PLAN
+        if not path.is_file():
+            return {}
+        columns = pq.read_table(path, columns=["grid_index", "params"]).to_pydict()
+        points = dict(zip(columns["grid_index"], columns["params"], strict=True))
+        return {int(i): json.loads(p) for i, p in points.items()}
+
+    def legacy(self) -> bool:
+        """True for a directory of an older layout (top-level tables, or one folder per run)."""
+        return (self.path / "runs.parquet").exists() or (
+            self.parts.is_dir() and any(self.parts.glob("*/record.json")))
+
+    def batches(self) -> list[Path]:
+        """The batch folders of ``parts/`` (swarmctl's names only)."""
+        if not self.parts.is_dir() or self.parts.is_symlink():
+            return []
+        return sorted(p for p in self.parts.iterdir() if KEY.fullmatch(p.name) and p.is_dir() and not p.is_symlink())
+
+    def committed(self) -> Committed:
+        """Every committed record of the directory, and what is wrong with the records files."""
+        found = Committed()
+        for batch in self.batches():
+            path = batch / RECORDS
+            if not path.exists() and not path.is_symlink():
+                continue
+            try:
+                lines = path.read_bytes().splitlines()
+            except OSError as exc:
+                found.problems.append((path, f"expected a batch's records, got unreadable file "
+                                             f"({type(exc).__name__})"))
+                continue
+            for number, line in enumerate(lines, 1):
+                record, problem = parse_record(line)
+                if record is None:
+                    found.problems.append((path, f"line {number}: {problem}"))
+                    continue
+                known = found.records.get(record.run_key)
+                # A run computed again (damage, --retry-failed) has a later record in another batch.
+                if known is None or record.started_at >= known.started_at:
+                    found.records[record.run_key] = record
+                    found.batch_of[record.run_key] = batch.name
+        return found
+
+    def records(self, keys: list[str]) -> dict[str, RunRecord]:
         """The valid records of those runs that have one (a damaged record is not "done")."""
-        return {key: record for key in keys if (record := self.record(key)) is not None}
+        committed = self.committed().records
+        return {key: committed[key] for key in keys if key in committed}
 
     def clear(self) -> None:
         """Remove every output of an earlier experiment (``--force``): only the names swarmctl
@@ -209,12 +256,11 @@ class ResultsDir:
                 folder.rmdir()  # only when empty
 
         self._remove_temporaries()
+        for batch in self.batches():
+            for name in (*PART_FILES, "record.json"):  # record.json: a run's folder of the older layout
+                remove(batch / name)
+            prune(batch)
         if self.parts.is_dir() and not self.parts.is_symlink():
-            for part in self.parts.iterdir():
-                if KEY.fullmatch(part.name) and part.is_dir() and not part.is_symlink():
-                    for name in PART_FILES:
-                        remove(part / name)
-                    prune(part)
             prune(self.parts)
         if self.recordings.is_dir() and not self.recordings.is_symlink():
             for file in self.recordings.iterdir():
@@ -225,65 +271,127 @@ class ResultsDir:
             if (self.path / name).is_dir() and not (self.path / name).is_symlink():
                 remove(self.path / name / PART)
                 prune(self.path / name)
-        for name in ("manifest.json", "history.jsonl", CHECKSUMS, *LEGACY):
+        for name in ("manifest.json", "history.jsonl", CHECKSUMS, PLAN, *LEGACY):
             remove(self.path / name)
 
-    # --- writing one run (in any process) ----------------------------------------
+    # --- writing a batch (in any process) -----------------------------------------
 
-    def write_part(self, key: str, name: str, table: pa.Table) -> None:
+    def write_part(self, batch: str, name: str, table: pa.Table) -> None:
+        """The batch's rows of the dataset ``name``, one file written atomically."""
         options = parquet_options(table.schema)
-        write_with(self.parts / key / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **options))
+        write_with(self.parts / batch / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **options))
 
-    def trajectory_writer(self, key: str, n_agents: int, every: int):
-        """A frame recorder that streams the run's trajectories to its part file (``close()`` to finish)."""
-        from swarmctl.io.stream import TrajectoryWriter
+    def trajectory_part(self, batch: str):
+        """The batch's trajectories file, streamed while its runs go (``close()`` to finish)."""
+        from swarmctl.io.stream import TrajectoryPart
 
-        return TrajectoryWriter(self.parts / key / "trajectories.parquet", key, n_agents, every)
+        return TrajectoryPart(self.parts / batch / "trajectories.parquet")
 
-    def write_record(self, key: str, record: dict) -> None:
-        """The run's record, written last: from now on the run is done (or failed)."""
+    def commit(self, batch: str, records: list[RunRecord]) -> None:
+        """The batch's records, written last and at once: from now on its runs are done (or failed)."""
         for guard in RECORD_GUARDS:
             guard()
-        write_bytes(self.parts / key / "record.json",
-                    (json.dumps(marked(record), indent=1, sort_keys=True) + "\n").encode())
+        write_bytes(self.parts / batch / RECORDS, b"".join(record.line() for record in records))
+
+    def remove_stray_parts(self) -> None:
+        """Dataset parts of batches that never committed (killed between their parts and their records):
+        their runs are not done, and the next batch that computes them writes its own."""
+        for batch in self.batches():
+            if not (batch / RECORDS).exists():
+                for name in TABLES:
+                    (batch / f"{name}.parquet").unlink(missing_ok=True)
+                with contextlib.suppress(OSError):
+                    batch.rmdir()
 
     # --- the datasets ---------------------------------------------------------------
 
-    def compact(self, keys: list[str], runs: pa.Table, trajectories: bool) -> None:
-        """Rebuild the datasets for the runs ``keys`` (in this order) and drop compacted parts.
+    def compact(self, keys: list[str], runs: pa.Table, trajectories: bool, committed: Committed) -> None:
+        """Rebuild the datasets for the runs ``keys`` and drop the parts compacted.
 
-        Each run's rows come from its part file if there is one, else from the current
-        dataset (runs compacted by an earlier invocation) when that file can be trusted
-        (not in ``self.untrusted``, set by the check before it, and matching checksums.json).
-        Steps and trajectories are replaced first and the runs table last, so the runs table
-        never lists a run whose rows are missing. Each new file is re-read (schema, rows per
-        run) and its SHA-256 recorded before it is renamed into place; parts are deleted only
-        once all of them are in place.
+        A run's rows come from its batch's part if they are there, else from the current dataset
+        (runs compacted by an earlier invocation) when that file can be trusted (not in
+        ``committed.untrusted``, found by the check before it, and matching checksums.json). The new file
+        streams the current dataset's rows, then each batch's part, a row group at a time, so
+        memory stays at one row group. Steps and trajectories are replaced first and the runs table
+        last, so the runs table never lists a run whose rows are missing. Each new file is re-read
+        (schema, rows per run) and its SHA-256 recorded before it is renamed into place; parts are
+        deleted only once all of them are in place.
         """
         sums = self.checksums()
         names = TABLES if trajectories else tuple(t for t in TABLES if t != "trajectories")
+        wanted = set(keys)
+        rows = [key for key in keys if committed.records[key].status != FAILED]  # a failed run has no rows
+        spent: list[Path] = []
         for name in names:
             schema = SCHEMAS[name]
             old = self.path / name / PART
-            trusted = old.is_file() and name not in self.untrusted and sums.matches(f"{name}/{PART}") is not False
-            old_keys = set(pq.read_table(old, columns=["run_key"])["run_key"].to_pylist()) if trusted else set()
-            # Runs of the directory that this plan leaves out (a smaller grid) go back to
-            # their part files first, so that no finished run's rows are ever lost.
-            for key in old_keys - set(keys):
-                if not (self.parts / key / f"{name}.parquet").is_file():
-                    self.write_part(key, name, self._rows_of(old, key, schema))
-            self._replace(sums, name, lambda tmp, name=name, schema=schema, old=old, old_keys=old_keys:
-                          self._concatenate(tmp, name, schema, keys, old, old_keys), schema)
+            trusted = old.is_file() and name not in committed.untrusted and sums.matches(f"{name}/{PART}") is not False
+            parts = self._parts(name, rows, committed)
+            if trusted:
+                # Runs of the directory that this plan leaves out (a smaller grid) go back to their
+                # batches' parts first, so that no finished run's rows are ever lost.
+                out = [key for key in key_counts(pq.ParquetFile(old))
+                       if key not in wanted and key in committed.batch_of]
+                for batch in sorted({committed.batch_of[key] for key in out}):
+                    own = [key for key in out if committed.batch_of[key] == batch]
+                    part = self.parts / batch / f"{name}.parquet"
+                    back = [(old, own)] + ([(part, list(key_counts(pq.ParquetFile(part))))] if part.is_file() else [])
+                    self._rewrite(part, schema, back)
+            # The runs in plan order, in segments of consecutive runs whose rows are in one file.
+            where = {key: self.parts / batch / f"{name}.parquet" for batch, own in parts.items() for key in own}
+            sources: list[tuple[Path, list[str]]] = []
+            for key in rows:
+                path = where.get(key, old if trusted else None)
+                if path is None:
+                    continue
+                if sources and sources[-1][0] == path:
+                    sources[-1][1].append(key)
+                else:
+                    sources.append((path, [key]))
+            self._replace(sums, name, lambda tmp, schema=schema, sources=sources:
+                          copy_runs(tmp, schema, sources, self._fix, Damaged), schema)
+            spent += [self.parts / batch / f"{name}.parquet" for batch in parts]
         if not trajectories:
             (self.path / "trajectories" / PART).unlink(missing_ok=True)
             sums.forget(f"trajectories/{PART}")
             with contextlib.suppress(OSError):
                 (self.path / "trajectories").rmdir()  # only when empty: never another's file
         self._replace(sums, "runs", lambda tmp: self._write_table(tmp, runs), runs.schema)
-        self.untrusted = set()
-        for key in keys:
-            for name in TABLES:
-                (self.parts / key / f"{name}.parquet").unlink(missing_ok=True)
+        committed.untrusted = set()
+        for part in spent:  # a part keeps only the rows of runs this plan leaves out, for the plan that has them
+            out = [key for key in key_counts(pq.ParquetFile(part))
+                   if key not in wanted and committed.batch_of.get(key) == part.parent.name]
+            if out:
+                self._rewrite(part, SCHEMAS[part.stem], [(part, out)])
+            else:
+                part.unlink()
+
+    def _rewrite(self, part: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]]) -> None:
+        """Replace a batch's part with the rows of ``sources`` (which may include the part itself)."""
+        with atomic_path(part) as tmp:
+            copy_runs(tmp, schema, sources, self._fix, Damaged)
+
+    def _parts(self, name: str, keys: list[str], committed: Committed) -> dict[str, set[str]]:
+        """Batch -> the runs of ``keys`` whose rows of the dataset ``name`` are in that batch's part
+        (a part's rows of a run whose record is in a later batch are not that run's any more)."""
+        parts: dict[str, set[str]] = {}
+        for batch in dict.fromkeys(committed.batch_of[k] for k in keys if k in committed.batch_of):
+            path = self.parts / batch / f"{name}.parquet"
+            if path.is_file():
+                try:
+                    present = key_counts(pq.ParquetFile(path))
+                except (OSError, pa.ArrowException) as exc:
+                    raise Damaged([f"{path}: expected a Parquet part, got {type(exc).__name__}: {str(exc)[:80]}; "
+                                   f"rerun swarmctl run SPEC --out {self.path} to recompute its runs (nothing was "
+                                   "replaced)"]) from None
+                own = {k for k in present if committed.batch_of.get(k) == batch}
+                if own & set(keys):
+                    parts[batch] = own & set(keys)
+        return parts
+
+    @property
+    def _fix(self) -> str:
+        return f"rerun swarmctl run SPEC --out {self.path} to recompute them (nothing was replaced)"
 
     def checksums(self) -> Checksums:
         try:
@@ -319,45 +427,15 @@ class ResultsDir:
         pq.write_table(table, tmp, **parquet_options(table.schema))
         return dict(Counter(table["run_key"].to_pylist()))
 
-    def _concatenate(self, tmp: Path, name: str, schema: pa.Schema, keys: list[str], old: Path,
-                     old_keys: set[str]) -> dict[str, int]:
-        """Write the dataset ``name`` for ``keys`` to ``tmp``, one run's row groups at a time
-        (from its part, else from the current dataset), so memory stays at one chunk; the rows
-        written per run."""
-        counts: dict[str, int] = {}
-        with pq.ParquetWriter(tmp, schema, **parquet_options(schema)) as writer:
-            for key in keys:
-                part = self.parts / key / f"{name}.parquet"
-                counts[key] = 0
-                if part.is_file():
-                    try:
-                        source = pq.ParquetFile(part)
-                        for group in range(source.num_row_groups):
-                            rows = source.read_row_group(group).cast(schema)
-                            writer.write_table(rows)
-                            counts[key] += len(rows)
-                    except (OSError, pa.ArrowException) as exc:
-                        raise Damaged([f"{part}: expected a Parquet part of run {key}, got {type(exc).__name__}: "
-                                       f"{str(exc)[:80]}; rerun swarmctl run SPEC --out {self.path} to recompute "
-                                       "it (nothing was replaced)"]) from None
-                elif key in old_keys:
-                    rows = self._rows_of(old, key, schema)
-                    writer.write_table(rows)
-                    counts[key] += len(rows)
-        return counts
-
-    @staticmethod
-    def _rows_of(path: Path, key: str, schema: pa.Schema) -> pa.Table:
-        return pq.read_table(path, schema=schema, filters=[("run_key", "==", key)]).cast(schema)
-
-    def needs_compaction(self, keys: list[str]) -> bool:
-        """True when the datasets do not hold exactly the runs ``keys``: a run's tables are
-        still in its part files, there are no datasets yet, one of them is damaged, or they
-        were built for another plan of the same experiment (a larger grid, more repetitions)."""
+    def needs_compaction(self, keys: list[str], committed: Committed) -> bool:
+        """True when the datasets do not hold exactly the runs ``keys``: a run's rows are still in
+        its batch's part, there are no datasets yet, one of them is damaged, or they were built
+        for another plan of the same experiment (a larger grid, more repetitions)."""
         runs = self.path / "runs" / PART
-        if not runs.is_file() or self.untrusted:
+        if not runs.is_file() or committed.untrusted:
             return True
-        if any((self.parts / key / f"{name}.parquet").is_file() for key in keys for name in TABLES):
+        if any(self._parts(name, [k for k in keys if k in committed.records and committed.records[k].status != FAILED],
+                           committed) for name in TABLES):
             return True
         try:
             return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)

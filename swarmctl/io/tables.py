@@ -8,8 +8,7 @@ pyarrow, polars and DuckDB read the same typed, snake_case columns.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Mapping
-from datetime import datetime
+from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -17,52 +16,15 @@ import pyarrow as pa
 from swarmctl.control import registry
 from swarmctl.control.metrics import WALL_CLOCK
 from swarmctl.core.goals import Goal
+from swarmctl.core.rotations import as_quaternion
+from swarmctl.io.records import RUNS_SCHEMA, RunRecord
 from swarmctl.sim.loop import RunResult
-from swarmctl.sim.stop import STATUS_MEANINGS
 
 
 def _schema(*fields: tuple[str, pa.DataType, str]) -> pa.Schema:
     return pa.schema([pa.field(name, kind, nullable=True, metadata={"description": doc})
                       for name, kind, doc in fields])
 
-
-RUNS_SCHEMA = _schema(
-    ("run_key", pa.string(), "hash of the resolved run config and its seed; names the run's files"),
-    ("experiment", pa.string(), "the spec's experiment name"),
-    ("variant", pa.string(), "the spec's variant this run is (null for a spec without variants)"),
-    ("spec_hash", pa.string(), "SHA-256 (16 hex digits) of the canonical resolved experiment spec "
-                               "without its grid"),
-    ("seed", pa.int64(), "root seed; the run's streams are SeedSequence(seed, spawn_key=(grid_index, repetition))"),
-    ("grid_index", pa.int64(), "index of the run's grid point (0 without a sweep)"),
-    ("repetition", pa.int64(), "Monte Carlo repetition at the grid point, 0-based"),
-    ("controller", pa.string(), "controller kind"),
-    ("goal", pa.string(), "goal kind"),
-    ("n_agents", pa.int64(), "number of agents"),
-    ("dim", pa.int64(), "3 in space, 2 for the planar model"),
-    ("status", pa.string(), "why the run stopped, one of: "
-                            + " | ".join(f"{status}: {meaning}" for status, meaning in STATUS_MEANINGS.items())),
-    ("converged", pa.bool_(), "status == 'converged': the run reached objective <= tol (the column to filter on)"),
-    ("message", pa.string(), "why the run stopped, in words"),
-    ("steps", pa.int64(), "control steps taken"),
-    ("total_time", pa.float64(), "total actuation (translation) time"),
-    ("initial_objective", pa.float64(), "V at step 0"),
-    ("final_objective", pa.float64(), "V at the last step (the value it stalled at, if stalled)"),
-    ("wall_seconds", pa.float64(), "wall-clock seconds of the simulation, without building the problem or "
-                                    "a process's one-off imports (varies between runs)"),
-    ("started_at", pa.timestamp("us", tz="UTC"), "wall-clock start of the run (varies between runs)"),
-    ("error", pa.string(), "the exception and traceback of a failed run, else null"),
-    ("trajectory_every", pa.int64(), "the trajectories table holds every k-th step of this run and its last "
-                                     "(record.every); null when no trajectories were written"),
-    ("recording_agents", pa.int64(), "agents shown in the run's Rerun recording (all, or an evenly spaced "
-                                     "sample of a large swarm); null without a recording"),
-    ("recording", pa.string(), "the run's Rerun recording, relative to the results directory "
-                               "(recordings/RUN_KEY.rrd); null without one"),
-    ("engine", pa.string(), "how the run was computed: single (one run), batched (advanced together with the "
-                            "other repetitions of its grid point; identical results) or shared (its batch's "
-                            "runs had identical inputs and no randomness: computed once, the same numbers)"),
-    ("batch_size", pa.int64(), "runs advanced together with this one, itself included (1 for single); a "
-                               "batched run's wall_seconds is its batch's time divided by this"),
-)
 
 GOALS_SCHEMA = _schema(
     ("run_key", pa.string(), "the run (see runs.run_key)"),
@@ -191,24 +153,16 @@ def _param_value(value, kind: pa.DataType):
 SPEC_PREFIX = "spec."
 
 
-def runs_table(records: list[dict], axes: dict[str, list] | None = None) -> pa.Table:
-    """The runs table of run records (``swarmctl.experiment.worker.finish``), in the given order.
+def runs_table(records: list[RunRecord], axes: dict[str, list] | None = None) -> pa.Table:
+    """The runs table of run records (``swarmctl.experiment.worker``), in the given order.
 
-    After the fixed columns come the swept parameters (the value each run used: a variant
-    may set a swept key), then the metrics that the runs' controllers reported, then
-    ``spec.<key path>``: every value of each run's resolved spec, typed (lists as JSON).
+    The fixed columns are :class:`~swarmctl.io.records.RunRecord`'s. After them come the swept
+    parameters (the value each run used: a variant may set a swept key), then the metrics that
+    the runs' controllers reported, then ``spec.<key path>``: every value of each run's resolved
+    spec, typed (lists as JSON).
     """
     axes = axes or {}
-    columns = {}
-    derived = {  # columns computed from the record, so that they can never disagree with it
-        "converged": lambda r: r.get("status") == "converged",
-        "recording": lambda r: f"recordings/{r['run_key']}.rrd" if r.get("recorded") else None,
-    }
-    for name in RUNS_SCHEMA.names:
-        values = [derived[name](record) if name in derived else record.get(name) for record in records]
-        if name == "started_at":
-            values = [datetime.fromisoformat(v) if isinstance(v, str) else v for v in values]
-        columns[name] = values
+    columns = {name: [getattr(record, name) for record in records] for name in RUNS_SCHEMA.names}
     fields = list(RUNS_SCHEMA)
 
     def add(name: str, values: list, doc: str) -> None:
@@ -217,21 +171,21 @@ def runs_table(records: list[dict], axes: dict[str, list] | None = None) -> pa.T
         fields.append(pa.field(name, kind, metadata={"description": doc}))
 
     for path in axes:
-        add(param_column(path), [record["params"].get(path) for record in records],
+        add(param_column(path), [record.params.get(path) for record in records],
             f"swept parameter {path}: the value this run used (null where its controller or goal kind has no such key)")
-    present = {name for record in records for name in record.get("metrics", {})}
+    present = {name for record in records for name in record.metrics}
     unknown = present - set(METRICS)
     if unknown:
         raise ValueError(f"Expected metrics named in tables.METRICS, got {sorted(unknown)}")
     for name, (kind, doc) in METRICS.items():
         if name in present:
-            columns[name] = [record.get("metrics", {}).get(name) for record in records]
+            columns[name] = [record.metrics.get(name) for record in records]
             fields.append(pa.field(name, kind, nullable=True, metadata={"description": doc}))
     paths: dict[str, None] = {}
     for record in records:
-        paths.update(dict.fromkeys(record.get("values", {})))
+        paths.update(dict.fromkeys(record.values))
     for path in sorted(paths):
-        add(SPEC_PREFIX + path, [record.get("values", {}).get(path) for record in records],
+        add(SPEC_PREFIX + path, [record.values.get(path) for record in records],
             f"the run's resolved spec value {path} (null where its kinds have no such key)")
     return pa.table(columns, schema=pa.schema(fields))
 
@@ -243,34 +197,43 @@ def _pad3(array: np.ndarray) -> np.ndarray:
     return np.concatenate([array, np.zeros(array.shape[:-1] + (1,))], axis=-1)
 
 
-def steps_table(run_key: str, result: RunResult) -> pa.Table:
-    k = len(result.time)
-    quat = result.quaternions()
-    columns = [
-        pa.array([run_key] * k, pa.string()),
-        pa.array(np.arange(k, dtype=np.int64)),
-        pa.array(result.time),
-        pa.array(result.objective),
-        pa.array(result.duration),
-        *(pa.array(np.ascontiguousarray(quat[:, j])) for j in range(4)),
-    ]
-    return pa.Table.from_arrays(columns, schema=STEPS_SCHEMA)
-
-
-def _xyz(array: np.ndarray) -> list[pa.Array]:
-    """The x, y, z columns of ``(rows, 3)`` (planar rows get z = 0: every table has x, y, z)."""
+def _xyz(array: np.ndarray) -> list[np.ndarray]:
+    """The x, y, z columns of ``(rows, d)`` (planar rows get z = 0: every table has x, y, z)."""
     array = _pad3(array)
-    return [pa.array(np.ascontiguousarray(array[:, j])) for j in range(3)]
+    return [np.ascontiguousarray(array[:, j]) for j in range(3)]
 
 
-def frames_table(run_key: str, steps: np.ndarray, agents: np.ndarray, positions: np.ndarray,
-                 thrust: np.ndarray) -> pa.Table:
-    """Trajectory rows of frames ``(k, m, d)`` taken after ``steps`` ``(k,)`` of the agents ``agents`` ``(m,)``."""
-    k, m = positions.shape[:2]
-    columns = [pa.array([run_key] * (k * m), pa.string()), pa.array(np.repeat(np.asarray(steps, dtype=np.int64), m)),
-               pa.array(np.tile(np.asarray(agents, dtype=np.int64), k)), *_xyz(positions.reshape(k * m, -1)),
-               *_xyz(thrust.reshape(k * m, -1))]
-    return pa.Table.from_arrays(columns, schema=TRAJECTORIES_SCHEMA)
+def _table(schema: pa.Schema, keys: Sequence[str], runs: Sequence[list[np.ndarray]],
+           nullable: tuple[str, ...] = ()) -> pa.Table:
+    """The rows of many runs as one table: ``runs[i]`` are run ``keys[i]``'s columns, in the schema's
+    order after ``run_key``; in the ``nullable`` columns NaN is null."""
+    counts = [len(columns[0]) for columns in runs]
+    arrays = [pa.array(np.repeat(np.array(keys, dtype=object), counts), pa.string())]
+    for j, column in enumerate(schema.names[1:]):
+        values = np.concatenate([columns[j] for columns in runs]) if runs else np.zeros(0)
+        kind = schema.field(column).type
+        arrays.append(pa.array(values.astype(kind.to_pandas_dtype(), copy=False), kind,
+                               mask=np.isnan(values) if column in nullable else None))
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def steps_table(keys: Sequence[str], results: Sequence[RunResult]) -> pa.Table:
+    """Every step of each run: time, objective, duration, orientation (runs of one dimension)."""
+    quat = as_quaternion(np.concatenate([r.orientation for r in results])) if results else np.zeros((0, 4))
+    ends = np.cumsum([len(r.time) for r in results])
+    return _table(STEPS_SCHEMA, keys, [[np.arange(len(r.time)), r.time, r.objective, r.duration, *q.T]
+                                       for r, q in zip(results, np.split(quat, ends[:-1]), strict=True)])
+
+
+def frames_table(keys: Sequence[str], frames: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]) -> \
+        pa.Table:
+    """Trajectory rows of each run's frames ``(steps (k,), agents (m,), positions and thrusts (k, m, d))``."""
+    runs = []
+    for steps, agents, positions, thrust in frames:
+        k, m = positions.shape[:2]
+        runs.append([np.repeat(np.asarray(steps, dtype=np.int64), m), np.tile(np.asarray(agents, dtype=np.int64), k),
+                     *_xyz(positions.reshape(k * m, -1)), *_xyz(thrust.reshape(k * m, -1))])
+    return _table(TRAJECTORIES_SCHEMA, keys, runs)
 
 
 def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
@@ -278,11 +241,10 @@ def trajectories_table(run_key: str, result: RunResult) -> pa.Table:
     stride or a sample)."""
     frames = result.frames
     agents = np.arange(result.n_agents) if frames.agents is None else frames.agents
-    return frames_table(run_key, frames.steps, agents, frames.positions, frames.world_thrust)
+    return frames_table([run_key], [(frames.steps, agents, frames.positions, frames.world_thrust)])
 
 
-def agents_table(run_key: str, result: RunResult, goal: Goal) -> pa.Table:
-    """One row per agent: final position, target (``Goal.targets``), final distance to it, path length (O(n))."""
+def _agents(result: RunResult, goal: Goal) -> list[np.ndarray]:
     final = np.asarray(result.final.positions, dtype=float)
     targets, _ = goal.targets(final)
     free = np.isnan(targets)
@@ -293,20 +255,17 @@ def agents_table(run_key: str, result: RunResult, goal: Goal) -> pa.Table:
         distance = np.where(free.all(axis=1), np.nan, np.sqrt((gap * gap).sum(axis=1)))
         speed = np.sqrt((np.asarray(result.final.thrust, dtype=float) ** 2).sum(axis=1))
         path = speed * (result.total_time if np.isfinite(result.total_time) else np.nan)
-    n = len(final)
-    targets3 = _pad3(targets)
-
-    def column(values: np.ndarray) -> pa.Array:
-        return pa.array(np.ascontiguousarray(values), mask=np.isnan(values))
-
-    columns = [pa.array([run_key] * n, pa.string()), pa.array(np.arange(n, dtype=np.int64)), *_xyz(final),
-               *(column(targets3[:, j]) for j in range(3)), column(distance), column(path)]
-    return pa.Table.from_arrays(columns, schema=AGENTS_SCHEMA)
+    return [np.arange(len(final)), *_xyz(final), *_xyz(targets), distance, path]
 
 
-def goals_table(run_key: str, result: RunResult, goal: Goal | None = None) -> pa.Table:
-    """The goal points of a run: the fixed targets (the origin), and for a meeting goal
-    (``goal``, the run's) the point where its agents were at the end."""
+def agents_table(keys: Sequence[str], results: Sequence[RunResult], goals: Sequence[Goal]) -> pa.Table:
+    """One row per agent of each run: final position, target (``Goal.targets``), final distance to
+    it, path length (O(n))."""
+    return _table(AGENTS_SCHEMA, keys, [_agents(r, g) for r, g in zip(results, goals, strict=True)],
+                  nullable=("target_x", "target_y", "target_z", "distance", "path_length"))
+
+
+def _goals(result: RunResult, goal: Goal | None) -> list[np.ndarray]:
     markers = _pad3(np.asarray(result.markers, dtype=float).reshape(-1, result.dim)) if len(result.markers) \
         else np.zeros((0, 3))
     kinds = ["target"] * len(markers)
@@ -315,7 +274,10 @@ def goals_table(run_key: str, result: RunResult, goal: Goal | None = None) -> pa
         if meeting is not None:
             markers = np.vstack([markers, _pad3(meeting[None, :])])
             kinds.append("meeting_point")
-    k = len(markers)
-    columns = [pa.array([run_key] * k, pa.string()), pa.array(np.arange(k, dtype=np.int64)), *_xyz(markers),
-               pa.array(kinds, pa.string())]
-    return pa.Table.from_arrays(columns, schema=GOALS_SCHEMA)
+    return [np.arange(len(markers)), *_xyz(markers), np.array(kinds, dtype=object)]
+
+
+def goals_table(keys: Sequence[str], results: Sequence[RunResult], goals: Sequence[Goal | None]) -> pa.Table:
+    """The goal points of each run: the fixed targets (the origin), and for a meeting goal
+    (the run's ``goal``) the point where its agents were at the end."""
+    return _table(GOALS_SCHEMA, keys, [_goals(r, g) for r, g in zip(results, goals, strict=True)])

@@ -15,9 +15,10 @@ import pyarrow.parquet as pq
 
 from swarmctl.io.checksums import NAME as CHECKSUMS
 from swarmctl.io.checksums import Checksums, ChecksumsError
-from swarmctl.io.records import KEY
-from swarmctl.io.store import DATASETS, PART, SCHEMAS, TABLES, Damaged, Refused, ResultsDir, key_counts
-from swarmctl.io.tables import METRICS, RUNS_SCHEMA
+from swarmctl.io.records import RUNS_SCHEMA, RunRecord
+from swarmctl.io.rows import key_counts
+from swarmctl.io.store import DATASETS, PART, RECORDS, SCHEMAS, TABLES, Committed, Damaged, Refused, ResultsDir
+from swarmctl.io.tables import METRICS
 from swarmctl.sim.stop import FAILED
 
 
@@ -37,14 +38,20 @@ class Problem:
 @dataclass
 class Report:
     manifest: dict
+    committed: Committed  # the valid records (those of the plan's runs that are lost are still in it)
     problems: list[Problem] = field(default_factory=list)
-    records: dict[str, dict] = field(default_factory=dict)  # the valid records of the plan's runs
     lost: set[str] = field(default_factory=set)  # runs of the plan to compute again
     untrusted: set[str] = field(default_factory=set)  # datasets whose file must not be read
     checked: int = 0  # dataset files whose checksum matched
+    planned: frozenset[str] = frozenset()  # the plan's runs
 
     def of(self, *kinds: str) -> list[Problem]:
         return [p for p in self.problems if p.kind in kinds]
+
+    @property
+    def records(self) -> dict[str, RunRecord]:
+        """The records of the plan's runs that are not lost."""
+        return {k: r for k, r in self.committed.records.items() if k in self.planned and k not in self.lost}
 
 
 def foreign_files(root: Path) -> list[Path]:
@@ -121,10 +128,12 @@ def _part_ok(path: Path, name: str) -> str | None:
         return f"expected a Parquet part, got {type(exc).__name__}: {str(exc)[:80]}"
 
 
-def inspect(store: ResultsDir, manifest: dict) -> Report:
-    """Everything that is wrong with ``store`` for its plan ``manifest`` (already read and valid)."""
+def inspect(store: ResultsDir, manifest: dict, keys: list[str]) -> Report:
+    """Everything that is wrong with ``store`` for its plan ``manifest`` (already read and valid), whose
+    runs are ``keys``."""
     root = store.path
-    report = Report(manifest)
+    committed = store.committed()
+    report = Report(manifest, committed, planned=frozenset(keys))
     source = manifest.get("spec_source")
     overrides = [o for o in manifest.get("overrides") or [] if isinstance(o, str)]
     hint = f"rerun swarmctl run {' '.join([source if isinstance(source, str) else 'SPEC', *overrides])} --out {root}"
@@ -137,46 +146,53 @@ def inspect(store: ResultsDir, manifest: dict) -> Report:
     except ChecksumsError as exc:
         report.problems.append(Problem(root / CHECKSUMS, str(exc), f"{compact} to rewrite it", "checksums"))
         sums = Checksums(root)
-    keys = manifest["run_keys"]
-    plan = set(keys)
-    others = sorted(p.name for p in store.parts.iterdir() if KEY.fullmatch(p.name)) if store.parts.is_dir() else []
-    for key in keys + [k for k in others if k not in plan]:
-        record, problem = store.read_record(key)
-        path = store.parts / key / "record.json"
-        if problem is None and record is not None and key in plan and record["spec_hash"] != manifest["spec_hash"]:
-            problem = f"expected spec_hash {manifest['spec_hash']} (the manifest's), got {record['spec_hash']}"
-        if problem is not None:
-            report.problems.append(Problem(path, problem, f"{hint} to recompute the run", "record"))
-            if key in plan:
-                report.lost.add(key)
-        elif record is not None and key in plan:
-            report.records[key] = record
+    report.problems += [Problem(path, problem, f"{hint} to recompute its runs", "record")
+                        for path, problem in committed.problems]
+    for key in keys:
+        record = committed.records.get(key)
+        if record is not None and record.spec_hash != manifest["spec_hash"]:
+            path = store.parts / committed.batch_of[key] / RECORDS
+            report.problems.append(Problem(path, f"expected spec_hash {manifest['spec_hash']} (the manifest's) for run "
+                                           f"{key}, got {record.spec_hash}", f"{hint} to recompute the run", "record"))
+            report.lost.add(key)
     found = {name: _dataset(report, root, name, sums, hint) for name in DATASETS}
     runs = found["runs"]
-    expected = [k for k in keys if k in report.records]
+    expected = [k for k in keys if k in committed.records and k not in report.lost]
     if runs is not None and runs != expected and not report.lost:
         report.problems.append(Problem(root / "runs" / PART, f"expected the {len(expected)} runs of the plan that "
                                        f"have records, got {len(runs)} rows", compact, "parts"))
     held = {name: set(rows) for name, rows in found.items() if rows is not None}
-    for key, record in report.records.items():
-        if record["status"] == FAILED:
-            continue
-        tables = [t for t in TABLES if t != "trajectories" or record.get("trajectory_every") is not None]
-        for name in tables:
-            part = store.parts / key / f"{name}.parquet"
-            if part.is_file():
+    in_parts: dict[tuple[str, str], set[str] | None] = {}  # (batch, dataset) -> the runs its part holds
+
+    def part_keys(batch: str, name: str) -> set[str] | None:
+        if (batch, name) not in in_parts:
+            part = store.parts / batch / f"{name}.parquet"
+            if not part.is_file():
+                in_parts[batch, name] = None
+            else:
                 problem = _part_ok(part, name)
+                in_parts[batch, name] = set(key_counts(pq.ParquetFile(part))) if problem is None else set()
                 if problem:
-                    report.problems.append(Problem(part, problem, f"{hint} to recompute the run", "record"))
-                    report.lost.add(key)
+                    report.problems.append(Problem(part, problem, f"{hint} to recompute its runs", "record"))
                 else:
-                    report.problems.append(Problem(part, f"expected it compacted into {name}/, got a part file",
+                    report.problems.append(Problem(part, f"expected it compacted into {name}/, got a batch's part",
                                                    compact, "parts"))
-            elif name in report.untrusted or name not in held or (name != "goals" and key not in held[name]):
-                where = root / name / PART if name in found and (root / name / PART).is_file() else root / name
+        return in_parts[batch, name]
+
+    for key in expected:
+        record = committed.records[key]
+        if record.status == FAILED:
+            continue
+        for name in [t for t in TABLES if t != "trajectories" or record.trajectory_every is not None]:
+            own = part_keys(committed.batch_of[key], name)
+            if own is not None and key in own:
+                continue
+            if name in report.untrusted or name not in held or (name != "goals" and key not in held[name]):
+                where = root / name / PART if (root / name / PART).is_file() else root / name
                 report.problems.append(Problem(where, f"expected the {name} rows of run {key} (recorded "
-                                               f"{record['status']}), got none", f"{hint} to recompute it", "lost"))
+                                               f"{record.status}), got none", f"{hint} to recompute it", "lost"))
                 report.lost.add(key)
+    committed.untrusted = set(report.untrusted)  # what compaction must not read
     return report
 
 
@@ -218,11 +234,17 @@ def check_results(root: Path) -> CheckResult:
         return CheckResult(root, [Problem(path, what, fix, "manifest") for what, _, fix in parts], {})
     if manifest is None:  # removed since it was seen above
         raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json, got {root}")
-    report = inspect(store, manifest)
+    try:
+        keys = store.plan_keys(manifest)
+    except Damaged as exc:
+        path = root / "plan.parquet"
+        return CheckResult(root, [Problem(path, *line.removeprefix(f"{path}: ").partition("; ")[::2], "manifest")
+                                  for line in exc.lines], {})
+    report = inspect(store, manifest, keys)
     # a part and its run can be reported twice (a lost run listed per table): one line each
     problems = list({p.line(): p for p in report.problems}.values())
-    failed = sum(1 for r in report.records.values() if r["status"] == FAILED)
-    planned = len(manifest["run_keys"])
+    failed = sum(1 for r in report.records.values() if r.status == FAILED)
+    planned = len(keys)
     counts = {"planned": planned, "done": len(report.records) - failed, "failed": failed,
               "todo": planned - len(report.records),
               "datasets": sum(1 for name in DATASETS if (root / name / PART).is_file()),
@@ -237,7 +259,7 @@ def read_dataset(root: Path, name: str, columns: list[str] | None = None) -> pa.
     when the manifest or the file is not what swarmctl wrote."""
     path = root / name / PART
     if not root.is_dir() or not (root / "manifest.json").exists() or not (root / "runs" / PART).is_file():
-        crashed = (root / "manifest.json").is_file() and any((root / "parts").glob("*/record.json"))
+        crashed = (root / "manifest.json").is_file() and any((root / "parts").glob("*/records.jsonl"))
         hint = (f" (its runs have records in parts/ but were not compacted, as after a crash: run swarmctl compact "
                 f"{root})") if crashed else ""
         raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json and runs/{PART}, got {root}"

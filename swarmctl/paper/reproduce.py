@@ -98,7 +98,7 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
         summary = run_plan(plan, out_dir / name, executor, manifest=base, force=True)
         # The figure's own time: its runs' simulation seconds. With --jobs the figures share
         # the pool, so the wall time from a figure's start counts the others' runs too.
-        seconds = sum(r["wall_seconds"] or 0.0 for r in summary.executed)
+        seconds = sum(r.wall_seconds for r in summary.executed)
         runs = len(summary.executed)
         say(f"{name}: {runs} run{'' if runs == 1 else 's'} in {seconds:.1f} s of simulation "
             f"({summary.skipped} already done)" + (f", {len(summary.failed)} failed" if summary.failed else ""))
