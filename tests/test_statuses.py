@@ -15,7 +15,7 @@ import pytest
 from helpers import EXPERIMENTS, ROOT, invoke
 
 from swarmctl.io import dictionary
-from swarmctl.io.records import record_problem
+from swarmctl.io.records import parse_record
 from swarmctl.io.tables import RUNS_SCHEMA
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR, STATUS_MEANINGS, STATUSES
 
@@ -31,11 +31,11 @@ def record(status: str) -> dict:
 
 @pytest.mark.parametrize("status", STATUSES)
 def test_a_record_of_every_status_is_valid(status):
-    assert record_problem(KEY, record(status)) is None
+    assert parse_record(json.dumps(record(status)))[1] is None
 
 
 def test_a_record_of_another_status_is_not_and_the_problem_names_them_all():
-    problem = record_problem(KEY, record("exploded"))
+    problem = parse_record(json.dumps(record("exploded")))[1]
     assert problem is not None and "'exploded'" in problem
     assert all(status in problem for status in STATUSES)
 

@@ -13,6 +13,7 @@ not recorded (docs/signals.md).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import threading
 from collections.abc import Callable
@@ -331,8 +332,6 @@ def plan_table(plan: RunPlan) -> pa.Table:
 
 def plan_digest(plan: RunPlan) -> str:
     """What identifies a plan's runs (their keys, in order), to tell whether the plan changed."""
-    import hashlib
-
     return "keys:" + hashlib.sha256("\n".join(plan.keys).encode()).hexdigest()
 
 

@@ -183,10 +183,10 @@ def run_batch(batch: Batch, on_runs: Callable[[list[RunRecord]], None] | None = 
 def _run_group(tasks: list[RunTask], batch: Batch, rows: _Rows,
                on_step: Callable[[int, float], None] | None) -> list[RunRecord]:
     """Advance the runs of one spec together (one task: alone); their records, rows added to ``rows``."""
-    spec = tasks[0].spec
-    started_at = datetime.now(UTC)
     from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
 
+    spec = tasks[0].spec
+    started_at = datetime.now(UTC)
     shown = []
     for task in tasks:
         recorders = []

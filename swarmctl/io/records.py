@@ -4,7 +4,7 @@ validation and the runs table's fixed columns (their Arrow types and description
 A batch's records are committed together, last, as the lines of its ``records.jsonl``
 (``swarmctl.io.store``), and mark its runs done or failed; a line there that is not a valid
 record (``{}``, a list, a number where text belongs) is damage, never "done":
-:func:`record_problem` says what is wrong with it in the error style's ``expected ..., got ...``.
+:func:`parse_record` says what is wrong with it in the error style's ``expected ..., got ...``.
 """
 
 from __future__ import annotations
@@ -167,16 +167,6 @@ def parse_record(line: bytes | str) -> tuple[RunRecord | None, str | None]:
         return RunRecord.model_validate_json(line), None
     except ValidationError as exc:
         return None, _problem(exc)
-
-
-def record_problem(key: str, data: Any) -> str | None:
-    """None for a valid record of run ``key`` as JSON data; else what is wrong, as ``expected ..., got ...``."""
-    import json
-
-    record, problem = parse_record(json.dumps(data))
-    if record is not None and record.run_key != key:
-        return f"expected run_key {key}, got {record.run_key[:40]!r}"
-    return problem
 
 
 #: The keys a manifest must have for its directory to be trusted, with their types.

@@ -239,11 +239,6 @@ class ResultsDir:
                     found.batch_of[record.run_key] = batch.name
         return found
 
-    def records(self, keys: list[str]) -> dict[str, RunRecord]:
-        """The valid records of those runs that have one (a damaged record is not "done")."""
-        committed = self.committed().records
-        return {key: committed[key] for key in keys if key in committed}
-
     def clear(self) -> None:
         """Remove every output of an earlier experiment (``--force``): only the names swarmctl
         writes (module docstring); any other file, and the folders holding one, stay."""

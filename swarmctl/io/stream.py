@@ -62,7 +62,8 @@ class _RunFrames(FrameRecorder):
 
 def _grown(frames: np.ndarray, size: int, shape: tuple[int, ...]) -> np.ndarray:
     out = np.empty((size, *shape))
-    out[:len(frames)] = frames if len(frames) else out[:0]
+    if len(frames):  # the first buffer has no frames, and no shape to copy
+        out[:len(frames)] = frames
     return out
 
 
