@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import pytest
 from helpers import EXPERIMENTS, octant_state, run_controller, run_spec
@@ -21,7 +22,8 @@ from swarmctl.core.swarm import SwarmState
 from swarmctl.io.stream import TrajectoryPart
 from swarmctl.io.tables import trajectories_table
 from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
-from swarmctl.sim.loop import simulate
+from swarmctl.sim.loop import simulate, simulate_runs
+from swarmctl.sim.runs import RunInputs
 from swarmctl.sim.stop import StopRule
 
 
@@ -101,6 +103,30 @@ def test_streamed_trajectories_equal_the_table_built_in_memory(tmp_path):
     assert pq.ParquetFile(path).num_row_groups > 1
     assert streamed.equals(trajectories_table("key", result))
     assert not list(tmp_path.glob(".*"))  # the temporary is gone
+
+
+@pytest.mark.parametrize("chunk_rows", [50, 10**6])  # a row group per run at each flush; one at the end
+def test_a_batch_streams_the_frames_each_run_keeps_alone(tmp_path, chunk_rows):
+    # Runs of one batch that end at different steps (tol met early or late): the part, fed one stack
+    # of runs per step, holds for each run exactly the frames an in-memory recorder of that run kept.
+    problems = [_problem(3, seed) for seed in range(4)]  # converge at steps 28 and 85, two go on to 120
+    stop = StopRule(tol=1e-2, max_steps=120, stall_steps=121)
+    runs = [RunInputs(state, goal, Greedy(), stop, np.random.default_rng(0)) for state, goal in problems]
+    part = TrajectoryPart(tmp_path / "t.parquet", chunk_rows=chunk_rows)
+    keys = [f"run{i}" for i in range(len(runs))]
+    results = simulate_runs(runs, recorders=[[FrameRecorder(every=4), part.recorder(key, every=4)] for key in keys],
+                            share_identical=False)
+    part.close()
+    assert len({len(r.time) for r in results}) > 1  # the runs did end at different steps
+    streamed = pq.read_table(tmp_path / "t.parquet")  # each flush holds the runs' frames run after run
+    groups = pq.ParquetFile(tmp_path / "t.parquet").num_row_groups
+    assert groups == 1 if chunk_rows > 10**5 else groups > len(keys)
+    for key, result in zip(keys, results, strict=True):
+        assert streamed.filter(pc.equal(streamed["run_key"], key)).equals(trajectories_table(key, result))
+    for result in results:  # every 4th step and the last, once
+        steps = result.frames.steps
+        assert steps[-1] == len(result.time) - 1 and np.all(np.diff(steps) > 0)
+        assert set(steps[:-1] % 4) == {0}
 
 
 def test_an_aborted_writer_leaves_nothing(tmp_path):

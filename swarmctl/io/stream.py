@@ -14,57 +14,54 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Sequence
+from itertools import groupby
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from swarmctl.sim.frames import FrameRecorder
+from swarmctl.core.swarm import SwarmState, world
+from swarmctl.sim.frames import Feed, FrameRecorder
 
 from .tables import TRAJECTORIES_SCHEMA, frames_table, parquet_options
 
-#: Rows a batch buffers before row groups are written: about 100 MB of frames (200 MB with the
-#: buffers' room to grow), shared by the batch's runs (a batch holds at most
+#: Rows a batch buffers before row groups are written: about 100 MB of frames (twice that while a
+#: flush puts them in run order), shared by the batch's runs (a batch holds at most
 #: ``batching.BATCH_AGENT_STEPS`` agent-steps, 20 million rows). A flush runs inside the loop, so a
 #: batch of many small runs should rarely need one.
 CHUNK_ROWS = 2_097_152
 
 
-class _RunFrames(FrameRecorder):
-    """One run's frames of every ``every``-th step (and the last), kept for its batch's part in arrays
-    that grow by doubling (a frame is copied in, not kept as an object of its own)."""
+class _PartFeed(Feed):
+    """The recorders of one part and stride: a step's frames of all their runs go in as one stack."""
 
-    def __init__(self, part: TrajectoryPart, run_key: str, every: int):
+    def __init__(self, recorders: Sequence[FrameRecorder], runs: np.ndarray):
+        super().__init__(recorders, runs)
+        self.part = cast("_PartRecorder", recorders[0]).part
+        self.index = np.array([cast("_PartRecorder", r).index for r in recorders], dtype=np.int64)
+
+    def add(self, step: int, state: SwarmState, which: np.ndarray, rows: np.ndarray) -> None:
+        positions, thrust, orientation = state.positions, state.thrust, state.orientation
+        if positions.ndim == 2:  # one run (or one shared by several recorders): a batch of one
+            positions, thrust, orientation = positions[None], thrust[None], orientation[None]
+        self.part.take(step, self.index[which], positions[rows], world(thrust[rows], orientation[rows]))
+
+
+class _PartRecorder(FrameRecorder):
+    """One run's recorder of every ``every``-th step (and the last), kept by its batch's part."""
+
+    feed = _PartFeed
+
+    def __init__(self, part: TrajectoryPart, index: int, every: int):
         super().__init__(every)
-        self.part, self.run_key = part, run_key
-        self.count = 0
-        self.steps = np.zeros(0, dtype=np.int64)
-        self.positions = self.thrust = np.zeros((0, 0, 0))
+        self.part, self.index = part, index
+        self.sink = part
 
     def emit(self, step: int, positions: np.ndarray, world_thrust: np.ndarray) -> None:
-        if self.count == len(self.steps):
-            size = max(16, 2 * self.count)
-            self.steps = np.resize(self.steps, size)
-            self.positions = _grown(self.positions, size, positions.shape)
-            self.thrust = _grown(self.thrust, size, positions.shape)
-        self.steps[self.count] = step
-        self.positions[self.count] = positions
-        self.thrust[self.count] = world_thrust
-        self.count += 1
-        self.part.added(self, len(positions))
-
-    def taken(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The frames kept so far (steps, positions, thrusts); the buffer starts again."""
-        k, self.count = self.count, 0
-        return self.steps[:k].copy(), self.positions[:k].copy(), self.thrust[:k].copy()
-
-
-def _grown(frames: np.ndarray, size: int, shape: tuple[int, ...]) -> np.ndarray:
-    out = np.empty((size, *shape))
-    if len(frames):  # the first buffer has no frames, and no shape to copy
-        out[:len(frames)] = frames
-    return out
+        self.part.take(step, np.array([self.index]), positions[None].copy(), world_thrust[None].copy())
 
 
 class TrajectoryPart:
@@ -73,19 +70,42 @@ class TrajectoryPart:
     def __init__(self, path: str | Path, chunk_rows: int = CHUNK_ROWS):
         self.path = Path(path)
         self.chunk_rows = chunk_rows
-        self._pending: dict[str, _RunFrames] = {}  # the runs with frames not written yet, in order
+        self._keys: list[str] = []  # the run of each recorder, in the order they were made
+        # Frames not written yet, as they came: (recorder indices (k,), step, positions and thrusts (k, m, d)).
+        self._pending: list[tuple[np.ndarray, int, np.ndarray, np.ndarray]] = []
         self._rows = 0
         self._writer: pq.ParquetWriter | None = None
         self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
 
     def recorder(self, run_key: str, every: int) -> FrameRecorder:
-        return _RunFrames(self, run_key, every)
+        self._keys.append(run_key)
+        return _PartRecorder(self, len(self._keys) - 1, every)
 
-    def added(self, run: _RunFrames, rows: int) -> None:
-        self._pending.setdefault(run.run_key, run)
-        self._rows += rows
+    def take(self, step: int, runs: np.ndarray, positions: np.ndarray, world_thrust: np.ndarray) -> None:
+        """Keep the frames after ``step`` of the recorders ``runs`` (owned arrays, not views)."""
+        self._pending.append((runs, step, positions, world_thrust))
+        self._rows += positions.shape[0] * positions.shape[1]
         if self._rows >= self.chunk_rows:
             self._flush(last=False)
+
+    def _table(self) -> tuple[pa.Table, list[int]]:
+        """The pending frames as rows, run after run (in the order the recorders were made), each
+        run's in step order; and the rows of each run."""
+        keys, frames = [], []
+        for _, same in groupby(self._pending, key=lambda chunk: chunk[2].shape[1:]):  # runs of one size
+            chunks = list(same)
+            runs = np.concatenate([chunk[0] for chunk in chunks])
+            steps = np.concatenate([np.full(len(chunk[0]), chunk[1], dtype=np.int64) for chunk in chunks])
+            order = np.argsort(runs, kind="stable")  # stable: each run's frames stay in step order
+            runs, steps = runs[order], steps[order]
+            positions = np.concatenate([chunk[2] for chunk in chunks])[order]
+            thrust = np.concatenate([chunk[3] for chunk in chunks])[order]
+            starts = np.flatnonzero(np.diff(runs, prepend=-1))
+            agents = np.arange(positions.shape[1])
+            for start, end in zip(starts.tolist(), [*starts[1:].tolist(), len(runs)], strict=True):
+                keys.append(self._keys[runs[start]])
+                frames.append((steps[start:end], agents, positions[start:end], thrust[start:end]))
+        return frames_table(keys, frames), [len(f[0]) * len(f[1]) for f in frames]
 
     def _flush(self, last: bool) -> None:
         if not self._pending:
@@ -94,13 +114,13 @@ class TrajectoryPart:
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = pq.ParquetWriter(self._tmp, TRAJECTORIES_SCHEMA, **parquet_options(TRAJECTORIES_SCHEMA))
-        tables = []
-        for key, run in self._pending.items():
-            steps, positions, thrust = run.taken()
-            tables.append(frames_table([key], [(steps, np.arange(positions.shape[1]), positions, thrust)]))
-        for table in [pa.concat_tables(tables)] if first and last else tables:
+        table, sizes = self._table()
+        if first and last:
             self._writer.write_table(table, row_group_size=len(table))
-        self._pending, self._rows = {}, 0
+        else:
+            for start, size in zip(np.cumsum([0, *sizes[:-1]]).tolist(), sizes, strict=True):
+                self._writer.write_table(table.slice(start, size), row_group_size=size)
+        self._pending, self._rows = [], 0
 
     def close(self) -> None:
         """Write what is left and move the file into place."""
@@ -120,5 +140,5 @@ class TrajectoryPart:
             with contextlib.suppress(Exception):
                 self._writer.close()
             self._writer = None
-        self._pending = {}
+        self._pending = []
         self._tmp.unlink(missing_ok=True)

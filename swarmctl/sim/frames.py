@@ -1,10 +1,14 @@
-"""What a run keeps of its per-agent states: frames of every k-th step, of all agents or a sample.
+r"""What a run keeps of its per-agent states: frames of every k-th step, of all agents or a sample.
 
 The loop hands each recorder the states of its run it asks for (:meth:`FrameRecorder.wants`)
 as the run goes, batched or not, and, at the end, the final state, which every recorder keeps
 whatever its stride. A :class:`FrameRecorder` holds its frames in memory; a subclass that overrides
 :meth:`FrameRecorder.emit` streams them instead (``swarmctl.io`` writes the trajectories
-table in chunks that way), so a large run never holds its whole path. Per-step scalars
+table in chunks that way), so a large run never holds its whole path. The loop feeds the recorders
+of a batch through :class:`Feed`\ s (:func:`feeds`), one per kind, stride and destination; the
+default goes recorder by recorder, and a kind whose recorders share one destination gives its own
+:attr:`FrameRecorder.feed` that takes the batch's frames of a step in one call, so that recording
+a batch of many small runs costs no Python call per run and step. Per-step scalars
 (time, objective, orientation) are kept for every step by the loop itself: they cost
 O(1) per step.
 
@@ -14,6 +18,7 @@ Shapes: a frame of ``m`` agents is ``(m, d)``; :class:`Frames` stacks ``k`` of t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,8 +66,43 @@ def stride(n_agents: int, max_steps: int, max_rows: int) -> int:
     return max(1, -(-(max_steps + 1) // frames))
 
 
+class Feed:
+    """Recorders of one kind, stride and destination, and the batch row of each one's run: at a
+    step, :meth:`add` records the runs of the batch still going. This one goes recorder by recorder."""
+
+    def __init__(self, recorders: Sequence[FrameRecorder], runs: np.ndarray):
+        self.recorders, self.runs, self.every = list(recorders), runs, recorders[0].every
+
+    def present(self, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(which, rows)``: the recorders whose run is in ``active`` (the runs still going, ascending),
+        and the row of that run in the batch."""
+        rows = np.searchsorted(active, self.runs).clip(max=len(active) - 1)
+        which = np.flatnonzero(active[rows] == self.runs)
+        return which, rows[which]
+
+    def add(self, step: int, state: SwarmState, which: np.ndarray, rows: np.ndarray) -> None:
+        for j, row in zip(which.tolist(), rows.tolist(), strict=True):
+            self.recorders[j].add(step, state.run(row))
+
+
+def feeds(recorders: Sequence[Sequence[FrameRecorder]]) -> list[Feed]:
+    """The feeds of a batch whose run ``i`` has ``recorders[i]``: one per kind, stride and
+    :attr:`FrameRecorder.sink`."""
+    groups: dict[tuple, tuple[list[FrameRecorder], list[int]]] = {}
+    for run, own in enumerate(recorders):
+        for recorder in own:
+            kept, runs = groups.setdefault((type(recorder).feed, recorder.every, recorder.sink), ([], []))
+            kept.append(recorder)
+            runs.append(run)
+    return [feed(kept, np.array(runs, dtype=np.int64)) for (feed, _, _), (kept, runs) in groups.items()]
+
+
 class FrameRecorder:
     """Keeps the state of every ``every``-th step (and the last), of ``agents`` or all, in memory."""
+
+    #: The :class:`Feed` the loop gives this kind of recorder, and what recorders it may share it with.
+    feed: type[Feed] = Feed
+    sink: object = None
 
     def __init__(self, every: int = 1, agents: np.ndarray | None = None):
         if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
@@ -79,7 +119,7 @@ class FrameRecorder:
         return step % self.every == 0
 
     def add(self, step: int, state: SwarmState) -> None:
-        """Record the state after ``step`` steps (the loop calls this)."""
+        """Record the state after ``step`` steps of this recorder's run (the loop calls this)."""
         if step == self._last:
             return
         self._last, self._dim = step, state.dim

@@ -28,7 +28,7 @@ from swarmctl.core.numerics import NumericalError
 from swarmctl.core.rotations import as_quaternion
 from swarmctl.core.swarm import SwarmState, world
 
-from .frames import FrameRecorder, Frames
+from .frames import FrameRecorder, Frames, feeds
 from .history import History
 from .runs import Disturbance, RunInputs, check_runs, identical_inputs
 from .stop import NUMERICAL_ERROR, StopRule, duration_fault, numerical_message
@@ -257,7 +257,7 @@ def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecord
         except NumericalError as exc:  # a plan computed from overflowing inputs
             ending[i] = (NUMERICAL_ERROR, numerical_message(0, str(exc)))
 
-    live = any(own_recorders)
+    fed = feeds(own_recorders)
 
     def leave() -> bool:
         """End the runs of ``ending`` at this step, drop them from the batch; True when none is left."""
@@ -268,7 +268,8 @@ def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecord
                 if batched else own
             outcome[active[i]] = (status, message, step, final)
             for recorder in own_recorders[active[i]]:
-                recorder.add(step, final)  # the final state, whatever the stride
+                if not recorder.wants(step):  # the final state, whatever the stride (fed already if wanted)
+                    recorder.add(step, final)
         if len(ending) == len(active):
             return True
         keep = np.ones(len(active), dtype=bool)
@@ -281,10 +282,9 @@ def _advance(runs: Sequence[RunInputs], recorders: Sequence[Sequence[FrameRecord
 
     while True:
         history.add(active, state, value, duration)
-        if live:  # the recorders that want this step
-            for i, b in enumerate(active.tolist()):
-                for recorder in [r for r in own_recorders[b] if r.wants(step)]:
-                    recorder.add(step, state.run(i))
+        for feed in fed:  # the recorders that want this step, of the runs still going
+            if step % feed.every == 0:
+                feed.add(step, state, *feed.present(active))
         before = history.objective_at(step - stop.stall_steps, active) if step >= stop.stall_steps else None
         if batched:
             for i, status, message in stop.stops(step, value, state.time, before, open_loop):
