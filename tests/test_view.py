@@ -1,5 +1,6 @@
-"""`swarmctl view`: the recordings of a results directory combined into one .rrd or opened in the
-viewer; bad input and a missing display exit 2 with one line."""
+"""`swarmctl view`: a run's recording, or the comparison of several (one recording per file, which the
+viewer opens), written to an .rrd or opened in the viewer; bad input and a missing display exit 2 with
+one line."""
 
 from __future__ import annotations
 
@@ -11,8 +12,11 @@ import pytest
 
 pytest.importorskip("rerun")
 
+import numpy as np
 from helpers import EXPERIMENTS, invoke, run_spec
 from rerun.chunk import RrdReader
+
+from swarmctl.io.recording_compare import conditions, quantile_lines
 
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -36,19 +40,45 @@ def _names(path: Path) -> dict[str, str]:
     return names
 
 
-def test_out_combines_every_selected_recording_with_its_name(results, tmp_path):
+def test_out_writes_one_recording_the_viewer_opens_the_comparison(results, tmp_path):
+    # The viewer shows one recording of a file that holds several: the comparison is a file alone.
     out = tmp_path / "all.rrd"
     result = invoke("view", results, "--out", out, allow_traceback=False)
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == 0 and "comparison of 2 runs" in result.output, result.output
     verify = subprocess.run([str(RERUN), "rrd", "verify", str(out)], capture_output=True, text=True, timeout=60,
                             check=False)
     assert verify.returncode == 0, verify.stderr
-    names = _names(out)
-    assert sorted(n for n in names.values() if "compared" not in n) == ["greedy [exact] grid 0 rep 0",
-                                                                       "greedy [nelder_mead] grid 0 rep 0"]
-    (compare,) = [s for s in RrdReader(out).recordings() if s.application_id == "swarmctl-compare"]
+    (compare,) = RrdReader(out).recordings()
+    assert compare.application_id == "swarmctl-compare"
     entities = {c.entity_path for c in RrdReader(out).stream(store=compare).to_chunks()}
-    assert {"/compare/grid_0/exact/0", "/compare/grid_0/nelder_mead/0"} <= entities
+    for variant in ("exact", "nelder_mead"):
+        assert {f"/compare/condition_0/{variant}/{line}" for line in ("median", "band", "runs")} <= entities
+    assert "/compare/condition_0/tol_0" in entities
+
+
+def test_quantiles_hold_each_run_at_its_last_value():
+    runs = [np.array([3.0, 2.0, 1.0]), np.array([5.0, 4.0]), np.array([1.0, 1.0, 1.0, 1.0])]
+    low, median, high = quantile_lines(runs, np.arange(4))
+    # step 3: the first run holds 1, the second 4, the third is at 1 -> sorted [1, 1, 4]
+    np.testing.assert_allclose([low[3], median[3], high[3]], [1.0, 1.0, 1.0 + 0.8 * 3.0])
+    np.testing.assert_allclose(median, [3.0, 2.0, 1.0, 1.0])
+    np.testing.assert_allclose(low[0], 1.0 + 0.2 * 2.0)  # [1, 3, 5] at the 10 % point
+
+
+def test_a_variant_is_drawn_under_the_values_it_ran_with():
+    # An unperturbed variant of a noise sweep ran with sigma 0 at every grid point: one condition.
+    rows = [{"variant": "unperturbed", "noise_thrust_sigma": 0.0}, {"variant": "perturbed", "noise_thrust_sigma": 0.0},
+            {"variant": "unperturbed", "noise_thrust_sigma": 0.0}, {"variant": "perturbed", "noise_thrust_sigma": 0.1}]
+    found = conditions(rows, ["noise_thrust_sigma"])
+    assert list(found) == [(0.0,), (0.1,)] and [len(v) for v in found.values()] == [3, 1]
+
+
+def test_one_run_without_a_recording_exits_2(tmp_path):
+    out = tmp_path / "plain"
+    run_spec(EXPERIMENTS / "greedy.yaml", out, "controller.max_steps=5", "record.rerun=none")
+    result = invoke("view", out, "--variant", "exact", "--out", tmp_path / "x.rrd", allow_traceback=False)
+    assert result.exit_code == 2 and "no recording" in result.output and not (tmp_path / "x.rrd").exists()
+    assert invoke("view", out, "--out", tmp_path / "y.rrd").exit_code == 0  # two runs: compared from their steps
 
 
 def test_a_variant_alone(results, tmp_path):

@@ -1,9 +1,10 @@
-"""``swarmctl view``: the recordings of a results directory in one viewer, or in one ``.rrd``;
+"""``swarmctl view``: a run's recording, or the comparison of several, in the viewer or in one ``.rrd``;
 registered on :data:`swarmctl.cli.common.app` (docs/recordings.md)."""
 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -12,6 +13,7 @@ from typing import Annotated
 import typer
 
 from swarmctl.core.errors import SwarmctlError
+from swarmctl.io.atomic import atomic_path
 
 from .common import app, err, out
 
@@ -24,57 +26,59 @@ def view(
                                                          metavar="NAME")] = None,
     run: Annotated[list[str] | None, typer.Option("--run", help="Only this run key (repeatable).",
                                                      metavar="KEY")] = None,
-    out_file: Annotated[Path | None, typer.Option("--out", help="Write one combined .rrd instead of opening "
-                                                     "the viewer.", metavar="FILE.rrd")] = None,
-    web: Annotated[bool, typer.Option("--web", help="Open them in the web viewer (`rerun --web-viewer`): for a "
+    out_file: Annotated[Path | None, typer.Option("--out", help="Write the .rrd that would be opened instead of "
+                                                     "opening the viewer.", metavar="FILE.rrd")] = None,
+    web: Annotated[bool, typer.Option("--web", help="Open it in the web viewer (`rerun --web-viewer`): for a "
                                       "machine without a display.")] = False,
 ) -> None:
-    """Open the recordings of a results directory side by side in the Rerun viewer, or write
-    them into one .rrd. Each recording is named `EXPERIMENT [VARIANT] grid G rep R`; with more
-    than one run, a comparison recording overlays log10 V of the runs of each grid point.
+    """Open the selected runs of a results directory in the Rerun viewer: one run, its recording;
+    several, a comparison of their objectives (median, 10-90 % band and the runs of each variant,
+    one view per condition, from the steps table: no recording needed). A run's own recording is
+    `rerun RESULTS_DIR/recordings/KEY.rrd`, or `swarmctl view RESULTS_DIR --run KEY`.
 
     Without a display use --web (serves the web viewer; open the address it prints) or --out
     (then copy the file, or `rerun --serve-web` on the remote machine and connect).
 
-    Example: `swarmctl view results/greedy`; `swarmctl view results/perturbation --variant greedy
-    --out compare.rrd`; `swarmctl view results/greedy --web`
+    Example: `swarmctl view results/perturbation`; `swarmctl view results/perturbation --variant perturbed
+    --out compare.rrd`; `swarmctl view results/greedy --variant exact --web`
     """
-    from swarmctl.io.recording_compare import combine, rerun_binary, select_runs, write_compare
+    from swarmctl.io.recording_compare import rerun_binary, select_runs, write_compare
     from swarmctl.io.store import ResultsDir
+    from swarmctl.io.tables import param_column
     from swarmctl.io.verify import read_dataset
 
     if out_file is not None and out_file.suffix != ".rrd":
         raise SwarmctlError(f"--out: expected a FILE.rrd, got {out_file}")
     if out_file is None and not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise SwarmctlError("no display (DISPLAY is not set): use --web to serve the web viewer, or --out FILE.rrd "
-                            "to write one file to open elsewhere")
+                            "to write the file to open elsewhere")
     runs = read_dataset(results_dir, "runs")
     manifest = ResultsDir(results_dir).manifest() or {}
     rows = select_runs(runs, list(variant or []), list(run or []))
-    recorded = [r for r in rows if r["recording"] and (results_dir / r["recording"]).is_file()]
-    if not recorded:
-        raise SwarmctlError(f"RESULTS_DIR: no recordings among the {len(rows)} selected runs of {results_dir} "
-                            "(record.rerun in the spec says which runs write one)")
     experiment = manifest.get("experiment", results_dir.name)
-    paths = [results_dir / r["recording"] for r in recorded]
     with tempfile.TemporaryDirectory(prefix="swarmctl-view-") as scratch:
-        if len(rows) > 1:
-            steps = read_dataset(results_dir, "steps", ["run_key", "step", "t", "objective"])
-            if steps is not None:
-                compare = Path(scratch) / "compare.rrd"
-                plan = ResultsDir(results_dir).plan_points()
-                words = {point: ", ".join(f"{k}={v}" for k, v in sorted(params.items()))
-                         for point, params in plan.items()}  # each grid point's parameters, in its view's title
-                write_compare(compare, experiment, rows, steps, words)
-                paths.append(compare)
+        if len(rows) == 1:
+            (row,) = rows
+            if not row["recording"] or not (results_dir / row["recording"]).is_file():
+                raise SwarmctlError(f"RESULTS_DIR: run {row['run_key']} of {results_dir} has no recording "
+                                    "(record.rerun in the spec says which runs write one)")
+            shown, what = results_dir / row["recording"], f"the recording of run {row['run_key']}"
+        else:
+            steps = read_dataset(results_dir, "steps", ["run_key", "step", "objective"])
+            if steps is None or not rows:
+                raise SwarmctlError(f"RESULTS_DIR: no steps to compare among the {len(rows)} selected runs of "
+                                    f"{results_dir}")
+            shown, what = Path(scratch) / "compare.rrd", f"the comparison of {len(rows)} runs"
+            axes = (manifest.get("grid") or {}).get("axes") or {}
+            write_compare(shown, experiment, rows, steps, {key: param_column(key) for key in axes})
         if out_file is not None:
-            combine(paths, out_file)
-            out.print(f"wrote {out_file} ({len(recorded)} recordings{' and the comparison' if len(rows) > 1 else ''}); "
-                      f"view: rerun {out_file}", markup=False)
+            with atomic_path(out_file) as tmp:
+                shutil.copyfile(shown, tmp)
+            out.print(f"wrote {out_file} ({what}); view: rerun {out_file}", markup=False)
             if not web:
                 return
-            paths = [out_file]
-        command = [rerun_binary(), *(["--web-viewer"] if web else []), *map(str, paths)]
+            shown = out_file
+        command = [rerun_binary(), *(["--web-viewer"] if web else []), str(shown)]
         if web:
             err.print("serving the web viewer (open the address rerun prints; Ctrl-C stops it)", markup=False)
         try:

@@ -1,29 +1,43 @@
-"""Several runs of a results directory in one viewer: which recordings, a comparison recording
-of their objectives, and one combined ``.rrd`` (``swarmctl view``, docs/recordings.md).
+"""Several runs of a results directory compared in one recording (``swarmctl view``, docs/recordings.md).
 
-The comparison recording (application id ``swarmctl-compare``, so its blueprint is its own) holds
-``compare/grid_<i>/<variant>/<rep>``: ``Scalars`` of log10 V of each selected run on the ``step``
-and ``t`` timelines, from the steps dataset; one time series view per grid point overlays its
-runs. Combining is ``rerun rrd merge``, which keeps every recording (and its name) apart.
+The comparison recording (application id ``swarmctl-compare``, so that its blueprint is its own)
+draws log10 V on the ``step`` timeline from the steps dataset, one time series view per
+condition: the values the runs recorded for the swept keys, so that a variant that sets a swept
+key (an unperturbed variant of a noise sweep) is drawn with the value it ran with, not under the
+grid's. In each view, per variant in one colour: the median over its runs and the 10 % and 90 %
+quantiles, every run faint behind them (at most :data:`FAINT_RUNS` of them, evenly chosen), and
+the tolerance. A run that has ended keeps its last value, so the quantiles at a step are over
+every run of the variant (a run that converged stays below tol). The views share their axes.
+
+The viewer shows one recording of a file that holds several (``rerun rrd merge``), so the
+comparison is a file of its own.
 """
 
 from __future__ import annotations
 
-import subprocess
 import sys
+import warnings
 from pathlib import Path
 from shutil import which
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.compute as pc
 import rerun as rr
 
 from swarmctl.core.errors import BadInput
 
-from .atomic import atomic_path
-from .recording import timeline_times
 from .recording_layout import compare_blueprint
+
+#: Runs drawn faint behind the median and band of a variant in a view: enough to see the spread
+#: and the outliers, few enough that a sweep of thousands of runs opens in seconds.
+FAINT_RUNS = 40
+#: Points of each line: the steps are thinned evenly beyond this.
+LINE_POINTS = 2_000
+#: One colour per variant, in the order the variants come (matplotlib's tab10).
+PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
 
 
 def rerun_binary() -> str:
@@ -40,7 +54,7 @@ def rerun_binary() -> str:
 def select_runs(runs: pa.Table, variants: list[str], keys: list[str]) -> list[dict]:
     """The runs table's rows (as dicts, in table order) of the given variants and run keys (all
     when none is given); ``BadInput`` for a name the table does not hold."""
-    rows = runs.select(["run_key", "variant", "grid_index", "repetition", "recording"]).to_pylist()
+    rows = runs.to_pylist()
     known_variants = sorted({str(r["variant"]) for r in rows if r["variant"] is not None})
     for variant in variants:
         if variant not in known_variants:
@@ -53,43 +67,97 @@ def select_runs(runs: pa.Table, variants: list[str], keys: list[str]) -> list[di
     return [r for r in rows if (not variants or r["variant"] in variants) and (not keys or r["run_key"] in keys)]
 
 
-def write_compare(path: Path, experiment: str, rows: list[dict], steps: pa.Table,
-                  grid_words: dict[int, str]) -> None:
-    """The comparison recording of ``rows`` (runs table rows) from the steps dataset."""
+def conditions(rows: list[dict], swept: list[str]) -> dict[tuple, list[dict]]:
+    """The runs of each condition: the values the run recorded for the swept keys ``swept`` (runs
+    table columns), in the order conditions first come."""
+    found: dict[tuple, list[dict]] = {}
+    for row in rows:
+        found.setdefault(tuple(row.get(column) for column in swept), []).append(row)
+    return found
+
+
+def quantile_lines(values: list[np.ndarray], points: np.ndarray) -> np.ndarray:
+    """``(3, len(points))``: the 10 %, 50 % and 90 % quantiles over runs of ``values`` (one array per
+    run, indexed by step) at the steps ``points``, a run that ended holding its last value; NaN
+    values (log10 of V = 0) are left out."""
+    table = np.stack([run[np.minimum(points, len(run) - 1)] for run in values])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a step where every run is NaN stays NaN
+        return np.nanpercentile(table, [10, 50, 90], axis=0)
+
+
+def _log_objectives(steps: pa.Table, keys: list[str]) -> dict[str, np.ndarray]:
+    """log10 V of each run, by step (NaN where V <= 0)."""
+    table = steps.filter(pc.is_in(steps.column("run_key"), value_set=pa.array(keys)))
+    frame = table.select(["run_key", "step", "objective"]).to_pandas().sort_values(["run_key", "step"], kind="stable")
+    out = {}
+    for key, group in frame.groupby("run_key", sort=False):
+        values = group["objective"].to_numpy(dtype=np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out[str(key)] = np.where(values > 0, np.log10(values), np.nan)
+    return out
+
+
+def write_compare(path: Path, experiment: str, rows: list[dict], steps: pa.Table, swept: dict[str, str]) -> None:
+    """The comparison recording of ``rows`` (runs table rows) from the steps dataset; ``swept``
+    maps each swept key path to its runs table column."""
+    logs = _log_objectives(steps, [r["run_key"] for r in rows])
+    rows = [r for r in rows if r["run_key"] in logs]
+    variants = list(dict.fromkeys(str(r["variant"]) if r["variant"] is not None else "run" for r in rows))
+    colour = {v: PALETTE[i % len(PALETTE)] for i, v in enumerate(variants)}
+    groups = conditions(rows, list(swept.values()))
+    names = [", ".join(f"{key.rsplit('.', 1)[-1]} = {value}" for key, value in zip(swept, values, strict=True))
+             for values in groups]
+    finite = np.concatenate([v[np.isfinite(v)] for v in logs.values()] + [np.log10(_tols(rows))])
+    low, high = (float(finite.min()), float(finite.max())) if len(finite) else (-1.0, 1.0)
+    pad = 0.04 * max(high - low, 1e-6)
     rec = rr.RecordingStream(application_id="swarmctl-compare", recording_id=f"{experiment}-compare")
-    grids = sorted({int(r["grid_index"]) for r in rows})
     try:
-        rec.save(path, default_blueprint=compare_blueprint([(g, grid_words.get(g, "")) for g in grids]))
+        rec.save(path, default_blueprint=compare_blueprint(names or [""], (low - pad, high + pad),
+                                                                  max(len(v) for v in logs.values()) - 1))
         rec.send_recording_name(f"{experiment}: objectives compared ({len(rows)} runs)")
-        keys = pa.array([r["run_key"] for r in rows])
-        mask = pc.is_in(steps.column("run_key"), value_set=keys)
-        table = steps.filter(mask).select(["run_key", "step", "t", "objective"]).to_pandas()
-        for row, (key, group) in _by_run(rows, table.sort_values(["run_key", "step"], kind="stable")):
-            values = group["objective"].to_numpy(dtype=np.float64)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                log_v = np.where(values > 0, np.log10(values), np.nan)
-            t, _ = timeline_times(group["t"].to_numpy())
-            variant = row["variant"] if row["variant"] is not None else "run"
-            entity = f"compare/grid_{row['grid_index']}/{variant}/{row['repetition']}"
-            rec.log(entity, rr.SeriesLines(names=f"{variant} rep {row['repetition']} ({key})"), static=True)
-            rec.send_columns(entity, indexes=[rr.TimeColumn("step", sequence=group["step"].to_numpy()),
-                                              rr.TimeColumn("t", duration=t)],
-                             columns=rr.Scalars.columns(scalars=log_v), strict=True)
+        for index, runs in enumerate(groups.values()):
+            _condition(rec, f"compare/condition_{index}", runs, logs, colour)
         rec.flush()
     finally:
         rec.disconnect()
 
 
-def _by_run(rows: list[dict], table):
-    groups = dict(tuple(table.groupby("run_key", sort=False)))
-    return [(row, (row["run_key"], groups[row["run_key"]])) for row in rows if row["run_key"] in groups]
+def _tols(rows: list[dict]) -> np.ndarray:
+    tols = pd.Series([r.get("spec.controller.tol") for r in rows], dtype="float64")
+    return tols[tols > 0].to_numpy()
 
 
-def combine(paths: list[Path], out: Path) -> None:
-    """One ``.rrd`` holding every recording of ``paths`` (``rerun rrd merge``), written atomically."""
-    with atomic_path(out) as tmp:
-        done = subprocess.run([rerun_binary(), "rrd", "merge", *map(str, paths), "-o", str(tmp)],
-                              capture_output=True, text=True, timeout=600, check=False)
-        if done.returncode != 0:
-            last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
-            raise BadInput(f"--out: rerun rrd merge failed: {last}")
+def _condition(rec: rr.RecordingStream, root: str, runs: list[dict], logs: dict[str, np.ndarray],
+               colour: dict[str, tuple[int, int, int]]) -> None:
+    """One view's lines: per variant its faint runs, band and median; the tolerances."""
+    last = max(len(logs[r["run_key"]]) for r in runs) - 1
+    points = np.unique(np.linspace(0, last, min(last + 1, LINE_POINTS)).round().astype(np.int64))
+    timeline = [rr.TimeColumn("step", sequence=points)]
+    by_variant: dict[str, list[dict]] = {}
+    for row in runs:
+        by_variant.setdefault(str(row["variant"]) if row["variant"] is not None else "run", []).append(row)
+    for variant, own in by_variant.items():
+        values = [logs[r["run_key"]] for r in own]
+        faint = [values[i] for i in np.unique(np.linspace(0, len(values) - 1, min(len(values), FAINT_RUNS)).round()
+                                               .astype(int))]
+        r, g, b = colour[variant]
+        entity = f"{root}/{variant}"
+        rec.log(f"{entity}/runs", rr.SeriesLines(colors=[(r, g, b, 70)] * len(faint), widths=[0.75] * len(faint),
+                                                  names=[f"{variant} runs"] * len(faint)), static=True)
+        rec.send_columns(f"{entity}/runs", indexes=timeline, columns=rr.Scalars.columns(
+            scalars=np.stack([run[np.minimum(points, len(run) - 1)] for run in faint], axis=1)), strict=True)
+        low, median, high = quantile_lines(values, points)
+        rec.log(f"{entity}/band", rr.SeriesLines(colors=[(r, g, b, 200)] * 2, widths=[1.25] * 2,
+                                                  names=[f"{variant} 10-90 %"] * 2), static=True)
+        rec.send_columns(f"{entity}/band", indexes=timeline,
+                         columns=rr.Scalars.columns(scalars=np.stack([low, high], axis=1)), strict=True)
+        rec.log(f"{entity}/median", rr.SeriesLines(colors=(r, g, b), widths=3.0,
+                                                    names=f"{variant} median of {len(own)}"), static=True)
+        rec.send_columns(f"{entity}/median", indexes=timeline, columns=rr.Scalars.columns(scalars=median),
+                         strict=True)
+    for i, tol in enumerate(sorted(set(_tols(runs).tolist()))):
+        rec.log(f"{root}/tol_{i}", rr.SeriesLines(colors=(200, 200, 200), widths=1.0, names=f"tol {tol:g}"),
+                static=True)
+        rec.send_columns(f"{root}/tol_{i}", indexes=[rr.TimeColumn("step", sequence=[0, last])],
+                         columns=rr.Scalars.columns(scalars=np.log10([tol, tol])), strict=True)

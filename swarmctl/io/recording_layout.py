@@ -54,8 +54,16 @@ def recording_blueprint() -> rrb.Blueprint:
     )
 
 
-def compare_blueprint(grids: list[tuple[int, str]]) -> rrb.Blueprint:
-    """One time series view per grid point ``(index, its parameters in words)``, in a grid."""
-    views = [rrb.TimeSeriesView(origin=f"compare/grid_{i}", name=f"log10 V, grid {i}" + (f": {words}" if words else ""))
-             for i, words in grids]
-    return rrb.Blueprint(rrb.Grid(*views) if len(views) > 1 else views[0], rrb.TimePanel(timeline="step"))
+def compare_blueprint(names: list[str], y_range: tuple[float, float], last_step: int) -> rrb.Blueprint:
+    """One time series view per condition (its swept values in words), in a grid, on shared axes:
+    the same log10 V range in every view, and time axes linked; the legend in the top right
+    corner, which log10 V leaves empty as it falls; the side panels folded."""
+    steps = rr.encodings.TimeRange(start=rr.TimeRangeBoundary.absolute(seq=0),
+                                   end=rr.TimeRangeBoundary.absolute(seq=last_step))
+    views = [rrb.TimeSeriesView(origin=f"compare/condition_{i}", name=f"log10 V: {words}" if words else "log10 V",
+                                axis_y=rrb.ScalarAxis(range=y_range),
+                                axis_x=rrb.TimeAxis(view_range=steps, zoom_lock=False),
+                                plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop, visible=True))
+             for i, words in enumerate(names)]
+    return rrb.Blueprint(rrb.Grid(*views) if len(views) > 1 else views[0], rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"), rrb.TimePanel(timeline="step", state="collapsed"))
