@@ -15,7 +15,7 @@ import pytest
 from helpers import EXPERIMENTS, ROOT, invoke
 
 from swarmctl.io import dictionary
-from swarmctl.io.records import parse_record
+from swarmctl.io.records import RunRecord, parse_record
 from swarmctl.io.tables import RUNS_SCHEMA
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR, STATUS_MEANINGS, STATUSES
 
@@ -29,9 +29,14 @@ def record(status: str) -> dict:
             "error": None, "metrics": {}, "recorded": False, "engine": "single", "batch_size": 1}
 
 
+def signed(fields: dict) -> str:
+    """The record line of ``fields`` with the digest a record carries (``RunRecord.line``)."""
+    return RunRecord.model_validate_json(json.dumps(fields)).line().decode()
+
+
 @pytest.mark.parametrize("status", STATUSES)
 def test_a_record_of_every_status_is_valid(status):
-    assert parse_record(json.dumps(record(status)))[1] is None
+    assert parse_record(signed(record(status)))[1] is None
 
 
 def test_a_record_of_another_status_is_not_and_the_problem_names_them_all():

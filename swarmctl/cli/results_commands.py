@@ -82,6 +82,7 @@ def show(
     dataset = read_dataset(results_dir, "runs")
     if dataset is None:  # read_dataset refuses a directory without runs: never None for it
         raise SwarmctlError(f"RESULTS_DIR: expected a results directory with a runs dataset, got {results_dir}")
+    read_dataset(results_dir, "steps", columns=["run_key"])  # what the runs summarise: damage is exit 1
     declare_recorded(ResultsDir(results_dir).manifest())  # plugins' metrics are no swept parameters
     runs = dataset.to_pandas()
     every_run = runs_only or runs["repetition"].max() == 0

@@ -13,7 +13,6 @@ not recorded (docs/signals.md).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import threading
 from collections.abc import Callable
@@ -32,7 +31,7 @@ from swarmctl.io.atomic import write_with
 from swarmctl.io.checksums import sha256_of
 from swarmctl.io.manifest import HISTORY, append_history, write_manifest
 from swarmctl.io.records import RunRecord
-from swarmctl.io.store import PLAN, Committed, Damaged, Refused, ResultsDir
+from swarmctl.io.store import PLAN, Committed, Damaged, Refused, ResultsDir, keys_digest
 from swarmctl.io.verify import inspect, refuse_foreign
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
@@ -103,9 +102,7 @@ def _trusted(store: ResultsDir, manifest: dict | None, keys: list[str]) -> tuple
     report = inspect(store, manifest, keys)
     for key in report.lost:
         report.committed.records.pop(key, None)
-    repair = {"record": "the run is computed again", "lost": "the run is computed again",
-              "dataset": "not read: the datasets are rebuilt", "checksums": "rewritten by this compaction"}
-    lines = [f"{p.path}: {p.what}; {repair[p.kind]}" for p in report.of(*repair)]
+    lines = [f"{p.path}: {p.what}; {p.repair}" for p in report.problems if p.repair]
     return report.committed, list(dict.fromkeys(lines))
 
 
@@ -311,8 +308,8 @@ def compact_results(out_dir: Path) -> tuple[int, int]:
         refuse_foreign(out_dir)
         keys = store.plan_keys(manifest)
         report = inspect(store, manifest, keys)
-        if report.lost or report.of("record"):
-            raise Damaged(list(dict.fromkeys(p.line() for p in report.of("record", "dataset", "lost"))))
+        if report.blocking:
+            raise Damaged(report.blocking)
         trajectories = (out_dir / "trajectories" / "part-00000.parquet").exists() or any(
             out_dir.glob("parts/*/trajectories.parquet"))
         done = _compact(store, keys, report.committed, axes=manifest["grid"]["axes"], trajectories=trajectories)
@@ -332,7 +329,7 @@ def plan_table(plan: RunPlan) -> pa.Table:
 
 def plan_digest(plan: RunPlan) -> str:
     """What identifies a plan's runs (their keys, in order), to tell whether the plan changed."""
-    return "keys:" + hashlib.sha256("\n".join(plan.keys).encode()).hexdigest()
+    return keys_digest(plan.keys)
 
 
 def _write_manifest(store: ResultsDir, plan: RunPlan, base: dict, first: dict | None, started_at: datetime,

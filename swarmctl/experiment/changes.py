@@ -9,8 +9,9 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from swarmctl.io.records import UNHASHED
+
 from .source import shown
-from .spec import UNHASHED
 
 _ABSENT = object()
 

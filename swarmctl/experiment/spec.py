@@ -10,7 +10,6 @@ a valid spec is.
 from __future__ import annotations
 
 import difflib
-import hashlib
 import json
 import math
 import re
@@ -23,6 +22,7 @@ from swarmctl.control import registry
 from swarmctl.control.settings import ControllerSettings
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.core.strict import StrictModel
+from swarmctl.io.records import spec_hash_of
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
 
@@ -268,7 +268,6 @@ class RecordSpec(StrictModel):
 
 
 #: Not part of the spec hash: a directory's grid may grow, and limits bound what may run.
-UNHASHED = frozenset({"sweep", "repetitions", "limits"})
 
 #: Seeds go to numpy's SeedSequence (any size) and to the int64 ``seed`` column of the runs table.
 SEED_BOUND = 2**63
@@ -380,7 +379,7 @@ class ExperimentSpec(StrictModel):
         (``sweep``, ``repetitions``): a results directory belongs to one base experiment, and
         growing its grid or its repetitions reuses every run already done (runs are
         identified by their run keys)."""
-        return hashlib.sha256(self.canonical_json(UNHASHED).encode()).hexdigest()[:16]
+        return spec_hash_of(self.model_dump(mode="json"))
 
 
 def refresh() -> None:

@@ -25,8 +25,10 @@ from typing import Any
 import pyarrow as pa
 
 from swarmctl.io import tables
-from swarmctl.io.records import RunRecord
-from swarmctl.io.store import ResultsDir
+from swarmctl.io.checksums import entry_of
+from swarmctl.io.digest import no_rows, run_digests
+from swarmctl.io.records import FileDigest, RowsDigest, RunRecord
+from swarmctl.io.store import SCHEMAS, TABLES, ResultsDir
 from swarmctl.sim.loop import RunResult, simulate_runs
 from swarmctl.sim.runs import NotBatchable, identical_inputs
 from swarmctl.sim.stop import FAILED
@@ -69,7 +71,8 @@ def _unpickle(out: str, spec_hash: str, used: tuple[dict[str, Any], ...], tasks:
 def record_of(task: RunTask, spec_hash: str, status: str, message: str, started_at: datetime, *,
               result: RunResult | None = None, wall_seconds: float = 0.0, error: str | None = None,
               recorded: int | None = None, trajectory_every: int | None = None, engine: str = "single",
-              batch_size: int = 1, cause: str | None = None, values: dict[str, Any] | None = None) -> RunRecord:
+              batch_size: int = 1, cause: str | None = None, values: dict[str, Any] | None = None,
+              recording: FileDigest | None = None) -> RunRecord:
     """The record of a run of ``task``; ``recorded``: the agents its recording shows (None: no recording)."""
     spec = task.spec
     return RunRecord(
@@ -84,7 +87,7 @@ def record_of(task: RunTask, spec_hash: str, status: str, message: str, started_
         wall_seconds=wall_seconds, started_at=started_at, error=error,
         metrics=dict(result.metrics) if result is not None else {}, recorded=recorded is not None,
         trajectory_every=trajectory_every, recording_agents=recorded, engine=engine, batch_size=batch_size,
-        cause=cause)
+        cause=cause, recording_file=recording)
 
 
 def failure(task: RunTask, spec_hash: str, exc: BaseException) -> RunRecord:
@@ -131,6 +134,24 @@ class _Rows:
         if self.trajectories is not None:
             self.trajectories.close()
 
+    def digested(self, records: list[RunRecord]) -> list[RunRecord]:
+        """The records with the count and digest of each run's rows, read back from the parts just written
+        (``swarmctl.io.digest``: what ``swarmctl check`` compares with the rows present)."""
+        found = {name: run_digests(path, SCHEMAS[name]) for name in TABLES
+                 if (path := self.store.parts / self.batch.id / f"{name}.parquet").is_file()}
+        done = []
+        for record in records:
+            if record.status == FAILED:
+                done.append(record)
+                continue
+            names = [n for n in TABLES if n in found and (n != "trajectories" or record.trajectory_every is not None)]
+            digests = {}
+            for name in names:
+                count, sha256 = found[name].get(record.run_key) or no_rows(SCHEMAS[name])
+                digests[name] = RowsDigest(rows=count, sha256=sha256)
+            done.append(record.model_copy(update={"rows": digests}))
+        return done
+
     def abort(self) -> None:
         if self.trajectories is not None:
             self.trajectories.abort()
@@ -158,6 +179,7 @@ def run_batch(batch: Batch, on_runs: Callable[[list[RunRecord]], None] | None = 
             if on_runs is not None:
                 on_runs(done)
         rows.write()
+        records = rows.digested(records)
     except Exception as exc:  # noqa: BLE001 - the runs are fine, their files are not: record why
         rows.abort()
         message = f"writing outputs: {type(exc).__name__}: {exc}"
@@ -169,7 +191,7 @@ def run_batch(batch: Batch, on_runs: Callable[[list[RunRecord]], None] | None = 
         if records:
             try:
                 rows.write()
-                store.commit(batch.id, records)
+                store.commit(batch.id, rows.digested(records))
                 kept = True
             except Exception:  # noqa: BLE001 - then they are not kept: the interrupt is what is reported
                 pass
@@ -225,19 +247,22 @@ def _finish(task: RunTask, batch: Batch, rows: _Rows, result: RunResult, goal, s
             seconds: float, engine: str, size: int, values: dict[str, Any]) -> RunRecord:
     """A computed run's recording and record."""
     spec, message = task.spec, result.message
-    recorded = None
+    recorded = recording = None
     if shown is not None:
         # The recording is a view of the run, not its result: if it cannot be written the
         # run keeps its status, and its message says why there is no recording.
         try:
             from swarmctl.io.recording import write_recording  # rerun-sdk loads slowly; only when recording
 
-            write_recording(rows.store.recordings / f"{task.key}.rrd", result, run_key=task.key,
+            path = rows.store.recordings / f"{task.key}.rrd"
+            write_recording(path, result, run_key=task.key,
                             experiment=spec.experiment, description=spec.description, variant=task.variant,
                             grid_index=task.grid_index, repetition=task.repetition, goal=goal,
                             tol=spec.controller.tol)
             recorded = spec.swarm.n if shown.agents is None else len(shown.agents)
+            recording = FileDigest(**entry_of(path))
         except Exception as exc:  # noqa: BLE001 - any failure of the viewer's writer
             message = f"{message}; no recording: {type(exc).__name__}: {exc}"
     return record_of(task, batch.spec_hash, result.status, message, started_at, result=result, wall_seconds=seconds,
-                     recorded=recorded, trajectory_every=_every(spec), engine=engine, batch_size=size, values=values)
+                     recorded=recorded, trajectory_every=_every(spec), engine=engine, batch_size=size, values=values,
+                     recording=recording)

@@ -87,6 +87,10 @@ class Checksums:
         if self.files.pop(name, None) is not None or self.pending.pop(name, None) is not None:
             self.save()
 
+    def has(self, name: str) -> bool:
+        """Whether a sum is recorded for the file ``name``."""
+        return name in self.files or name in self.pending
+
     def matches(self, name: str) -> bool | None:
         """Whether the file ``name`` has a sum it matches; None when no sum is recorded for it."""
         known = [e for e in (self.files.get(name), self.pending.get(name)) if e is not None]

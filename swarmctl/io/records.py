@@ -9,6 +9,8 @@ record (``{}``, a list, a number where text belongs) is damage, never "done":
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
 from datetime import datetime
 from typing import Annotated, Any
@@ -38,6 +40,30 @@ def _status(value: str) -> str:
 def _run_key(value: str) -> str:
     if not KEY.fullmatch(value):
         raise ValueError(f"expected run_key of 16 hex digits, got {value[:40]!r}")
+    return value
+
+
+class RowsDigest(BaseModel):
+    """A run's rows in one dataset: how many, and their digest (``swarmctl.io.digest``)."""
+
+    model_config = ConfigDict(strict=True, frozen=True, extra="forbid")
+
+    rows: int = Field(ge=0)
+    sha256: Annotated[str, AfterValidator(lambda v: _hex(v, 32))]
+
+
+class FileDigest(BaseModel):
+    """A file the run wrote beside its rows (its recording): its size and SHA-256."""
+
+    model_config = ConfigDict(strict=True, frozen=True, extra="forbid")
+
+    bytes: int = Field(ge=0)
+    sha256: Annotated[str, AfterValidator(lambda v: _hex(v, 64))]
+
+
+def _hex(value: str, digits: int) -> str:
+    if not re.fullmatch(f"[0-9a-f]{{{digits}}}", value):
+        raise ValueError(f"expected {digits} hex digits, got {value[:40]!r}")
     return value
 
 
@@ -93,6 +119,11 @@ class RunRecord(BaseModel):
     metrics: dict[str, float | int | str | None] = Field(default_factory=dict, description="the controller's report")
     recorded: bool = Field(description="whether the run has a Rerun recording")
     cause: str | None = Field(None, description="'outputs': the run failed only in writing its files")
+    rows: dict[str, RowsDigest] = Field(default_factory=dict, description="dataset -> the run's rows in it "
+                                        "(steps, goals, agents, and trajectories when written): count and digest")
+    recording_file: FileDigest | None = Field(None, description="the recording's size and SHA-256 (null without one)")
+    digest: str | None = Field(None, description="SHA-256 (32 hex digits) of the record's other fields, as "
+                                                 "written: an edited record does not match it")
 
     @property
     def converged(self) -> bool:
@@ -108,9 +139,13 @@ class RunRecord(BaseModel):
         failed, not the run, so a plain rerun computes it again."""
         return self.status == FAILED and self.cause == "outputs"
 
+    def content_digest(self) -> str:
+        """The digest of every field but ``digest``, as its line holds them."""
+        return hashlib.sha256(self.model_dump_json(exclude={"digest"}).encode()).hexdigest()[:32]
+
     def line(self) -> bytes:
-        """The record as one line of a batch's ``records.jsonl``."""
-        return self.model_dump_json().encode() + b"\n"
+        """The record as one line of a batch's ``records.jsonl``, with its digest."""
+        return self.model_copy(update={"digest": self.content_digest()}).model_dump_json().encode() + b"\n"
 
 
 #: The runs table's columns derived from a record, and the column each follows.
@@ -162,11 +197,27 @@ def _problem(error: ValidationError) -> str:
 
 
 def parse_record(line: bytes | str) -> tuple[RunRecord | None, str | None]:
-    """``(record, None)`` for a valid JSON record, else ``(None, what is wrong)``."""
+    """``(record, None)`` for a valid JSON record whose digest matches its fields, else ``(None, what is wrong)``."""
     try:
-        return RunRecord.model_validate_json(line), None
+        record = RunRecord.model_validate_json(line)
     except ValidationError as exc:
         return None, _problem(exc)
+    if record.digest != record.content_digest():
+        got = "none" if record.digest is None else "another (a value of the line was changed)"
+        return None, f"expected the record's digest of run {record.run_key} to match its fields, got {got}"
+    return record.model_copy(update={"digest": None}), None  # the digest is the line's, checked
+
+
+#: The spec's keys that its hash leaves out: its grid (``sweep``, ``repetitions``) and ``limits``, which bound
+#: what may run, not what a run is (``ExperimentSpec.spec_hash``).
+UNHASHED = frozenset({"sweep", "repetitions", "limits"})
+
+
+def spec_hash_of(spec: dict) -> str:
+    """SHA-256 (first 16 hex digits) of a resolved spec (its JSON form) without the keys ``UNHASHED``: the
+    spec hash, from the spec itself or from a manifest's copy of it."""
+    kept = {key: value for key, value in spec.items() if key not in UNHASHED}
+    return hashlib.sha256(json.dumps(kept, sort_keys=True, separators=(",", ":")).encode()).hexdigest()[:16]
 
 
 #: The keys a manifest must have for its directory to be trusted, with their types.
@@ -186,4 +237,7 @@ def manifest_problem(manifest) -> str | None:
     runs = manifest["plan"].get("runs")
     if not isinstance(runs, int) or isinstance(runs, bool) or runs < 0:
         return f"expected plan.runs a count of runs, got {_kind(runs)}"
+    if spec_hash_of(manifest["spec"]) != manifest["spec_hash"]:
+        return f"expected spec_hash {manifest['spec_hash']} to be the hash of its spec, got a spec of hash " \
+               f"{spec_hash_of(manifest['spec'])} (the spec was changed)"
     return None

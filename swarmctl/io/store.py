@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import hashlib
 import json
 import os
 import re
@@ -84,7 +85,23 @@ class Committed:
     records: dict[str, RunRecord] = field(default_factory=dict)
     batch_of: dict[str, str] = field(default_factory=dict)
     problems: list[tuple[Path, str]] = field(default_factory=list)
+    #: Each damaged line: its file, its number and the run key it names (None when it names none).
+    damaged: list[tuple[Path, int, str | None]] = field(default_factory=list)
     untrusted: set[str] = field(default_factory=set)  # datasets whose file a check found damaged: never read
+
+
+def keys_digest(keys: list[str]) -> str:
+    """What identifies a plan's runs (their keys, in order): the manifest's ``plan.sha256_keys``."""
+    return "keys:" + hashlib.sha256("\n".join(keys).encode()).hexdigest()
+
+
+def _named_key(line: bytes) -> str | None:
+    """The run key a damaged record line still names, if any (its run is then known to be damaged)."""
+    try:
+        key = json.loads(line).get("run_key")
+    except (ValueError, AttributeError):
+        return None
+    return key if isinstance(key, str) and KEY.fullmatch(key) else None
 
 
 class ResultsDir:
@@ -188,6 +205,8 @@ class ResultsDir:
             keys = pq.read_table(path, columns=["run_key"])["run_key"].to_pylist()
             if len(keys) != expected["runs"]:
                 raise ValueError(f"expected {expected['runs']} runs, got {len(keys)}")
+            if expected.get("sha256_keys", keys_digest(keys)) != keys_digest(keys):
+                raise ValueError("expected the run keys whose digest manifest.json records, got others")
         except (OSError, ValueError, pa.ArrowException) as exc:
             raise Damaged([f"{path}: {exc}; the plan of {self.path} is lost: restore the file, or move the "
                            "directory away and rerun (its run records are reused), or pass --force to start "
@@ -231,6 +250,7 @@ class ResultsDir:
                 record, problem = parse_record(line)
                 if record is None:
                     found.problems.append((path, f"line {number}: {problem}"))
+                    found.damaged.append((path, number, _named_key(line)))
                     continue
                 known = found.records.get(record.run_key)
                 # A run computed again (damage, --retry-failed) has a later record in another batch.
@@ -360,6 +380,26 @@ class ResultsDir:
                 self._rewrite(part, SCHEMAS[part.stem], [(part, out)])
             else:
                 part.unlink()
+        self._drop_superseded(committed)
+
+    def _drop_superseded(self, committed: Committed) -> None:
+        """Drop the damaged record lines whose run was computed again since (its valid record is in a batch
+        committed after the damaged file last changed), so that a repaired directory checks clean."""
+        for path in dict.fromkeys(path for path, _, _ in committed.damaged):
+            try:
+                lines = path.read_bytes().splitlines(keepends=True)
+                since = path.stat().st_mtime_ns
+            except OSError:
+                continue
+            kept = []
+            for line in lines:
+                key = None if parse_record(line)[0] is not None else _named_key(line)
+                batch = committed.batch_of.get(key) if key in committed.records else None
+                if batch is None or batch == path.parent.name or \
+                        (self.parts / batch / RECORDS).stat().st_mtime_ns <= since:
+                    kept.append(line)
+            if len(kept) < len(lines):
+                write_bytes(path, b"".join(kept))
 
     def _rewrite(self, part: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]]) -> None:
         """Replace a batch's part with the rows of ``sources`` (which may include the part itself)."""
@@ -429,6 +469,12 @@ class ResultsDir:
         runs = self.path / "runs" / PART
         if not runs.is_file() or committed.untrusted:
             return True
+        try:
+            sums = Checksums.load(self.path)
+        except ChecksumsError:
+            return True
+        if any((self.path / name / PART).is_file() and not sums.has(f"{name}/{PART}") for name in DATASETS):
+            return True  # checksums.json lost or emptied: rewritten by the compaction
         if any(self._parts(name, [k for k in keys if k in committed.records and committed.records[k].status != FAILED],
                            committed) for name in TABLES):
             return True

@@ -14,9 +14,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swarmctl.io.checksums import NAME as CHECKSUMS
-from swarmctl.io.checksums import Checksums, ChecksumsError
-from swarmctl.io.records import RUNS_SCHEMA, RunRecord
-from swarmctl.io.rows import key_counts
+from swarmctl.io.checksums import Checksums, ChecksumsError, sha256_of
+from swarmctl.io.digest import no_rows, run_digests
+from swarmctl.io.records import RUNS_SCHEMA, RowsDigest, RunRecord
 from swarmctl.io.store import DATASETS, PART, RECORDS, SCHEMAS, TABLES, Committed, Damaged, Refused, ResultsDir
 from swarmctl.io.tables import METRICS
 from swarmctl.sim.stop import FAILED
@@ -24,15 +24,22 @@ from swarmctl.sim.stop import FAILED
 
 @dataclass
 class Problem:
-    """One thing wrong: where, what (``expected ..., got ...``), what to do; ``kind`` groups them."""
+    """One thing wrong: where, what (``expected ..., got ...``), what to do; ``kind`` groups them, and
+    ``repair`` is what ``swarmctl run`` does about it (None: nothing to say, its compaction rebuilds it)."""
 
     path: Path
     what: str
     fix: str
-    kind: str  # manifest | foreign | checksums | record | dataset | lost | parts
+    kind: str  # manifest | foreign | checksums | record | stray | dataset | lost | orphan | parts
+    repair: str | None = None
 
     def line(self) -> str:
         return f"{self.path}: {self.what}; {self.fix}"
+
+
+#: Problems that ``swarmctl compact`` cannot repair: rows it would lose or runs it cannot compute.
+BLOCKING = ("record", "lost", "orphan")
+RECOMPUTED = "the run is computed again"
 
 
 @dataclass
@@ -47,6 +54,13 @@ class Report:
 
     def of(self, *kinds: str) -> list[Problem]:
         return [p for p in self.problems if p.kind in kinds]
+
+    @property
+    def blocking(self) -> list[str]:
+        """The lines that stop ``swarmctl compact`` (empty: it may compact), the damaged datasets with them."""
+        if not (self.lost or self.of(*BLOCKING)):
+            return []
+        return list(dict.fromkeys(p.line() for p in self.of("stray", *BLOCKING, "dataset")))
 
     @property
     def records(self) -> dict[str, RunRecord]:
@@ -93,30 +107,38 @@ def _schema_problem(name: str, schema: pa.Schema) -> str | None:
     return None
 
 
-def _dataset(report: Report, root: Path, name: str, sums: Checksums, hint: str) -> list[str] | None:
-    """The run keys of each row of the dataset ``name`` (None when it has no file or it is damaged)."""
+def _dataset(report: Report, root: Path, name: str, sums: Checksums | None, hint: str, compact: str):
+    """The runs of the dataset ``name``: for the runs table its run keys in order, for the others each run's
+    ``(rows, digest)`` (``swarmctl.io.digest``); None when it has no file or the file is damaged. A file
+    without a checksum (``sums`` None: checksums.json is gone or unreadable) is still read: its rows are
+    compared with their records."""
     path = root / name / PART
     if not path.is_file():
         return None
     fix = f"{hint} to recompute the runs it held (or --force to start over)"
     try:
-        match = sums.matches(f"{name}/{PART}")
+        match = None if sums is None else sums.matches(f"{name}/{PART}")
         if match is False:
             raise ValueError("expected the SHA-256 that checksums.json records, got another (damaged or "
                              "changed after compaction)")
+        if match is None and sums is not None:
+            report.problems.append(Problem(path, f"expected its SHA-256 in {CHECKSUMS}, got none", f"{compact} "
+                                           "to rewrite it (its rows are checked against their records)",
+                                           "checksums", "its checksum is rewritten by this compaction"))
         source = pq.ParquetFile(path)
         problem = _schema_problem(name, source.schema_arrow)
         if problem:
             raise ValueError(problem)
-        keys = source.read(columns=["run_key"])["run_key"].to_pylist() if name == "runs" else list(key_counts(source))
+        rows = source.read(columns=["run_key"])["run_key"].to_pylist() if name == "runs" else \
+            run_digests(path, SCHEMAS[name])
     except (OSError, pa.ArrowException) as exc:
         report.problems.append(Problem(path, f"expected a Parquet file, got {type(exc).__name__}: "
-                                             f"{str(exc)[:80]}", fix, "dataset"))
+                                             f"{str(exc)[:80]}", fix, "dataset", "not read: the datasets are rebuilt"))
     except ValueError as exc:
-        report.problems.append(Problem(path, str(exc), fix, "dataset"))
+        report.problems.append(Problem(path, str(exc), fix, "dataset", "not read: the datasets are rebuilt"))
     else:
         report.checked += bool(match)
-        return keys
+        return rows
     report.untrusted.add(name)
     return None
 
@@ -126,6 +148,74 @@ def _part_ok(path: Path, name: str) -> str | None:
         return _schema_problem(name, pq.ParquetFile(path).schema_arrow)
     except (OSError, pa.ArrowException) as exc:
         return f"expected a Parquet part, got {type(exc).__name__}: {str(exc)[:80]}"
+
+
+def _checksums(report: Report, root: Path, compact: str) -> Checksums | None:
+    """The directory's checksums; None (and a problem) when checksums.json is unreadable, or gone while
+    dataset files exist (compaction writes one for each)."""
+    fix = f"{compact} to rewrite it from the datasets whose rows match their records"
+    repair = "rewritten by this compaction from the datasets whose rows match their records"
+    try:
+        sums = Checksums.load(root)
+    except ChecksumsError as exc:
+        report.problems.append(Problem(root / CHECKSUMS, str(exc), fix, "checksums", repair))
+        return None
+    present = [name for name in DATASETS if (root / name / PART).is_file()]
+    if present and not sums.path.is_file():
+        report.problems.append(Problem(root / CHECKSUMS, f"expected the checksums of the {len(present)} dataset "
+                                       "files, got no file", fix, "checksums", repair))
+        return None
+    return sums
+
+
+def _records(report: Report, store: ResultsDir, hint: str) -> None:
+    """Damaged record lines: the plan's runs they name are lost (computed again); any other line is stray."""
+    planned = report.planned
+    for (path, problem), (_, number, key) in zip(report.committed.problems, report.committed.damaged, strict=True):
+        if key in planned:
+            report.problems.append(Problem(path, problem, f"{hint} to recompute its run (the line is then dropped)",
+                                           "record", RECOMPUTED + " (and the line dropped)"))
+            report.lost.add(key)
+            continue
+        named = f"run key {key}" if key else "no run key"
+        report.problems.append(Problem(path, f"{problem} ({named} of this plan)", f"move line {number} out of "
+                                       f"{path} (or the folder {path.parent} out of the results directory if it holds "
+                                       "no other run); no swarmctl command computes it", "stray",
+                                       "not a run of this plan: left as it is (swarmctl check says what to do)"))
+    unread = {path for path, _ in report.committed.problems} - {path for path, _, _ in report.committed.damaged}
+    for path in unread:  # an unreadable records file
+        problem = next(p for q, p in report.committed.problems if q == path)
+        report.problems.append(Problem(path, problem, f"restore {path} or move the folder {path.parent} out of the "
+                                       f"results directory, then {hint}", "stray", "left as it is"))
+
+
+def _rows_problem(expected: RowsDigest | None, got: tuple[int, str], name: str, key: str) -> str | None:
+    if expected is None:
+        return f"expected run {key}'s record to hold the count and digest of its {name} rows, got none"
+    if (expected.rows, expected.sha256) == got:
+        return None
+    if expected.rows != got[0]:
+        return f"expected the {expected.rows} {name} rows of run {key} (its record), got {got[0]}"
+    return f"expected the {name} rows of run {key} with the digest its record holds, got other values"
+
+
+def _recordings(report: Report, store: ResultsDir, hint: str) -> None:
+    """Each done run's recording is the file its record describes (size, then SHA-256)."""
+    for key, record in report.records.items():
+        if not record.recorded:
+            continue
+        path = store.recordings / f"{key}.rrd"
+        expected = record.recording_file
+        if not path.is_file() or path.is_symlink():
+            what = "expected the run's recording, got no file"
+        elif expected is None:
+            what = "expected the record to hold the recording's SHA-256, got none"
+        elif (path.stat().st_size, sha256_of(path)) != (expected.bytes, expected.sha256):
+            what = f"expected the recording its record describes ({expected.bytes} bytes), got another (damaged)"
+        else:
+            continue
+        report.problems.append(Problem(path, what, f"{hint} to record the run again", "lost", RECOMPUTED))
+        report.lost.add(key)
 
 
 def inspect(store: ResultsDir, manifest: dict, keys: list[str]) -> Report:
@@ -141,42 +231,48 @@ def inspect(store: ResultsDir, manifest: dict, keys: list[str]) -> Report:
     report.problems += [Problem(p, f"expected only swarmctl's {PART}, got a file swarmctl did not write", "move it "
                                 "out of the results directory (readers of the folder would merge it in)", "foreign")
                         for p in foreign_files(root)]
-    try:
-        sums = Checksums.load(root)
-    except ChecksumsError as exc:
-        report.problems.append(Problem(root / CHECKSUMS, str(exc), f"{compact} to rewrite it", "checksums"))
-        sums = Checksums(root)
-    report.problems += [Problem(path, problem, f"{hint} to recompute its runs", "record")
-                        for path, problem in committed.problems]
+    sums = _checksums(report, root, compact)
+    _records(report, store, hint)
     for key in keys:
         record = committed.records.get(key)
         if record is not None and record.spec_hash != manifest["spec_hash"]:
             path = store.parts / committed.batch_of[key] / RECORDS
             report.problems.append(Problem(path, f"expected spec_hash {manifest['spec_hash']} (the manifest's) for run "
-                                           f"{key}, got {record.spec_hash}", f"{hint} to recompute the run", "record"))
+                                           f"{key}, got {record.spec_hash}", f"{hint} to recompute the run", "record",
+                                           RECOMPUTED))
             report.lost.add(key)
-    found = {name: _dataset(report, root, name, sums, hint) for name in DATASETS}
+    found = {name: _dataset(report, root, name, sums, hint, compact) for name in DATASETS}
     runs = found["runs"]
     expected = [k for k in keys if k in committed.records and k not in report.lost]
     if runs is not None and runs != expected and not report.lost:
         report.problems.append(Problem(root / "runs" / PART, f"expected the {len(expected)} runs of the plan that "
                                        f"have records, got {len(runs)} rows", compact, "parts"))
-    held = {name: set(rows) for name, rows in found.items() if rows is not None}
-    in_parts: dict[tuple[str, str], set[str] | None] = {}  # (batch, dataset) -> the runs its part holds
+    if runs is None and "runs" not in report.untrusted and expected:
+        report.problems.append(Problem(root / "runs" / PART, f"expected the runs table of the {len(expected)} runs "
+                                       "that have records, got no file", compact, "parts"))
+    _orphans(report, store, found, hint)
+    held: dict[str, dict[str, tuple[int, str]]] = {name: rows for name, rows in found.items()
+                                                    if rows is not None and name != "runs"}
+    in_parts: dict[tuple[str, str], dict[str, tuple[int, str]] | None] = {}  # (batch, dataset) -> its runs' rows
 
-    def part_keys(batch: str, name: str) -> set[str] | None:
+    def part_rows(batch: str, name: str) -> dict[str, tuple[int, str]] | None:
         if (batch, name) not in in_parts:
             part = store.parts / batch / f"{name}.parquet"
             if not part.is_file():
                 in_parts[batch, name] = None
+                return None
+            problem = _part_ok(part, name)
+            if problem is None:
+                try:
+                    in_parts[batch, name] = run_digests(part, SCHEMAS[name])
+                except (OSError, pa.ArrowException) as exc:
+                    problem = f"expected a Parquet part, got {type(exc).__name__}: {str(exc)[:80]}"
+            if problem:
+                in_parts[batch, name] = {}
+                report.problems.append(Problem(part, problem, f"{hint} to recompute its runs", "record", RECOMPUTED))
             else:
-                problem = _part_ok(part, name)
-                in_parts[batch, name] = set(key_counts(pq.ParquetFile(part))) if problem is None else set()
-                if problem:
-                    report.problems.append(Problem(part, problem, f"{hint} to recompute its runs", "record"))
-                else:
-                    report.problems.append(Problem(part, f"expected it compacted into {name}/, got a batch's part",
-                                                   compact, "parts"))
+                report.problems.append(Problem(part, f"expected it compacted into {name}/, got a batch's part",
+                                               compact, "parts"))
         return in_parts[batch, name]
 
     for key in expected:
@@ -184,16 +280,41 @@ def inspect(store: ResultsDir, manifest: dict, keys: list[str]) -> Report:
         if record.status == FAILED:
             continue
         for name in [t for t in TABLES if t != "trajectories" or record.trajectory_every is not None]:
-            own = part_keys(committed.batch_of[key], name)
+            own = part_rows(committed.batch_of[key], name)
+            problem = None
             if own is not None and key in own:
-                continue
-            if name in report.untrusted or name not in held or (name != "goals" and key not in held[name]):
+                where, got = store.parts / committed.batch_of[key] / f"{name}.parquet", own[key]
+            elif name in report.untrusted or name not in held:
                 where = root / name / PART if (root / name / PART).is_file() else root / name
-                report.problems.append(Problem(where, f"expected the {name} rows of run {key} (recorded "
-                                               f"{record.status}), got none", f"{hint} to recompute it", "lost"))
+                problem = f"expected the {name} rows of run {key} (recorded {record.status}), got none"
+            else:
+                where, got = root / name / PART, held[name].get(key) or no_rows(SCHEMAS[name])
+            problem = problem or _rows_problem(record.rows.get(name), got, name, key)
+            if problem:
+                report.problems.append(Problem(where, problem, f"{hint} to recompute it", "lost", RECOMPUTED))
                 report.lost.add(key)
+    _recordings(report, store, hint)
     committed.untrusted = set(report.untrusted)  # what compaction must not read
     return report
+
+
+def _orphans(report: Report, store: ResultsDir, found: dict, hint: str) -> None:
+    """Runs a dataset holds that have no record: compaction cannot recompute them, so it must not drop them."""
+    for name, rows in found.items():
+        if rows is None:
+            continue
+        damaged = {key for _, _, key in report.committed.damaged}  # reported with their record
+        orphans = [key for key in dict.fromkeys(rows) if key not in report.committed.records and key not in damaged]
+        if not orphans:
+            continue
+        ours = sum(1 for key in orphans if key in report.planned)
+        repair = RECOMPUTED if ours == len(orphans) else \
+            f"{ours} runs of the plan are computed again, the rows of the {len(orphans) - ours} others are dropped"
+        report.problems.append(Problem(
+            store.path / name / PART, f"expected a record in {store.parts} for each run it holds, got none for "
+            f"{len(orphans)} of them (run {orphans[0]}{', ...' if len(orphans) > 1 else ''})",
+            f"restore {store.parts} from a backup (swarmctl compact refuses to drop these rows), or {hint} to compute "
+            "them again", "orphan", repair))
 
 
 @dataclass
@@ -254,7 +375,8 @@ def check_results(root: Path) -> CheckResult:
 
 def read_dataset(root: Path, name: str, columns: list[str] | None = None) -> pa.Table | None:
     """The dataset ``name`` of a results directory, read from swarmctl's own file (never the folder,
-    which may hold other files); None when the directory has no such dataset. Raises :class:`Refused`
+    which may hold other files); None when the directory never had one (``checksums.json`` does not list it).
+    Raises :class:`Refused`
     when ``root`` is not a results directory (no manifest.json, no runs/{PART}) and :class:`Damaged`
     when the manifest or the file is not what swarmctl wrote."""
     path = root / name / PART
@@ -265,14 +387,22 @@ def read_dataset(root: Path, name: str, columns: list[str] | None = None) -> pa.
         raise Refused(f"RESULTS_DIR: expected a results directory with manifest.json and runs/{PART}, got {root}"
                       f"{hint}")
     ResultsDir(root).manifest()
-    if not path.is_file():
-        return None
     fix = f"run swarmctl check {root} for what to do"
     try:
-        if Checksums.load(root).matches(f"{name}/{PART}") is False:
-            raise Damaged([f"{path}: expected the SHA-256 that checksums.json records, got another; {fix}"])
-        return pq.read_table(path, columns=columns)
+        sums = Checksums.load(root)
     except ChecksumsError as exc:
         raise Damaged([f"{root / CHECKSUMS}: {exc}; {fix}"]) from None
+    if not sums.path.is_file():
+        raise Damaged([f"{root / CHECKSUMS}: expected the checksums of the datasets, got no file; {fix}"])
+    if not path.is_file():
+        if sums.has(f"{name}/{PART}") or path.is_symlink() or path.parent.is_symlink():
+            raise Damaged([f"{path}: expected the dataset that {CHECKSUMS} lists, got no file; {fix}"])
+        return None  # never written (a run without trajectories)
+    try:
+        match = sums.matches(f"{name}/{PART}")
+        if not match:
+            got = "none" if match is None else "another"
+            raise Damaged([f"{path}: expected the SHA-256 that {CHECKSUMS} records, got {got}; {fix}"])
+        return pq.read_table(path, columns=columns)
     except (OSError, pa.ArrowException) as exc:
         raise Damaged([f"{path}: expected a Parquet file, got {type(exc).__name__}: {str(exc)[:80]}; {fix}"]) from None

@@ -1,0 +1,90 @@
+"""The row count and digest of each run's rows in a dataset file, which a run's record carries.
+
+``swarmctl check`` recomputes them from the rows present (a batch's part, or the compacted dataset)
+and compares them with the record, so rows removed, duplicated or changed in a file whose checksum
+was rewritten to match are found (docs/results-layout.md). The digest of a run's rows is SHA-256
+over, for each column in the dataset's schema order, a SHA-256 of that column's values in row order
+(a validity byte per row, then the values: 8 bytes each for numbers, length-prefixed UTF-8 for
+text; nulls as zero). Each column is hashed as one stream, so the digest does not depend on where
+the file's row groups begin and end, and it is the same from the batch's part and from the
+compacted dataset. Reading a file costs one pass over its rows, a row group at a time.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from .rows import segments
+
+
+class _Column:
+    """A row group's column as bytes: a validity byte per row, the values, and where each row's value starts."""
+
+    def __init__(self, column: pa.Array):
+        self.valid = column.is_valid().to_numpy(zero_copy_only=False).astype(np.uint8).tobytes()
+        if pa.types.is_string(column.type):
+            text = [b"" if v is None else v.encode() for v in column.to_pylist()]
+            self.values = b"".join(struct.pack("<q", len(t)) + t for t in text)
+            self.starts = np.concatenate([[0], np.cumsum([len(t) + 8 for t in text], dtype=np.int64)]).tolist()
+            self.width = 0
+        else:
+            filled = pc.fill_null(column, pa.scalar(0, column.type)) if column.null_count else column
+            self.values = np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes()
+            self.width = column.type.bit_width // 8
+
+    def rows(self, offset: int, length: int) -> tuple[bytes, bytes]:
+        end = offset + length
+        if self.width:
+            return self.valid[offset:end], self.values[offset * self.width:end * self.width]
+        return self.valid[offset:end], self.values[self.starts[offset]:self.starts[end]]
+
+
+class _Run:
+    """One run's hash streams (validity and values of each column) and its row count."""
+
+    def __init__(self, columns: int):
+        self.rows = 0
+        self.streams = [(hashlib.sha256(), hashlib.sha256()) for _ in range(columns)]
+
+    def update(self, columns: list[_Column], offset: int, length: int) -> None:
+        self.rows += length
+        for column, (valid, values) in zip(columns, self.streams, strict=True):
+            flags, data = column.rows(offset, length)
+            valid.update(flags)
+            values.update(data)
+
+    def digest(self) -> str:
+        total = hashlib.sha256()
+        for valid, values in self.streams:
+            total.update(valid.digest() + values.digest())
+        return total.hexdigest()[:32]
+
+
+def no_rows(schema: pa.Schema) -> tuple[int, str]:
+    """``(0, digest)`` of a run that has no rows in a dataset of ``schema``."""
+    return 0, _Run(len(schema.names) - 1).digest()
+
+
+def run_digests(path, schema: pa.Schema) -> dict[str, tuple[int, str]]:
+    """Each run's ``(rows, digest)`` in the Parquet file ``path`` of a dataset of ``schema`` (its rows in
+    file order). Raises ``OSError`` / ``pyarrow.ArrowException`` for a file that cannot be read."""
+    source = pq.ParquetFile(path)
+    names = [name for name in schema.names if name != "run_key"]  # the rows are grouped by it
+    fields = pa.schema([schema.field(name) for name in names])
+    by_group: dict[int, list[tuple[str, int, int]]] = {}
+    for key, stretches in segments(source).items():
+        for group, offset, length in stretches:
+            by_group.setdefault(group, []).append((key, offset, length))
+    runs: dict[str, _Run] = {}
+    for group in sorted(by_group):
+        table = source.read_row_group(group, columns=names).cast(fields)
+        columns = [_Column(table.column(name).combine_chunks()) for name in names]
+        for key, offset, length in sorted(by_group[group], key=lambda stretch: stretch[1]):
+            runs.setdefault(key, _Run(len(names))).update(columns, offset, length)
+    return {key: (run.rows, run.digest()) for key, run in runs.items()}
