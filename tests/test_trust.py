@@ -4,8 +4,10 @@ rows, and what ``run`` says it does (docs/results-layout.md, "Damaged results ar
 
 from __future__ import annotations
 
+import errno
 import json
 import shutil
+from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.compute as pc
@@ -141,7 +143,7 @@ def test_a_stray_record_line_is_named_with_what_to_do_and_run_promises_nothing(t
     stray = json.loads(good)
     stray["run_key"] = "0123456789abcdef"  # not a run of this plan, and no longer matching its digest
     path.write_text(good + json.dumps(stray) + "\n")
-    _damage_reported(out, path, f"move line 2 out of {path}", "run key 0123456789abcdef")
+    _damage_reported(out, path, f"move line 2 out of {path}", "run 0123456789abcdef: not a run of this plan")
     again = invoke("run", SPEC, "--out", out)
     assert again.exit_code == 0, again.output
     assert "left as it is" in again.stderr and "computed again" not in again.stderr
@@ -161,7 +163,7 @@ def test_a_damaged_or_deleted_recording_is_named_and_recorded_again(tmp_path):
     _damage_reported(out, recording, "got no file")
     again = invoke("run", SPEC, "--out", out)
     assert again.exit_code == 0 and "1 run executed" in again.stdout, again.output
-    assert recording.stat().st_size == size
+    assert recording.is_file()  # a recording holds its write time: not the same bytes
     _ok(out)
 
 
@@ -202,3 +204,38 @@ def test_load_tells_a_deleted_dataset_from_one_never_written_and_show_refuses_da
     steps.write_bytes(bytes(data))
     show = invoke("show", other)
     assert show.exit_code == 1 and str(steps) in show.stderr and "Traceback" not in show.output, show.output
+
+
+def test_rows_removed_from_a_batch_part_before_compaction_are_found(tmp_path, monkeypatch):
+    from swarmctl.experiment import campaign
+
+    monkeypatch.setattr(campaign, "_compact", lambda *args, **kwargs: [])  # killed before its compaction
+    out = run_spec(SPEC, tmp_path / "d", *THREE)
+    monkeypatch.undo()
+    (batch,) = ResultsDir(out).batches()
+    part = batch / "steps.parquet"
+    steps = pq.read_table(part)
+    pq.write_table(steps.slice(0, steps.num_rows - 1), part)
+    victim = steps["run_key"][-1].as_py()
+    _damage_reported(out, part, f"steps rows of run {victim}")
+    assert invoke("compact", out).exit_code == 1
+    again = invoke("run", SPEC, *THREE, "--out", out)
+    assert again.exit_code == 0 and "1 run executed" in again.stdout, again.output
+    _ok(out)
+    assert _rows(out) == steps.num_rows
+
+
+
+def test_a_records_file_the_disk_cannot_read_is_named(tmp_path, monkeypatch):
+    out = run_spec(SPEC, tmp_path / "d")
+    (batch,) = ResultsDir(out).batches()
+    path = batch / RECORDS
+    read = Path.read_bytes
+
+    def failing(self):
+        if self == path:
+            raise OSError(errno.EIO, "Input/output error")
+        return read(self)
+
+    monkeypatch.setattr(Path, "read_bytes", failing)
+    _damage_reported(out, path, "unreadable file (OSError)", f"restore {path}")

@@ -85,7 +85,7 @@ class Committed:
     records: dict[str, RunRecord] = field(default_factory=dict)
     batch_of: dict[str, str] = field(default_factory=dict)
     problems: list[tuple[Path, str]] = field(default_factory=list)
-    #: Each damaged line: its file, its number and the run key it names (None when it names none).
+    #: Beside each problem: its file, the line's number (0: the whole file) and the run key it names (or None).
     damaged: list[tuple[Path, int, str | None]] = field(default_factory=list)
     untrusted: set[str] = field(default_factory=set)  # datasets whose file a check found damaged: never read
 
@@ -245,6 +245,7 @@ class ResultsDir:
             except OSError as exc:
                 found.problems.append((path, f"expected a batch's records, got unreadable file "
                                              f"({type(exc).__name__})"))
+                found.damaged.append((path, 0, None))
                 continue
             for number, line in enumerate(lines, 1):
                 record, problem = parse_record(line)

@@ -177,16 +177,15 @@ def _records(report: Report, store: ResultsDir, hint: str) -> None:
                                            "record", RECOMPUTED + " (and the line dropped)"))
             report.lost.add(key)
             continue
-        named = f"run key {key}" if key else "no run key"
-        report.problems.append(Problem(path, f"{problem} ({named} of this plan)", f"move line {number} out of "
+        if number == 0:  # an unreadable records file
+            report.problems.append(Problem(path, problem, f"restore {path} or move the folder {path.parent} out of "
+                                           f"the results directory, then {hint}", "stray", "left as it is"))
+            continue
+        named = f"run {key}: not a run of this plan" if key else "it names no run"
+        report.problems.append(Problem(path, f"{problem} ({named})", f"move line {number} out of "
                                        f"{path} (or the folder {path.parent} out of the results directory if it holds "
                                        "no other run); no swarmctl command computes it", "stray",
                                        "not a run of this plan: left as it is (swarmctl check says what to do)"))
-    unread = {path for path, _ in report.committed.problems} - {path for path, _, _ in report.committed.damaged}
-    for path in unread:  # an unreadable records file
-        problem = next(p for q, p in report.committed.problems if q == path)
-        report.problems.append(Problem(path, problem, f"restore {path} or move the folder {path.parent} out of the "
-                                       f"results directory, then {hint}", "stray", "left as it is"))
 
 
 def _rows_problem(expected: RowsDigest | None, got: tuple[int, str], name: str, key: str) -> str | None:
