@@ -20,7 +20,8 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.rotations import rx, ry
 from swarmctl.core.swarm import SwarmState
 from swarmctl.io.stream import TrajectoryPart
-from swarmctl.io.tables import trajectories_table
+from swarmctl.io.digest import run_digests
+from swarmctl.io.tables import TRAJECTORIES_SCHEMA, trajectories_table
 from swarmctl.sim.frames import FrameRecorder, sample_agents, stride
 from swarmctl.sim.loop import simulate, simulate_runs
 from swarmctl.sim.runs import RunInputs
@@ -123,6 +124,8 @@ def test_a_batch_streams_the_frames_each_run_keeps_alone(tmp_path, chunk_rows):
     assert groups == 1 if chunk_rows > 10**5 else groups > len(keys)
     for key, result in zip(keys, results, strict=True):
         assert streamed.filter(pc.equal(streamed["run_key"], key)).equals(trajectories_table(key, result))
+    # The digests the records get, taken from the rows as they were written, are those check reads back.
+    assert part.digests.result() == run_digests(tmp_path / "t.parquet", TRAJECTORIES_SCHEMA)
     for result in results:  # every 4th step and the last, once
         steps = result.frames.steps
         assert steps[-1] == len(result.time) - 1 and np.all(np.diff(steps) > 0)

@@ -26,7 +26,7 @@ import pyarrow as pa
 
 from swarmctl.io import tables
 from swarmctl.io.checksums import entry_of
-from swarmctl.io.digest import no_rows, run_digests
+from swarmctl.io.digest import RunDigests, no_rows
 from swarmctl.io.records import FileDigest, RowsDigest, RunRecord
 from swarmctl.io.store import SCHEMAS, TABLES, ResultsDir
 from swarmctl.sim.loop import RunResult, simulate_runs
@@ -118,6 +118,7 @@ class _Rows:
     def __init__(self, store: ResultsDir, batch: Batch):
         self.store, self.batch = store, batch
         self.tables: dict[str, list[pa.Table]] = {"steps": [], "goals": [], "agents": []}
+        self.found: dict[str, dict[str, tuple[int, str]]] = {}  # dataset -> run -> (rows, digest) written
         self.trajectories = store.trajectory_part(batch.id) if any(
             task.spec.record.trajectories for task in batch.tasks) else None
 
@@ -128,17 +129,22 @@ class _Rows:
         self.tables["agents"].append(tables.agents_table(keys, results, goals))
 
     def write(self) -> None:
+        """Write the parts; each run's row count and digest of each dataset are taken from the rows written."""
         for name, rows in self.tables.items():
             if rows:
-                self.store.write_part(self.batch.id, name, pa.concat_tables(rows))
+                table = pa.concat_tables(rows)
+                self.store.write_part(self.batch.id, name, table)
+                digests = RunDigests(SCHEMAS[name])
+                digests.add(table)
+                self.found[name] = digests.result()
         if self.trajectories is not None:
             self.trajectories.close()
+            self.found["trajectories"] = self.trajectories.digests.result()
 
     def digested(self, records: list[RunRecord]) -> list[RunRecord]:
-        """The records with the count and digest of each run's rows, read back from the parts just written
+        """The records with the count and digest of each run's rows in the parts written
         (``swarmctl.io.digest``: what ``swarmctl check`` compares with the rows present)."""
-        found = {name: run_digests(path, SCHEMAS[name]) for name in TABLES
-                 if (path := self.store.parts / self.batch.id / f"{name}.parquet").is_file()}
+        found = self.found
         done = []
         for record in records:
             if record.status == FAILED:

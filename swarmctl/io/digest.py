@@ -24,21 +24,21 @@ from .rows import segments
 
 
 class _Column:
-    """A row group's column as bytes: a validity byte per row, the values, and where each row's value starts."""
+    """A table's column as bytes: a validity byte per row, the values, and where each row's value starts."""
 
     def __init__(self, column: pa.Array):
-        self.valid = column.is_valid().to_numpy(zero_copy_only=False).astype(np.uint8).tobytes()
+        self.valid = column.is_valid().to_numpy(zero_copy_only=False).astype(np.uint8).data
         if pa.types.is_string(column.type):
             text = [b"" if v is None else v.encode() for v in column.to_pylist()]
-            self.values = b"".join(struct.pack("<q", len(t)) + t for t in text)
+            self.values = memoryview(b"".join(struct.pack("<q", len(t)) + t for t in text))
             self.starts = np.concatenate([[0], np.cumsum([len(t) + 8 for t in text], dtype=np.int64)]).tolist()
             self.width = 0
         else:
             filled = pc.fill_null(column, pa.scalar(0, column.type)) if column.null_count else column
-            self.values = np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).tobytes()
+            self.values = np.ascontiguousarray(filled.to_numpy(zero_copy_only=False)).view(np.uint8).data
             self.width = column.type.bit_width // 8
 
-    def rows(self, offset: int, length: int) -> tuple[bytes, bytes]:
+    def rows(self, offset: int, length: int) -> tuple[memoryview, memoryview]:
         end = offset + length
         if self.width:
             return self.valid[offset:end], self.values[offset * self.width:end * self.width]
@@ -71,20 +71,49 @@ def no_rows(schema: pa.Schema) -> tuple[int, str]:
     return 0, _Run(len(schema.names) - 1).digest()
 
 
+class RunDigests:
+    """Each run's ``(rows, digest)`` over the rows of a dataset of ``schema`` fed to :meth:`add` in
+    file order, a table at a time: a row group read back, or rows in memory about to be written
+    (the same values, so the same digest)."""
+
+    def __init__(self, schema: pa.Schema):
+        self.names = [name for name in schema.names if name != "run_key"]  # the rows are grouped by it
+        self.fields = pa.schema([schema.field(name) for name in self.names])
+        self.runs: dict[str, _Run] = {}
+
+    def add(self, table: pa.Table, stretches: list[tuple[str, int, int]] | None = None) -> None:
+        """Feed ``table``'s rows; ``stretches`` ``(run key, offset, length)`` in row order, when known."""
+        if stretches is None:
+            stretches = _stretches(table.column("run_key"))
+        values = table.select(self.names).cast(self.fields)
+        columns = [_Column(values.column(name).combine_chunks()) for name in self.names]
+        for key, offset, length in stretches:
+            self.runs.setdefault(key, _Run(len(self.names))).update(columns, offset, length)
+
+    def result(self) -> dict[str, tuple[int, str]]:
+        return {key: (run.rows, run.digest()) for key, run in self.runs.items()}
+
+
+def _stretches(keys: pa.ChunkedArray) -> list[tuple[str, int, int]]:
+    """``(run key, offset, length)`` of each stretch of rows of one run, in row order."""
+    encoded = keys.combine_chunks().dictionary_encode()
+    codes = encoded.indices.to_numpy(zero_copy_only=False)
+    starts = np.flatnonzero(np.diff(codes, prepend=-1))
+    ends = np.append(starts[1:], len(codes))
+    names = encoded.dictionary.to_pylist()
+    return [(names[codes[start]], int(start), int(end - start)) for start, end in zip(starts, ends, strict=True)]
+
+
 def run_digests(path, schema: pa.Schema) -> dict[str, tuple[int, str]]:
     """Each run's ``(rows, digest)`` in the Parquet file ``path`` of a dataset of ``schema`` (its rows in
     file order). Raises ``OSError`` / ``pyarrow.ArrowException`` for a file that cannot be read."""
     source = pq.ParquetFile(path)
-    names = [name for name in schema.names if name != "run_key"]  # the rows are grouped by it
-    fields = pa.schema([schema.field(name) for name in names])
     by_group: dict[int, list[tuple[str, int, int]]] = {}
     for key, stretches in segments(source).items():
         for group, offset, length in stretches:
             by_group.setdefault(group, []).append((key, offset, length))
-    runs: dict[str, _Run] = {}
+    digests = RunDigests(schema)
     for group in sorted(by_group):
-        table = source.read_row_group(group, columns=names).cast(fields)
-        columns = [_Column(table.column(name).combine_chunks()) for name in names]
-        for key, offset, length in sorted(by_group[group], key=lambda stretch: stretch[1]):
-            runs.setdefault(key, _Run(len(names))).update(columns, offset, length)
-    return {key: (run.rows, run.digest()) for key, run in runs.items()}
+        digests.add(source.read_row_group(group, columns=digests.names),
+                    sorted(by_group[group], key=lambda stretch: stretch[1]))
+    return digests.result()

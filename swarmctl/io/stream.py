@@ -26,6 +26,7 @@ import pyarrow.parquet as pq
 from swarmctl.core.swarm import SwarmState, world
 from swarmctl.sim.frames import Feed, FrameRecorder
 
+from .digest import RunDigests
 from .tables import TRAJECTORIES_SCHEMA, frames_table, parquet_options
 
 #: Rows a batch buffers before row groups are written: about 100 MB of frames (twice that while a
@@ -76,6 +77,7 @@ class TrajectoryPart:
         self._rows = 0
         self._writer: pq.ParquetWriter | None = None
         self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        self.digests = RunDigests(TRAJECTORIES_SCHEMA)  # each run's rows written, for its record
 
     def recorder(self, run_key: str, every: int) -> FrameRecorder:
         self._keys.append(run_key)
@@ -115,6 +117,7 @@ class TrajectoryPart:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = pq.ParquetWriter(self._tmp, TRAJECTORIES_SCHEMA, **parquet_options(TRAJECTORIES_SCHEMA))
         table, sizes = self._table()
+        self.digests.add(table)
         if first and last:
             self._writer.write_table(table, row_group_size=len(table))
         else:
