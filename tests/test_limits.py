@@ -286,4 +286,4 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch, tmp_path):
         assert "pip install 'swarmctl[distributed]'" in result.stderr and value in result.stderr
     assert not (tmp_path / "out").exists()
     bad = invoke("run", EXPERIMENTS / "steer.yaml", "--scheduler", "local:0", "--out", tmp_path / "out")
-    assert bad.exit_code == 2 and "local:N with N >= 1" in bad.stderr
+    assert bad.exit_code == 2 and "local:N with 1 <= N <= 256" in bad.stderr

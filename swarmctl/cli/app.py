@@ -15,8 +15,9 @@ from typing import Annotated
 import typer
 
 from swarmctl.core.errors import SwarmctlError
+from swarmctl.io.places import check_name
 
-from .common import JsonOption, app, err, out
+from .common import JobsOption, JsonOption, app, err, out, parse_jobs
 from .outcome import plural
 from .paths import create_output_dir, output_dir
 from .progress import StepProgress, SweepProgress
@@ -57,6 +58,7 @@ def _spec_file(spec_path: Path) -> Path:
     """SPEC: a file, or the name of a shipped spec (``greedy``, ``paper/fig3``)."""
     from swarmctl.experiment import shipped
 
+    check_name(spec_path, "SPEC")
     path = shipped.resolve(spec_path)
     if not path.exists():
         raise SwarmctlError(f"{spec_path}: spec file not found, and no shipped spec has that name (swarmctl list "
@@ -78,7 +80,7 @@ def run(
     overrides: Overrides = None,
     out_dir: OutOption = None,
     repetitions: RepetitionsOption = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
+    jobs_text: JobsOption = "1",
     scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
                                                      "workers; an address (tcp://HOST:8786) uses a running "
                                                      "scheduler. Workers need the output directory on a shared "
@@ -119,6 +121,7 @@ def run(
 
     from .outcome import report_run
 
+    jobs = parse_jobs(jobs_text)
     plan = _load_plan(spec_path, overrides, repetitions)
     scheduler = parse_scheduler(scheduler)
     if scheduler is not None and jobs > 1:
@@ -334,4 +337,12 @@ __all__ = ["app", "main", "paper_commands", "results_commands", "spec_commands",
 
 
 def main() -> None:
-    app()
+    """The ``swarmctl`` script: SIGTERM is Ctrl-C for the whole command (exit 130, docs/signals.md), and
+    a signal that arrives once the command has ended (while Python shuts down) exits 130 at once."""
+    from .signals import exit_on_signal, terminate_as_interrupt_always
+
+    terminate_as_interrupt_always()
+    try:
+        app()
+    finally:
+        exit_on_signal()

@@ -3,6 +3,7 @@ several commands take, and the one handler of ``SwarmctlError`` (docs/architectu
 
 from __future__ import annotations
 
+import errno
 from pathlib import Path
 from typing import Annotated
 
@@ -10,6 +11,7 @@ import typer
 from rich.console import Console
 
 from swarmctl.core.errors import SwarmctlError
+from swarmctl.io.disk import full, is_full
 
 out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
@@ -40,9 +42,40 @@ class Commands(typer.core.TyperGroup):
         try:
             return super().invoke(ctx)
         except SwarmctlError as exc:
-            for line in exc.lines:
-                err.print(f"error: {line}", markup=False, soft_wrap=True)
+            _print_error(exc)
             raise typer.Exit(exc.code) from None
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM outside a sweep (which says more: cli/app.py)
+            err.print("interrupted", markup=False)
+            raise typer.Exit(130) from None
+        except OSError as exc:  # what no command foresaw: a full disk (exit 1), a name too long (2), in one line
+            if is_full(exc):
+                error: SwarmctlError = full(exc.filename or "a file", exc)
+            elif exc.errno == errno.ENAMETOOLONG:
+                error = SwarmctlError(f"{exc.filename or 'a path'}: expected path components of at most 255 bytes, "
+                                      f"got a longer one ({exc.strerror})")
+            else:
+                raise
+            _print_error(error)
+            raise typer.Exit(error.code) from None
+
+
+def _print_error(exc: SwarmctlError) -> None:
+    for line in exc.lines:
+        err.print(f"error: {line}", markup=False, soft_wrap=True)
+
+
+#: The most local processes ``--jobs`` starts (docs/limits.md): a process per job, and more than the
+#: machine's cores only slow each other down.
+MAX_JOBS = 256
+
+
+def parse_jobs(text: str) -> int:
+    """``--jobs``: a whole number from 1 to MAX_JOBS, or a one-line error naming it (exit 2)."""
+    stripped = text.strip()
+    if not stripped.isdigit() or len(stripped) > 6 or not 1 <= int(stripped) <= MAX_JOBS:
+        raise SwarmctlError(f"--jobs: expected a whole number of processes from 1 to {MAX_JOBS} (docs/limits.md), "
+                            f"got {text[:40]!r}")
+    return int(stripped)
 
 
 app = typer.Typer(
@@ -59,5 +92,7 @@ app = typer.Typer(
 )
 
 ResultsArg = Annotated[Path, typer.Argument(metavar="RESULTS_DIR", help="A results directory.", show_default=False)]
+JobsOption = Annotated[str, typer.Option("--jobs", "-j", metavar="N", help="Run in this many local processes "
+                                         "(1 to 256).")]
 JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout instead (its shape: "
                                           "docs/json-output.md).")]

@@ -10,7 +10,7 @@ import typer
 
 from swarmctl.core.errors import SwarmctlError
 
-from .common import ResultsArg, app, err, out
+from .common import JobsOption, ResultsArg, app, err, out, parse_jobs
 from .paths import create_output_dir, output_dir
 
 
@@ -22,7 +22,7 @@ def reproduce(
     quick: Annotated[bool, typer.Option("--quick", help="Fewer Monte Carlo runs and a smaller N grid (CI).")] = False,
     out_dir: Annotated[str | None, typer.Option("--out", help="Output directory [default: results/paper].",
                                                    show_default=False)] = None,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
+    jobs_text: JobsOption = "1",
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but the report's path and errors.")]
     = False,
 ) -> None:
@@ -34,8 +34,11 @@ def reproduce(
 
     Example: `swarmctl reproduce --quick`
     """
+    from swarmctl.paper.registry import figure_names
     from swarmctl.paper.reproduce import reproduce as run_figures
 
+    jobs = parse_jobs(jobs_text)
+    figure_names(figures or None, quick)  # an unknown figure: refused before anything is made
     target = output_dir(out_dir, Path("results/paper"))
     create_output_dir(target)
     report = run_figures(figures or None, quick=quick, out_dir=target, jobs=jobs,

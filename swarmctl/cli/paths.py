@@ -12,6 +12,11 @@ import os
 from pathlib import Path
 
 from swarmctl.core.errors import SwarmctlError
+from swarmctl.io.places import check_name
+
+#: Characters no output path may hold: they would break the one-line messages, the history and the
+#: commands swarmctl prints to resume (a newline, a tab, any control character).
+_CONTROL = {chr(c) for c in range(32)} | {"\x7f"}
 
 
 def output_dir(text: str | None, default: Path, option: str = "--out") -> Path:
@@ -20,10 +25,12 @@ def output_dir(text: str | None, default: Path, option: str = "--out") -> Path:
         path = default
     elif not text.strip():
         raise SwarmctlError(f"{option}: expected a directory path, got {text!r}")
-    elif "\x00" in text:
-        raise SwarmctlError(f"{option}: expected a directory path, got a name with a NUL character")
+    elif _CONTROL & set(text):
+        raise SwarmctlError(f"{option}: expected a directory path without control characters (newline, tab, NUL), "
+                            f"got {text[:60]!r}")
     else:
         path = Path(text)
+    check_name(path, option)
     if path.exists() and not path.is_dir():
         raise SwarmctlError(f"{option}: expected a directory, got the file {path}")
     ancestor = path

@@ -8,8 +8,10 @@ made to raise ``KeyboardInterrupt`` too, and the one line that says what to run 
 from __future__ import annotations
 
 import contextlib
+import os
 import shlex
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +19,34 @@ from pathlib import Path
 
 def _interrupt(signum, frame) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
+
+
+#: The exit code of a command stopped by Ctrl-C or SIGTERM, on every path (docs/signals.md).
+INTERRUPTED = 130
+
+
+def terminate_as_interrupt_always() -> None:
+    """From now on SIGTERM raises ``KeyboardInterrupt`` as Ctrl-C does (unless it was set to be
+    ignored, as a SIGINT of a background job stays ignored): the ``swarmctl`` script's whole command."""
+    if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        signal.signal(signal.SIGTERM, _interrupt)
+
+
+def _exit_now(signum, frame) -> None:
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    os._exit(INTERRUPTED)
+
+
+def exit_on_signal() -> None:
+    """Once the command has ended: Ctrl-C or SIGTERM exits 130 at once (not -15, not a traceback of
+    the interpreter's shutdown); what the command wrote is already in place."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(signum) is not signal.SIG_IGN:
+            signal.signal(signum, _exit_now)
 
 
 @contextlib.contextmanager

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import signal
 import threading
 from collections.abc import Callable
 from concurrent.futures import CancelledError, Executor, Future
@@ -30,9 +31,10 @@ from swarmctl.core.errors import SwarmctlError
 from swarmctl.io import tables
 from swarmctl.io.atomic import write_with
 from swarmctl.io.checksums import sha256_of
+from swarmctl.io.disk import full, is_full
 from swarmctl.io.manifest import HISTORY, append_history, write_manifest
 from swarmctl.io.records import RunRecord
-from swarmctl.io.store import PLAN, Committed, Damaged, Refused, ResultsDir
+from swarmctl.io.store import FORMAT, PLAN, Committed, Damaged, Refused, ResultsDir
 from swarmctl.io.verify import inspect, refuse_foreign
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR
 
@@ -114,6 +116,10 @@ def _open(store: ResultsDir, plan: RunPlan, force: bool) -> dict | None:
     something else: foreign files, a damaged manifest, another spec, an older layout (all but the
     foreign files are replaced with ``force``)."""
     refuse_foreign(store.path)
+    if ((store.path / "manifest.json").exists() or (store.path / HISTORY).exists()) and not store.made_by_swarmctl():
+        raise Refused(f"--out: {store.path} holds a manifest.json or history.jsonl that swarmctl did not write; "
+                      "expected an empty directory or a results directory swarmctl made (--force clears only "
+                      "those): choose another --out")
     try:
         existing = store.manifest()
     except Damaged:
@@ -147,6 +153,7 @@ class _Collector:
         self.lost: list[tuple[Batch, BaseException]] = []  # dead workers' batches, recorded by the main thread
         self.called = threading.Semaphore(0)  # one release per finished callback: the results are all in
         self.batcher: Batcher | None = None  # learns the seconds per run from every batch reported
+        self.fatal: BaseException | None = None  # a full disk, or an error in a callback: the sweep stops with it
 
     def computed(self, done: list[RunRecord]) -> None:
         if self.on_computed is not None:
@@ -177,12 +184,16 @@ class _Collector:
             except BaseException as exc:  # noqa: BLE001 - a dead worker is a failed run, not a dead sweep
                 if self.stopping.is_set() or isinstance(exc, (KeyboardInterrupt, CancelledError)):
                     return  # an interrupted run is not done, and not failed: the next run computes it
-                if threading.current_thread() is threading.main_thread():
+                if is_full(exc):  # the batch could not be committed: not done, and not failed by its inputs
+                    self.fatal = self.fatal or full(Path(batch.out) / "parts" / batch.id, exc)
+                elif threading.current_thread() is threading.main_thread():
                     self.record_lost(batch, exc)
                 else:  # the pool's thread: a SIGTERM of the whole process group may be on its way to us
                     self.lost.append((batch, exc))
                 return
             self.report(batch, done)
+        except Exception as exc:  # noqa: BLE001 - raised in a callback it would only be logged: the main thread raises it
+            self.fatal = self.fatal or (full(Path(batch.out) / "parts" / batch.id, exc) if is_full(exc) else exc)
         finally:
             self.called.release()
 
@@ -225,26 +236,52 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
             on_start(len(todo), summary.skipped)
         collector = _Collector(store, committed, summary, on_done, on_computed)
         before = {key: record.started_at for key, record in records.items()}
+        finished_at: datetime | None = None
+        ended: BaseException | None = None
         try:
-            _execute(plan, todo, store, executor, collector, on_step)
-            for batch, exc in collector.lost:
-                collector.record_lost(batch, exc)
-            if todo or store.needs_compaction([k for k in keys if k in records], committed):
-                _compact(store, keys, committed, plan)
-        except KeyboardInterrupt:  # Ctrl-C, or SIGTERM through the CLI, also in the last compaction: stop,
-            collector.stopping.set()  # keep what is done, say so
-            stop(executor)  # queued batches cancelled, running ones abandoned; no worker writes after this
-            written = store.committed()  # what the workers finished, whether or not we heard of it
-            done = [k for k in keys if k in written.records]
-            _compact(store, keys, written, plan)
-            append_history(out_dir / HISTORY, _invocation(manifest, summary, started_at, None))
-            raise Interrupted(len(done), len(keys),
-                              sum(1 for k in done if before.get(k) != written.records[k].started_at)) from None
-        finished_at = datetime.now(UTC)
-        if changes:
-            _write_manifest(store, plan, manifest, existing, started_at, finished_at)
-        append_history(out_dir / HISTORY, _invocation(manifest, summary, started_at, finished_at))
+            try:
+                _execute(plan, todo, store, executor, collector, on_step)
+                for batch, exc in collector.lost:
+                    collector.record_lost(batch, exc)
+                if todo or store.needs_compaction([k for k in keys if k in records], committed):
+                    _compact(store, keys, committed, plan)
+                if changes:
+                    _write_manifest(store, plan, manifest, existing, started_at, datetime.now(UTC))
+                finished_at = datetime.now(UTC)
+            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM through the CLI, also in the last compaction: stop,
+                collector.stopping.set()  # keep what is done, say so
+                stop(executor)  # queued batches cancelled, running ones abandoned; no worker writes after this
+                written = store.committed()  # what the workers finished, whether or not we heard of it
+                done = [k for k in keys if k in written.records]
+                _compact(store, keys, written, plan)  # a second interrupt stops this: `swarmctl compact` ends it
+                raise Interrupted(len(done), len(keys),
+                                  sum(1 for k in done if before.get(k) != written.records[k].started_at)) from None
+        except BaseException as exc:
+            ended = exc
+            raise
+        finally:  # every invocation gets its line: interrupted (once or twice), failed on a full disk, or done
+            _record_invocation(out_dir / HISTORY, _invocation(manifest, summary, started_at, finished_at, ended),
+                               failing=ended is not None)
     return summary
+
+
+def _record_invocation(path: Path, entry: dict, failing: bool) -> None:
+    """Append the invocation's line with Ctrl-C and SIGTERM held back until it is written (a signal
+    then arrives after it). When the command is already failing (a full disk), a line that cannot
+    be written either is given up: the first error is the one to report."""
+    held = {signal.SIGINT, signal.SIGTERM}
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held) if main else None
+    try:
+        append_history(path, entry)
+    except (OSError, SwarmctlError) as exc:
+        if not failing:
+            if is_full(exc):
+                raise full(path, exc) from None
+            raise
+    finally:
+        if previous is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _execute(plan: RunPlan, todo: list, store: ResultsDir, executor: Executor, collector: _Collector,
@@ -274,13 +311,20 @@ def _execute(plan: RunPlan, todo: list, store: ResultsDir, executor: Executor, c
     in_flight = sum(submit() for _ in range(2 * workers))
     while in_flight:  # not wait(futures): a future's waiters wake before its callbacks have run
         collector.called.acquire()
+        if collector.fatal is not None:  # a full disk: no batch can be committed; stop the others
+            collector.stopping.set()
+            stop(executor)
+            raise collector.fatal
         in_flight += submit() - 1
 
 
-def _invocation(base: dict, summary: Summary, started_at: datetime, finished_at: datetime | None) -> dict:
+def _invocation(base: dict, summary: Summary, started_at: datetime, finished_at: datetime | None,
+                ended: BaseException | None = None) -> dict:
     """One line of history.jsonl: how it was asked, where, and what it did (``finished_at`` None
-    when it was interrupted)."""
-    return {**base, "started_at": started_at.isoformat(), "interrupted": finished_at is None,
+    when it was interrupted or stopped by an error, ``error`` saying which error)."""
+    interrupted = isinstance(ended, KeyboardInterrupt)
+    error = None if ended is None or interrupted else " ".join(str(ended).split())[:300] or type(ended).__name__
+    return {**base, "started_at": started_at.isoformat(), "interrupted": interrupted, "error": error,
             "finished_at": finished_at.isoformat() if finished_at else None, "planned": summary.planned,
             "executed": len(summary.executed), "failed": len(summary.failed), "skipped": summary.skipped,
             "run_keys_executed": [r.run_key for r in summary.executed]}
@@ -359,6 +403,7 @@ def _write_manifest(store: ResultsDir, plan: RunPlan, base: dict, first: dict | 
         "spec": plan.spec.model_dump(mode="json"),
         "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
                  "variants": list(plan.spec.variants) or None},
+        "format": FORMAT,
         "plan": {"file": PLAN, "runs": len(plan.keys), "sha256": sha256_of(path), "sha256_keys": digest},
         "plugins": list({p["module"]: p for t in plan.cells for p in plugins.used(t.spec)}.values()),
         "notes": list(plan.notes),

@@ -32,6 +32,8 @@ from swarmctl.io import store
 #: Seconds to wait for a running scheduler (``--scheduler ADDRESS``) before giving up; Dask's
 #: own default retries for 30 s and then raises an OSError with a traceback.
 CONNECT_TIMEOUT_S = 10
+#: The most workers ``--scheduler local:N`` starts (docs/limits.md; ``--jobs`` has the same bound).
+MAX_WORKERS = 256
 #: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                      "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
@@ -193,8 +195,9 @@ def parse_scheduler(value: str | None) -> str | None:
     for prefix in ("local:", "local-threads:"):
         if value.startswith(prefix):
             count = value[len(prefix):]
-            if not count.isdigit() or int(count) < 1:
-                raise BadInput(f"--scheduler: expected {prefix}N with N >= 1 workers, got {value!r}")
+            if not count.isdigit() or not 1 <= int(count[:6]) <= MAX_WORKERS or len(count) > 6:
+                raise BadInput(f"--scheduler: expected {prefix}N with 1 <= N <= {MAX_WORKERS} workers "
+                               f"(docs/limits.md), got {value[:40]!r}")
             break
     else:
         if "://" not in value and ":" not in value:

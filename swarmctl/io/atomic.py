@@ -7,6 +7,8 @@ import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from swarmctl.io.disk import full, is_full
+
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
@@ -14,7 +16,8 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
 
     The temporary name starts with a dot and lives in the same directory, so the
     final ``os.replace`` is a rename on one filesystem (atomic on POSIX) and
-    globbing ``*.parquet`` never picks up a partial file.
+    globbing ``*.parquet`` never picks up a partial file. A full disk, in the block or
+    in the rename, raises ``DiskFull`` naming ``path`` (``swarmctl.io.disk``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -24,6 +27,10 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with open(tmp, "rb") as handle:
             os.fsync(handle.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        if is_full(exc):
+            raise full(path, exc) from None
+        raise
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()

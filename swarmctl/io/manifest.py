@@ -3,16 +3,27 @@ every invocation on a results directory (one JSON line each)."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import platform
+import stat
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from swarmctl import __version__
+from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.atomic import write_bytes
+from swarmctl.io.places import NotOwn, kind, read_own
+
+
+class HistoryError(SwarmctlError):
+    """A history file that is not what swarmctl writes (binary data)."""
+
+    code = 1
 
 KEY_PACKAGES = ("numpy", "scipy", "cvxpy", "rerun-sdk", "pandas", "pyarrow", "pydantic", "pyyaml", "typer",
                 "dask", "distributed")
@@ -67,28 +78,85 @@ HISTORY = "history.jsonl"
 
 
 def append_history(path: str | Path, entry: dict) -> None:
-    """Append one invocation to the history (one ``write`` of one line: a crash leaves at most
-    a torn last line, which :func:`read_history` skips); never through a symbolic link."""
+    """Append one invocation to the history: one ``write`` of one line, starting on a fresh line (a
+    file that does not end in a newline, torn by a crash or a full disk, gets one first, so a torn
+    line is never merged with the next entry); never through a symbolic link, never into a FIFO
+    (``NotOwn`` for either, or a directory). The caller holds the directory's lock."""
     line = (json.dumps(entry, sort_keys=True, separators=(",", ":")) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW, 0o644)
     try:
+        fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as exc:
+        if exc.errno not in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
+            raise
+        raise NotOwn(f"{path}: expected swarmctl's own history file, got {kind(Path(path))}; move it out of the "
+                     "results directory") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise NotOwn(f"{path}: expected swarmctl's own history file, got {kind(Path(path))}; move it out of "
+                         "the results directory")
+        if info.st_size and os.pread(fd, 1, info.st_size - 1) != b"\n":
+            line = b"\n" + line
         os.write(fd, line)
     finally:
         os.close(fd)
 
 
-def read_history(path: str | Path) -> list[dict]:
-    """The invocations recorded in a history file, oldest first (a torn last line is skipped)."""
+@dataclass
+class History:
+    """A history file's invocations, oldest first, and the lines that are not one (``skipped``: line
+    numbers, e.g. a line torn by a crash; readers skip them, ``swarmctl check`` reports them)."""
+
+    entries: list[dict] = field(default_factory=list)
+    skipped: list[int] = field(default_factory=list)
+
+
+def read_history_lines(path: str | Path) -> History:
+    """The history file ``path`` line by line (empty when there is none). ``NotOwn`` when it is not a
+    regular file (a directory, a FIFO, a link); ``HistoryError`` when it is not text (binary data:
+    swarmctl writes JSON lines in ASCII, and a torn line is still text)."""
+    raw = read_own(Path(path))
+    found = History()
+    if raw is None:
+        return found
     try:
-        text = Path(path).read_text()
-    except FileNotFoundError:
-        return []
-    entries = []
-    for line in text.splitlines():
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise HistoryError(f"{path}: expected JSON lines (text), got binary data (byte {exc.start} is not "
+                           "UTF-8); move it away (it records only the invocations, not their results)") from None
+    for number, line in enumerate(text.split("\n"), 1):
+        if not line.strip("\x00 \r\t"):  # the newline that ends the file, or the zeros of a torn tail
+            continue
         try:
             entry = json.loads(line)
         except ValueError:
-            continue
+            entry = None
         if isinstance(entry, dict):
-            entries.append(entry)
-    return entries
+            found.entries.append(entry)
+        else:
+            found.skipped.append(number)
+    return found
+
+
+def history_problems(path: Path) -> list[tuple[Path, str, str]]:
+    """What ``swarmctl check`` says of a history file: ``(path, expected ..., got ..., what to do)`` for a
+    file that is not one, and for each line that is not an invocation (a line torn by a crash: damage
+    of the provenance only, the results are not affected)."""
+    try:
+        history = read_history_lines(path)
+    except SwarmctlError as exc:
+        what, _, fix = str(exc).removeprefix(f"{path}: ").partition("; ")
+        return [(path, what, fix)]
+    if not history.skipped:
+        return []
+    lines = ", ".join(map(str, history.skipped[:5])) + (", ..." if len(history.skipped) > 5 else "")
+    return [(path, f"expected one JSON object per line, got {len(history.skipped)} other line"
+                   f"{'s' if len(history.skipped) > 1 else ''} (line {lines}: torn by a crash or edited)",
+             "readers skip them; delete those lines to clear this (the history records the invocations, "
+             "not their results)")]
+
+
+def read_history(path: str | Path) -> list[dict]:
+    """The invocations recorded in a history file, oldest first (lines that are not one, such as a
+    torn line, are skipped); raises as :func:`read_history_lines`."""
+    return read_history_lines(path).entries

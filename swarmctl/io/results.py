@@ -19,7 +19,8 @@ from pathlib import Path
 import pandas as pd
 
 from swarmctl.core.errors import SwarmctlError
-from swarmctl.io.manifest import HISTORY, read_history
+from swarmctl.io.manifest import HISTORY, HistoryError, read_history
+from swarmctl.io.places import NotOwn
 from swarmctl.io.store import Damaged, Refused, ResultsDir
 from swarmctl.io.verify import read_dataset
 
@@ -49,7 +50,8 @@ class LoadedResults:
         try:
             manifest = ResultsDir(path).manifest()
             tables = {name: read_dataset(path, name) for name in ("runs", "steps", "trajectories", "goals", "agents")}
-        except (Refused, Damaged) as exc:
+            history = read_history(path / HISTORY)
+        except (Refused, Damaged, NotOwn, HistoryError) as exc:
             raise ResultsError(str(exc)) from None
         runs, steps = tables.pop("runs"), tables.pop("steps")
         if manifest is None or runs is None or steps is None:
@@ -59,7 +61,7 @@ class LoadedResults:
         more = {name: None if table is None else table.to_pandas().sort_values(order[name], kind="stable")
                 for name, table in tables.items()}
         return cls(path, manifest, runs.to_pandas(), steps.to_pandas().sort_values(["run_key", "step"], kind="stable"),
-                   more["trajectories"], more["goals"], read_history(path / HISTORY), more["agents"])
+                   more["trajectories"], more["goals"], history, more["agents"])
 
     @property
     def experiment(self) -> str:

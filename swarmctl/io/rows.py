@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .disk import full, is_full
 from .tables import parquet_options
 
 
@@ -95,6 +96,8 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
                         writer.write_table(rows.slice(0, GROUP_ROWS))
                         pending, held = [rows.slice(GROUP_ROWS)], held - GROUP_ROWS
             except (OSError, pa.ArrowException) as exc:
+                if is_full(exc):  # the new file could not be written: no source is damaged
+                    raise full(tmp, exc) from None
                 raise damaged([f"{path}: expected a Parquet file of {len(keys)} runs, got {type(exc).__name__}: "
                                f"{str(exc)[:80]}; {fix}"]) from None
         if held:

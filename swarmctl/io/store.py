@@ -17,6 +17,7 @@ import fcntl
 import json
 import os
 import re
+import stat
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -26,9 +27,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from swarmctl.core.errors import SwarmctlError
+from swarmctl.io import places
 from swarmctl.io.atomic import atomic_path, write_bytes, write_with
 from swarmctl.io.checksums import NAME as CHECKSUMS
 from swarmctl.io.checksums import Checksums, ChecksumsError, entry_of, sha256_of
+from swarmctl.io.disk import full, is_full
 from swarmctl.io.records import KEY, RunRecord, manifest_problem, parse_record
 from swarmctl.io.rows import copy_runs, key_counts
 from swarmctl.io.tables import AGENTS_SCHEMA, GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA, parquet_options
@@ -45,6 +48,8 @@ PART_FILES = (RECORDS, "steps.parquet", "goals.parquet", "trajectories.parquet",
 LEGACY = ("runs.parquet", "steps.parquet", "trajectories.parquet")
 #: The plan's runs in order (run key, variant, grid point, repetition, swept values), beside the manifest.
 PLAN = "plan.parquet"
+#: The manifest's ``format``: the directory is one that swarmctl made (``--force`` clears no other).
+FORMAT = "swarmctl results"
 
 
 #: Called before every record is written, in the writing process; a pool worker installs one
@@ -99,15 +104,23 @@ class ResultsDir:
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Hold the directory exclusively (an advisory ``flock``; released when the process dies)."""
+        """Hold the directory exclusively (an advisory ``flock``; released when the process dies), after
+        refusing a directory whose own places are links or of another kind (``swarmctl.io.places``)."""
         self.path.mkdir(parents=True, exist_ok=True)
-        try:  # never through a link: the lock file is truncated and written below
-            fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        lock = self.path / ".lock"
+        what = places.kind(lock)
+        try:  # never through a link, never blocking on a FIFO: the lock file is truncated and written below
+            if what not in (None, "a file"):
+                raise OSError(errno.ELOOP if what == "a symbolic link" else errno.EISDIR, what)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                os.close(fd)
+                raise OSError(errno.EISDIR, places.kind(lock))
         except OSError as exc:
-            if exc.errno != errno.ELOOP:
+            if exc.errno not in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
                 raise
-            raise Refused(f"--out: {self.path / '.lock'} is a symbolic link; expected swarmctl's own lock file, "
-                          "remove the link or choose another --out") from None
+            raise Refused(f"--out: {lock} is {places.kind(lock)}; expected swarmctl's own lock file, "
+                          "remove it or choose another --out") from None
         handle = os.fdopen(fd, "r+")
         try:
             try:
@@ -121,6 +134,7 @@ class ResultsDir:
             handle.truncate()
             handle.write(f"pid {os.getpid()}\n")
             handle.flush()
+            places.refuse(self.path)
             self._remove_temporaries()
             self.remove_stray_parts()
             yield
@@ -130,8 +144,11 @@ class ResultsDir:
     def holder(self) -> str | None:
         """Who holds the directory's lock now (None when nobody does); opens nothing through a link."""
         try:
-            fd = os.open(self.path / ".lock", os.O_RDONLY | os.O_NOFOLLOW)
+            fd = os.open(self.path / ".lock", os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
         except OSError:
+            return None
+        if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or a directory: no lock anyone holds
+            os.close(fd)
             return None
         with os.fdopen(fd) as handle:
             try:
@@ -166,7 +183,9 @@ class ResultsDir:
             return None
         problem: str | None
         try:
-            data = json.loads(path.read_text())
+            data = json.loads(places.read_own(path) or b"")
+        except places.NotOwn:
+            problem = f"expected swarmctl's manifest file, got {places.kind(path)}"
         except (OSError, ValueError) as exc:
             problem = f"expected JSON, got unreadable text ({type(exc).__name__})"
         else:
@@ -239,9 +258,27 @@ class ResultsDir:
                     found.batch_of[record.run_key] = batch.name
         return found
 
+    def made_by_swarmctl(self) -> bool:
+        """Whether swarmctl made this directory: its manifest says so (``format``, or the
+        ``swarmctl_version`` of the manifests before it), or, when the manifest is unreadable, the
+        directory holds swarmctl's plan file or committed records."""
+        try:
+            data = json.loads(places.read_own(self.path / "manifest.json") or b"null")
+        except (OSError, ValueError, SwarmctlError):
+            data = None
+        if isinstance(data, dict) and (data.get("format") == FORMAT or "swarmctl_version" in data):
+            return True
+        return places.kind(self.path / PLAN) == "a file" or any((b / RECORDS).is_file() for b in self.batches()) \
+            or self.legacy()
+
     def clear(self) -> None:
         """Remove every output of an earlier experiment (``--force``): only the names swarmctl
-        writes (module docstring); any other file, and the folders holding one, stay."""
+        writes (module docstring); any other file, and the folders holding one, stay. Refused
+        (nothing removed) in a directory that swarmctl did not make (:meth:`made_by_swarmctl`)."""
+        if not self.made_by_swarmctl():
+            raise Refused(f"--force: {self.path} holds a manifest.json that swarmctl did not write (its manifest "
+                          "does not say so, and it has no plan or run records of swarmctl); expected a results "
+                          "directory swarmctl made, nothing was removed: choose another --out")
         def remove(path: Path) -> None:
             if path.is_file() or path.is_symlink():
                 path.unlink(missing_ok=True)
@@ -274,18 +311,21 @@ class ResultsDir:
     def write_part(self, batch: str, name: str, table: pa.Table) -> None:
         """The batch's rows of the dataset ``name``, one file written atomically."""
         options = parquet_options(table.schema)
+        places.own_dir(self.path, self.parts / batch)
         write_with(self.parts / batch / f"{name}.parquet", lambda tmp: pq.write_table(table, tmp, **options))
 
     def trajectory_part(self, batch: str):
         """The batch's trajectories file, streamed while its runs go (``close()`` to finish)."""
         from swarmctl.io.stream import TrajectoryPart
 
+        places.own_dir(self.path, self.parts / batch)
         return TrajectoryPart(self.parts / batch / "trajectories.parquet")
 
     def commit(self, batch: str, records: list[RunRecord]) -> None:
         """The batch's records, written last and at once: from now on its runs are done (or failed)."""
         for guard in RECORD_GUARDS:
             guard()
+        places.own_dir(self.path, self.parts / batch)
         write_bytes(self.parts / batch / RECORDS, b"".join(record.line() for record in records))
 
     def remove_stray_parts(self) -> None:
@@ -376,6 +416,8 @@ class ResultsDir:
                 try:
                     present = key_counts(pq.ParquetFile(path))
                 except (OSError, pa.ArrowException) as exc:
+                    if is_full(exc):
+                        raise full(path, exc) from None
                     raise Damaged([f"{path}: expected a Parquet part, got {type(exc).__name__}: {str(exc)[:80]}; "
                                    f"rerun swarmctl run SPEC --out {self.path} to recompute its runs (nothing was "
                                    "replaced)"]) from None

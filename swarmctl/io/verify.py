@@ -13,8 +13,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from swarmctl.io import places
 from swarmctl.io.checksums import NAME as CHECKSUMS
 from swarmctl.io.checksums import Checksums, ChecksumsError
+from swarmctl.io.manifest import HISTORY, history_problems
 from swarmctl.io.records import RUNS_SCHEMA, RunRecord
 from swarmctl.io.rows import key_counts
 from swarmctl.io.store import DATASETS, PART, RECORDS, SCHEMAS, TABLES, Committed, Damaged, Refused, ResultsDir
@@ -226,6 +228,11 @@ def check_results(root: Path) -> CheckResult:
     if holder is not None:
         raise Refused(f"RESULTS_DIR: {root} is in use by another swarmctl run ({holder}); expected a directory no "
                       "run is writing to, check it when that run has finished")
+    misplaced = places.problems(root)  # a link or a FIFO where swarmctl's own files are: nothing is read through it
+    if misplaced:
+        return CheckResult(root, [Problem(path, what, "move it out of the results directory; swarmctl writes only "
+                                          "its own files and folders there", "foreign") for path, what in misplaced],
+                           {})
     try:
         manifest = store.manifest()
     except Damaged as exc:
@@ -241,6 +248,7 @@ def check_results(root: Path) -> CheckResult:
         return CheckResult(root, [Problem(path, *line.removeprefix(f"{path}: ").partition("; ")[::2], "manifest")
                                   for line in exc.lines], {})
     report = inspect(store, manifest, keys)
+    report.problems += [Problem(path, what, fix, "history") for path, what, fix in history_problems(root / HISTORY)]
     # a part and its run can be reported twice (a lost run listed per table): one line each
     problems = list({p.line(): p for p in report.problems}.values())
     failed = sum(1 for r in report.records.values() if r.status == FAILED)
