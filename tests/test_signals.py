@@ -182,3 +182,14 @@ def test_an_interrupt_inside_a_run_is_not_its_failure(spec, tmp_path):
     assert (caught.value.done, caught.value.planned, caught.value.new) == (2, 6, 2)
     assert [r["status"] for r in records(tmp_path / "out").values()] == ["max_steps", "max_steps"]
     assert set(pd.read_parquet(tmp_path / "out" / "runs")["run_key"]) == set(records(tmp_path / "out"))
+
+
+@pytest.mark.slow
+def test_dask_workers_are_quiet_on_a_group_ctrl_c(spec, tmp_path):
+    out = tmp_path / "out"
+    process = start(spec, out, "--scheduler", "local:2", new_session=True)
+    os.killpg(process.pid, signal.SIGINT)  # as a terminal's Ctrl-C reaches every process of the group
+    _, stderr = process.communicate(timeout=GUARD)
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1].startswith("interrupted: ")

@@ -23,6 +23,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
@@ -82,6 +83,22 @@ def _pinned_environment() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Ignore SIGINT while a LocalCluster spawns its worker processes: they inherit the ignored signal
+    (Python and asyncio leave an ignored SIGINT alone), so a terminal's Ctrl-C, which reaches the whole
+    process group, stops the sweep through the parent alone (``stop``) and no worker prints a
+    traceback. A Ctrl-C in these seconds of start-up is lost; the next one stops the sweep."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
 def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[Executor, str | None]]:
     """The executor for ``--jobs`` / ``--scheduler``, and a dashboard link when there is one.
 
@@ -108,7 +125,7 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
     cluster = None
     if scheduler.startswith("local:") or scheduler.startswith("local-threads:"):
         kind, _, count = scheduler.partition(":")
-        with _pinned_environment():
+        with _pinned_environment(), _workers_ignore_ctrl_c():
             cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=(kind == "local"),
                                    dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)

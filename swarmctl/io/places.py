@@ -101,10 +101,11 @@ def read_own(path: Path) -> bytes | None:
             raise NotOwn(f"{path}: expected swarmctl's own file, got {kind(path)}; move it out of the results "
                          "directory") from None
         raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise NotOwn(f"{path}: expected swarmctl's own file, got {kind(path)}; move it out of the results "
+                     "directory")
     with os.fdopen(fd, "rb") as handle:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            raise NotOwn(f"{path}: expected swarmctl's own file, got {kind(path)}; move it out of the results "
-                         "directory")
         return handle.read()
 
 
