@@ -14,7 +14,6 @@ import os
 import signal
 import subprocess
 import sys
-from pathlib import Path
 
 import pyarrow.parquet as pq
 import pytest
@@ -46,7 +45,8 @@ def no_hang():
 def _one_line(result, code, *words):
     """Exit ``code`` with a single ``error:`` line on stderr that names each of ``words``, no traceback."""
     assert result.exit_code == code, result.output
-    assert "Traceback" not in result.output and result.exception is None or isinstance(result.exception, SystemExit)
+    assert "Traceback" not in result.output, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit), result.output
     errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, result.stderr
     for word in words:
@@ -167,7 +167,7 @@ def test_load_of_a_history_that_is_not_one_raises_the_package_error(tmp_path, ma
         os.mkfifo(history)
     else:
         history.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe" + bytes(range(256)))
-    with pytest.raises(ResultsError, match="history.jsonl: expected") as caught:
+    with pytest.raises(ResultsError, match=r"history\.jsonl: expected") as caught:
         load(out)
     assert len(str(caught.value).splitlines()) == 1
     check = invoke("check", out)
@@ -210,7 +210,7 @@ def test_every_invocation_gets_its_history_line(tmp_path, monkeypatch, when):
         calls.append(1)
         if when == "disk full":
             raise DiskFull(f"{out}/steps/{PART}: expected room to write it, got a full disk")
-        if when == "final compaction" and len(calls) == 1 or when == "second interrupt":
+        if (when == "final compaction" and len(calls) == 1) or when == "second interrupt":
             raise KeyboardInterrupt
         return real(self, *args, **kwargs)
 
@@ -364,3 +364,18 @@ def test_an_out_with_control_characters_is_refused(tmp_path, name):
 def test_records_and_recordings_never_leave_out_when_the_run_works(tmp_path):
     out = run_spec(SPEC, tmp_path / "d")
     assert all(not p.is_symlink() for p in out.rglob("*")) and invoke("check", out).exit_code == 0
+
+
+@pytest.mark.parametrize("name", ["figures", "report.json", "captions.md"])
+def test_the_paper_commands_refuse_a_link_where_they_write(tmp_path, name):
+    out, elsewhere = tmp_path / "paper", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    target = elsewhere if name == "figures" else elsewhere / "theirs.txt"
+    if name != "figures":
+        target.write_text("mine\n")
+    os.symlink(target, out / name)
+    for args in (("reproduce", "fig3", "--quick", "--out", out), ("figures", out)):
+        _one_line(invoke(*args), 2, out / name, "link")
+    assert (not any(elsewhere.iterdir())) if name == "figures" else target.read_text() == "mine\n"
+    assert not (out / "fig3").exists()

@@ -38,8 +38,9 @@ def reproduce(
     from swarmctl.paper.reproduce import reproduce as run_figures
 
     jobs = parse_jobs(jobs_text)
-    figure_names(figures or None, quick)  # an unknown figure: refused before anything is made
+    names = figure_names(figures or None, quick)  # an unknown figure: refused before anything is made
     target = output_dir(out_dir, Path("results/paper"))
+    _refuse_links(target, names)
     create_output_dir(target)
     report = run_figures(figures or None, quick=quick, out_dir=target, jobs=jobs,
                          progress=None if quiet else (lambda line: out.print(line, markup=False)))
@@ -52,11 +53,22 @@ def figures(results_dir: ResultsArg) -> None:
 
     Example: `swarmctl figures results/paper`
     """
+    from swarmctl.paper.registry import FIGURES
     from swarmctl.paper.reproduce import redraw
 
     if not results_dir.is_dir():
         raise SwarmctlError(f"RESULTS_DIR: expected a directory written by swarmctl reproduce, got {results_dir}")
+    _refuse_links(results_dir, list(FIGURES))
     _claims_summary(redraw(results_dir))
+
+
+def _refuse_links(target: Path, names: list[str]) -> None:
+    """The places the paper's commands write (each figure's results and drawings, the report): none
+    may be a link out of ``target`` (docs/results-layout.md, "Nothing outside its own files")."""
+    from swarmctl.io.places import refuse_kinds
+
+    refuse_kinds(target, ["figures", *names, *(f"figures/{name}" for name in names)],
+                 ["report.md", "captions.md", "report.json"])
 
 
 def _claims_summary(report) -> None:
@@ -92,9 +104,11 @@ def bench_command(
     from swarmctl.bench.machine import describe
     from swarmctl.bench.run import check_names, run_and_write
     from swarmctl.bench.table import markdown_table
+    from swarmctl.io.places import refuse_kinds
 
     names = check_names(only)
     target = output_dir(out_dir, Path("results/bench"))
+    refuse_kinds(target, [], ["bench.md", "bench.csv"])
     create_output_dir(target)
     command = " ".join(["swarmctl bench", *(["--quick"] if quick else []), *(f"--only {n}" for n in only or []),
                         f"--out {target}"])

@@ -63,6 +63,18 @@ def problems(root: Path) -> list[tuple[Path, str]]:
     return found
 
 
+def refuse_kinds(root: Path, folders: list[str], files: list[str]) -> None:
+    """Raise :class:`NotOwn` (exit 2) when one of ``folders`` (below ``root``) is there but is no
+    directory, or one of ``files`` no regular file (a link to either is refused too): the paper's
+    ``figures/``, its report files, a benchmark's table."""
+    for names, expected in ((folders, "a directory"), (files, "a file")):
+        for name in names:
+            what = kind(root / name)
+            if what not in (None, expected):
+                raise NotOwn(f"{root / name}: expected {expected} of swarmctl's own, got {what}; swarmctl never "
+                             f"writes through a link: move it out of {root} or choose another --out")
+
+
 def refuse(root: Path) -> None:
     """Raise :class:`NotOwn` (exit 2) naming the first place of ``root`` that is not swarmctl's kind."""
     found = problems(root)
