@@ -103,7 +103,9 @@ def trial(spec: Path, out: Path, reference: dict[str, pd.DataFrame], how: str, j
             part = out / name / "part-00000.parquet"
             if (out / name).is_dir() and (not part.is_file() or set(pd.read_parquet(part)["run_key"]) != set(seen)):
                 problems.append(f"{name} does not hold exactly the {len(seen)} finished records")
-        if not (out / "history.jsonl").is_file():
+        # an invocation interrupted before it wrote into the directory (while Python imports or the spec
+        # loads) leaves nothing there; from its manifest on, it gets its history line
+        if (out / "manifest.json").is_file() and not (out / "history.jsonl").is_file():
             problems.append("no history line for the interrupted invocation")
     elif how != "SIGKILL" and process.returncode != 0:  # 0: the sweep ended before the signal
         problems.append(f"exit code {process.returncode}: {stderr[-300:]!r}")

@@ -333,8 +333,8 @@ def test_a_full_disk_with_two_jobs_is_one_line_not_a_damaged_part(tmp_path):
     (site / "sitecustomize.py").write_text(FULL_WORKERS)  # in the parent and in every spawned worker
     env = dict(os.environ, PYTHONPATH=f"{site}{os.pathsep}{ROOT}", SWARMCTL_TEST_FULL="1")
     done = subprocess.run([sys.executable, "-m", "swarmctl.cli", "run", str(SPEC), "record.rerun=none",
-                           "controller.max_steps=10,20,30", "--jobs", "2", "--out", str(tmp_path / "d"), "--quiet"], cwd=ROOT,
-                          env=env, capture_output=True, text=True, timeout=300, check=False)
+                           "controller.max_steps=10,20,30", "--jobs", "2", "--out", str(tmp_path / "d"), "--quiet"],
+                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 1, done.stderr
     assert "Traceback" not in done.stderr and "expected a Parquet part" not in done.stderr
     assert done.stderr.startswith("error: ") and "full disk" in done.stderr.splitlines()[0], done.stderr

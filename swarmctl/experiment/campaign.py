@@ -230,16 +230,16 @@ def run_plan(plan: RunPlan, out_dir: Path, executor: Executor, *, manifest: dict
         changes = (existing is None or bool(todo) or existing["plan"].get("sha256_keys") != plan_digest(plan)
                    or existing.get("finished_at") is None
                    or store.needs_compaction([k for k in keys if k in records], committed))
-        if changes:
-            _write_manifest(store, plan, manifest, existing, started_at, None)
-        if on_start is not None:
-            on_start(len(todo), summary.skipped)
         collector = _Collector(store, committed, summary, on_done, on_computed)
         before = {key: record.started_at for key, record in records.items()}
         finished_at: datetime | None = None
         ended: BaseException | None = None
-        try:
+        try:  # from the first write into the directory on, the invocation gets its history line
             try:
+                if changes:
+                    _write_manifest(store, plan, manifest, existing, started_at, None)
+                if on_start is not None:
+                    on_start(len(todo), summary.skipped)
                 _execute(plan, todo, store, executor, collector, on_step)
                 for batch, exc in collector.lost:
                     collector.record_lost(batch, exc)
