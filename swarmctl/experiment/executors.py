@@ -23,6 +23,7 @@ import logging
 import os
 import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
@@ -32,6 +33,8 @@ from swarmctl.io import store
 #: Seconds to wait for a running scheduler (``--scheduler ADDRESS``) before giving up; Dask's
 #: own default retries for 30 s and then raises an OSError with a traceback.
 CONNECT_TIMEOUT_S = 10
+#: The most workers ``--scheduler local:N`` starts (docs/limits.md; ``--jobs`` has the same bound).
+MAX_WORKERS = 256
 #: Environment that pins BLAS/OpenMP pools to one thread in worker processes.
 ONE_THREAD = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                      "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
@@ -80,6 +83,22 @@ def _pinned_environment() -> Iterator[None]:
 
 
 @contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Ignore SIGINT while a LocalCluster spawns its worker processes: they inherit the ignored signal
+    (Python and asyncio leave an ignored SIGINT alone), so a terminal's Ctrl-C, which reaches the whole
+    process group, stops the sweep through the parent alone (``stop``) and no worker prints a
+    traceback. A Ctrl-C in these seconds of start-up is lost; the next one stops the sweep."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+@contextlib.contextmanager
 def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple[Executor, str | None]]:
     """The executor for ``--jobs`` / ``--scheduler``, and a dashboard link when there is one.
 
@@ -106,7 +125,7 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
     cluster = None
     if scheduler.startswith("local:") or scheduler.startswith("local-threads:"):
         kind, _, count = scheduler.partition(":")
-        with _pinned_environment():
+        with _pinned_environment(), _workers_ignore_ctrl_c():
             cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=(kind == "local"),
                                    dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
@@ -193,8 +212,9 @@ def parse_scheduler(value: str | None) -> str | None:
     for prefix in ("local:", "local-threads:"):
         if value.startswith(prefix):
             count = value[len(prefix):]
-            if not count.isdigit() or int(count) < 1:
-                raise BadInput(f"--scheduler: expected {prefix}N with N >= 1 workers, got {value!r}")
+            if not count.isdigit() or not 1 <= int(count[:6]) <= MAX_WORKERS or len(count) > 6:
+                raise BadInput(f"--scheduler: expected {prefix}N with 1 <= N <= {MAX_WORKERS} workers "
+                               f"(docs/limits.md), got {value[:40]!r}")
             break
     else:
         if "://" not in value and ":" not in value:
