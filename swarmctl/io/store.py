@@ -12,13 +12,9 @@ a run is done when a committed record says so.
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
 import hashlib
 import json
-import os
 import re
-import stat
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -33,6 +29,7 @@ from swarmctl.io.atomic import atomic_path, write_bytes, write_with
 from swarmctl.io.checksums import NAME as CHECKSUMS
 from swarmctl.io.checksums import Checksums, ChecksumsError, entry_of, sha256_of
 from swarmctl.io.disk import full, is_full
+from swarmctl.io.lock import Refused, exclusive, holder
 from swarmctl.io.records import KEY, RunRecord, manifest_problem, parse_record
 from swarmctl.io.rows import copy_runs, key_counts
 from swarmctl.io.tables import AGENTS_SCHEMA, GOALS_SCHEMA, STEPS_SCHEMA, TRAJECTORIES_SCHEMA, parquet_options
@@ -56,14 +53,6 @@ FORMAT = "swarmctl results"
 #: Called before every record is written, in the writing process; a pool worker installs one
 #: that ends it when the sweep that started it is gone (``swarmctl.experiment.executors``).
 RECORD_GUARDS: list[Callable[[], None]] = []
-
-
-class Refused(SwarmctlError):
-    """The directory cannot be used as it is (the message says why and what to do)."""
-
-
-class Busy(Refused):
-    """Another swarmctl process holds the directory."""
 
 
 class Damaged(SwarmctlError):
@@ -121,59 +110,17 @@ class ResultsDir:
 
     @contextlib.contextmanager
     def lock(self) -> Iterator[None]:
-        """Hold the directory exclusively (an advisory ``flock``; released when the process dies), after
-        refusing a directory whose own places are links or of another kind (``swarmctl.io.places``)."""
-        self.path.mkdir(parents=True, exist_ok=True)
-        lock = self.path / ".lock"
-        what = places.kind(lock)
-        try:  # never through a link, never blocking on a FIFO: the lock file is truncated and written below
-            if what not in (None, "a file"):
-                raise OSError(errno.ELOOP if what == "a symbolic link" else errno.EISDIR, what)
-            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
-            if not stat.S_ISREG(os.fstat(fd).st_mode):
-                os.close(fd)
-                raise OSError(errno.EISDIR, places.kind(lock))
-        except OSError as exc:
-            if exc.errno not in (errno.ELOOP, errno.EISDIR, errno.ENXIO):
-                raise
-            raise Refused(f"--out: {lock} is {places.kind(lock)}; expected swarmctl's own lock file, "
-                          "remove it or choose another --out") from None
-        handle = os.fdopen(fd, "r+")
-        try:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                handle.seek(0)
-                holder = handle.read().strip() or "another process"
-                raise Busy(f"--out: {self.path} is in use by another swarmctl run ({holder}); expected a directory "
-                           "no other run is writing to, wait for it or choose another --out") from None
-            handle.seek(0)
-            handle.truncate()
-            handle.write(f"pid {os.getpid()}\n")
-            handle.flush()
+        """Hold the directory exclusively (``swarmctl.io.lock``), after refusing a directory whose own
+        places are links or of another kind (``swarmctl.io.places``); then clear what a killed run left."""
+        with exclusive(self.path):
             places.refuse(self.path)
             self._remove_temporaries()
             self.remove_stray_parts()
             yield
-        finally:
-            handle.close()
 
     def holder(self) -> str | None:
-        """Who holds the directory's lock now (None when nobody does); opens nothing through a link."""
-        try:
-            fd = os.open(self.path / ".lock", os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
-        except OSError:
-            return None
-        if not stat.S_ISREG(os.fstat(fd).st_mode):  # a FIFO or a directory: no lock anyone holds
-            os.close(fd)
-            return None
-        with os.fdopen(fd) as handle:
-            try:
-                fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except BlockingIOError:
-                return handle.read().strip() or "another process"
-            fcntl.flock(handle, fcntl.LOCK_UN)
-        return None
+        """Who holds the directory's lock now (None when nobody does)."""
+        return holder(self.path)
 
     def _remove_temporaries(self) -> None:
         """Temporaries of a process that was killed mid-write: only the names this program
