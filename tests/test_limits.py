@@ -287,3 +287,35 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch, tmp_path):
     assert not (tmp_path / "out").exists()
     bad = invoke("run", EXPERIMENTS / "steer.yaml", "--scheduler", "local:0", "--out", tmp_path / "out")
     assert bad.exit_code == 2 and "local:N with N >= 1" in bad.stderr
+
+
+# --- counts of work (issue 20) -------------------------------------------------------------
+
+COUNTS = [
+    (["controller={kind: lp, rotations: 1000000000}"], "controller.rotations", "limits.candidates"),
+    (["controller={kind: lp_select, first_candidates: 1000000000}"], "controller.first_candidates",
+     "limits.candidates"),
+    (["controller={kind: lp_select, max_resolves: 1000000000}"], "controller.max_resolves", "limits.candidates"),
+    (["controller={kind: orbit, substeps: 1000000000}"], "controller.substeps", "limits.steps"),
+    (["controller={kind: orbit, cycles: 1000000000}"], "controller.substeps", "limits.steps"),
+    (["controller.max_steps=1000000000"], "controller.max_steps", "limits.steps"),
+    (["controller.stall_steps=1000000000"], "controller.stall_steps", "limits.steps"),
+    (["record.every=1000000000"], "record.every", "limits.steps"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "key", "limit"), COUNTS)
+def test_counts_of_work_are_bounded_by_a_raisable_limit(overrides, key, limit):
+    """Refused in validation (it used to hang or run out of memory after it), raisable in limits:."""
+    with pytest.raises(SpecError) as caught:
+        load_plan(BASE, ["goal={kind: origin}", *overrides])
+    assert len(caught.value.lines) == 1, caught.value.lines
+    assert f": {key}: expected at most " in caught.value.lines[0] and f"raise {limit} " in caught.value.lines[0]
+    assert load_plan(BASE, ["goal={kind: origin}", *overrides, f"{limit}=2000000000000"]).tasks
+
+
+def test_an_orbit_plan_is_made_step_by_step(tmp_path):
+    """The plan of a million steps is no list of a million entries: a tiny run of it finishes."""
+    result = swarmctl("run", BASE, "goal={kind: start}", "controller={kind: orbit, substeps: 1000000, "
+                      "max_steps: 3}", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.output

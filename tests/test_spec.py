@@ -12,6 +12,7 @@ from swarmctl.experiment.spec import ExperimentSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()
+BASE_PATH = Path(__file__).parent / "data" / "base.yaml"
 
 POSITIONS = "  positions: {sample: normal, scale: 5}"
 THRUST = "  thrust: {sample: positive-octant}"
@@ -477,3 +478,33 @@ def test_yes_and_no_are_text_as_in_yaml_1_2(write):
         ["yes", "no", "on", "off", True, False, True]
     assert load(write(edited(("  trajectories: true", "  trajectories: no")))).record.trajectories is False
     assert load(write(BASE), ["experiment=yes"]).experiment == "yes"
+
+
+# --- strict types and int64 (issue 20) --------------------------------------------------
+
+
+@pytest.mark.parametrize(("override", "key", "expected"), [
+    ("swarm.n=true", "swarm.n", "expected an integer, got true"),
+    ("seed='3'", "seed", "expected an integer, got '3'"),
+    ("controller.tol='3'", "controller.tol", "expected a number, got '3'"),
+    ("controller.tol=true", "controller.tol", "expected a number, got true"),
+    ("goal={kind: agent, agent: true}", "goal.agent", "expected an integer, got true"),
+    ("goal={kind: pair, agents: [0, true]}", "goal.agents.1", "expected an integer, got true"),
+    ("controller.max_steps=2.0", "controller.max_steps", "expected an integer, got 2.0"),
+])
+def test_a_boolean_or_a_string_is_never_a_number(override, key, expected):
+    line = only_error(BASE_PATH, [override])
+    assert f": {key}: {expected}" in line, line
+
+
+def test_numbers_written_as_researchers_write_them_still_load():
+    spec = load(BASE_PATH, ["controller.tol=1e-3", "noise.thrust_sigma=1", "controller.stall_rtol=0"])
+    assert spec.controller.tol == 0.001 and spec.noise.thrust_sigma == 1.0
+    assert load(BASE_PATH, ["controller.tol=0.001"]).controller.tol == 0.001
+
+
+@pytest.mark.parametrize("key", ["controller.max_steps", "controller.stall_steps", "record.every", "limits.runs",
+                                 "limits.agents", "repetitions", "seed", "swarm.n"])
+def test_integers_beyond_int64_are_refused_naming_the_key(key):
+    line = only_error(BASE_PATH, [f"{key}={2**64}"])
+    assert f": {key}: expected " in line and str(2**64) in line, line

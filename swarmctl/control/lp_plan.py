@@ -27,7 +27,7 @@ from .base import ControllerReport
 from .compiled import time_lp, time_sdp
 from .playback import PlanPlayback, plan_report
 from .registry import ControllerKind, register
-from .settings import ControllerSettings
+from .settings import ControllerSettings, Count
 
 
 class LPSettings(ControllerSettings):
@@ -39,6 +39,9 @@ class LPSettings(ControllerSettings):
     rotations: int = Field(200, ge=1, description="number N of candidate rotations")
     order: Literal["solved", "sorted"] = Field("solved", description="segment order: as solved, or sorted by "
                                                "decreasing duration (final positions do not depend on it)")
+
+    def counts(self) -> list[Count]:
+        return [*super().counts(), ("rotations", "candidates", self.rotations)]
 
 
 class LPPlan(PlanPlayback):

@@ -31,7 +31,7 @@ from . import metrics as m
 from .base import Controller, ControllerReport
 from .compiled import time_lp
 from .registry import ControllerKind, register
-from .settings import ControllerSettings
+from .settings import ControllerSettings, Count
 
 
 class LPSelectSettings(ControllerSettings):
@@ -47,6 +47,12 @@ class LPSelectSettings(ControllerSettings):
     # Not ``solver``: a variant over a greedy base (``solver: exact``) keeps the keys its kind accepts.
     lp_solver: Literal["HIGHS", "CLARABEL"] = Field("HIGHS", description="HIGHS: HiGHS' simplex directly (fast); "
                                                     "CLARABEL: through cvxpy (the same optimal time, about 7x slower)")
+
+    def counts(self) -> list[Count]:
+        return [*super().counts(), ("first_candidates", "candidates", self.first_candidates),
+                ("candidates", "candidates", self.candidates),
+                ("max_resolves", "candidates", self.max_resolves * self.candidates,
+                 f"{self.max_resolves} max_resolves x {self.candidates} candidates sampled in one step")]
 
 
 class LPSelect(Controller):

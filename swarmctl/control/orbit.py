@@ -32,7 +32,7 @@ from swarmctl.core.swarm import SwarmState
 from . import metrics as m
 from .base import Controller, ControllerReport, SettingsProblem
 from .registry import ControllerKind, register
-from .settings import ControllerSettings
+from .settings import ControllerSettings, Count
 
 AXIS_VECTORS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
 
@@ -53,6 +53,12 @@ class OrbitSettings(ControllerSettings):
     frame: Literal["body", "world"] = Field("body", description="revolve about the current body axes or the "
                                             "fixed world axes")
     substeps: int = Field(16, ge=1, description="recorded steps per revolution (each integrated exactly)")
+
+    def counts(self) -> list[Count]:
+        revolutions = 1 if self.sequence == "single-axis" else len(EQ7)
+        steps = revolutions * self.substeps * self.cycles
+        return [*super().counts(), ("substeps", "steps", steps,
+                                    f"{revolutions} revolutions x {self.substeps} substeps x {self.cycles} cycles")]
 
 
 class Orbit(Controller):
@@ -82,8 +88,10 @@ class Orbit(Controller):
         self.check(state, goal)
         c = self.config
         revolutions = [(c.axis, 2.0 * np.pi)] if c.sequence == "single-axis" else EQ7  # one cycle
-        cycle = [(AXIS_VECTORS[name], angle / c.substeps) for name, angle in revolutions for _ in range(c.substeps)]
-        self._plan, self._cycle_steps = cycle * c.cycles, len(cycle)
+        # The plan's steps are made when asked for: ``cycles`` x ``substeps`` may be millions (docs/limits.md).
+        self._revolutions = [(AXIS_VECTORS[name], angle / c.substeps) for name, angle in revolutions]
+        self._cycle_steps = len(revolutions) * c.substeps
+        self._steps = self._cycle_steps * c.cycles
         self._next = 0
         self._start = state.positions
         self._deviation = 0.0  # the largest distance from the start over the states seen
@@ -98,9 +106,9 @@ class Orbit(Controller):
 
     def __call__(self, state: SwarmState, goal: Goal) -> list[Command]:
         self._observe(self._next, state.positions)
-        if self._next >= len(self._plan):
+        if self._next >= self._steps:
             return []
-        axis, angle = self._plan[self._next]
+        axis, angle = self._revolutions[self._next % self._cycle_steps // self.config.substeps]
         self._next += 1
         return [Revolve(axis.copy(), self.config.rate, angle, self.config.frame)]
 

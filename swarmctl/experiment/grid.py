@@ -12,7 +12,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field, model_validator
 
-from swarmctl.core.strict import StrictModel
+from swarmctl.core.strict import Float, Int, StrictModel
 
 
 class RangeAxis(StrictModel):
@@ -63,13 +63,13 @@ class _SpacedAxis(StrictModel):
 class LinspaceAxis(_SpacedAxis):
     """``linspace: [start, stop, num]``: ``num`` evenly spaced values, both ends included."""
 
-    linspace: tuple[float, float, int]
+    linspace: tuple[Float, Float, Int] = Field(strict=False)
 
 
 class LogspaceAxis(_SpacedAxis):
     """``logspace: [start, stop, num]``: ``num`` values from 10^start to 10^stop, evenly spaced in log."""
 
-    logspace: tuple[float, float, int]
+    logspace: tuple[Float, Float, Int] = Field(strict=False)
 
 
 SweepAxis = Annotated[list[Any], Field(min_length=1)] | RangeAxis | LinspaceAxis | LogspaceAxis
@@ -93,6 +93,10 @@ class LimitsSpec(StrictModel):
     runs: int = Field(1_000_000, ge=1, description="most runs in a plan: grid points x variants x repetitions")
     axis_values: int = Field(100_000, ge=1, description="most values of one sweep axis")
     agents: int = Field(10_000_000, ge=1, description="most agents (swarm.n) of one run")
+    steps: int = Field(10_000_000, ge=1, description="most control steps of one run: controller.max_steps, "
+                       "stall_steps, record.every and the steps an open-loop plan asks for (orbit)")
+    candidates: int = Field(100_000, ge=1, description="most candidate rotations of one LP (lp rotations, lp_select "
+                            "first_candidates and max_resolves x candidates)")
 
 
 def count_text(count: int | float) -> str:

@@ -22,7 +22,7 @@ from pydantic.fields import FieldInfo
 from swarmctl.control import registry
 from swarmctl.control.settings import ControllerSettings
 from swarmctl.core.errors import SwarmctlError
-from swarmctl.core.strict import StrictModel
+from swarmctl.core.strict import Int, StrictModel
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
 
@@ -157,7 +157,7 @@ class PairGoal(StrictModel):
     """Two agents meet; the others move freely (paper Fig. 2, right)."""
 
     kind: Literal["pair"]
-    agents: tuple[int, int] = Field(description="the two agents, 0-based")
+    agents: tuple[Int, Int] = Field(strict=False, description="the two agents, 0-based")
 
 
 AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
@@ -230,7 +230,7 @@ RERUN_VALUES = ("first", "all", "none")
 class RecordSpec(StrictModel):
     """What is written besides the runs and steps tables."""
 
-    trajectories: bool = Field(True, description="write the per-agent trajectories table")
+    trajectories: bool = Field(True, strict=False, description="write the per-agent trajectories table")
     every: Literal["auto"] | int = Field(
         "auto", description="trajectories of every k-th step (and the last); auto: every step unless "
         f"(max_steps + 1) x n exceeds {TRAJECTORY_ROWS:,} rows, then the smallest stride that fits")
@@ -353,6 +353,13 @@ class ExperimentSpec(StrictModel):
         if self.swarm.n > limits.agents:
             problems.append((("swarm", "n"), f"expected at most {limits.agents} agents (raise limits.agents to "
                              f"allow more), got {self.swarm.n}"))
+        for key, limit, count, *how in self.controller.counts():
+            if count > getattr(limits, limit):
+                problems.append((("controller", key), f"expected at most {getattr(limits, limit)} {limit} (raise "
+                                 f"limits.{limit} to allow more), got {f'{how[0]} = ' if how else ''}{count}"))
+        if self.record.every != "auto" and self.record.every > limits.steps:
+            problems.append((("record", "every"), f"expected at most {limits.steps} steps (raise limits.steps to "
+                             f"allow more), got {self.record.every}"))
         counts = {path: axis_count(axis) for path, axis in self.sweep.items()}
         for path, count in counts.items():
             if count > limits.axis_values:
