@@ -6,10 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import EXPERIMENTS
 
 from swarmctl.experiment.build import build
 from swarmctl.experiment.loader import SpecError, load_experiment
-from swarmctl.experiment.sweep import run_key
+from swarmctl.experiment.sweep import load_plan, run_key
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = (Path(__file__).parent / "data" / "base.yaml").read_text()
@@ -76,7 +77,27 @@ def test_nested_variants_are_rejected(write):
     path = write(BASE + "variants:\n  a: {variants: {b: {}}}\n")
     with pytest.raises(SpecError) as info:
         load_experiment(path)
-    assert "variants.a.variants: expected no variants inside a variant" in info.value.lines[0]
+    assert "variants.a.variants: expected a key of the run config, got variants" in info.value.lines[0]
+
+
+@pytest.mark.parametrize("key", ["experiment", "sweep", "repetitions", "limits"])
+def test_a_variant_that_sets_a_key_of_the_plan_is_refused_naming_it(write, key):
+    """It was ignored (``experiment``: recorded as another experiment)."""
+    value = {"experiment": "other", "sweep": "{swarm.n: [3, 4]}", "repetitions": 3, "limits": "{runs: 5}"}[key]
+    path = write(BASE + f"variants:\n  a: {{{key}: {value}}}\n  b: {{}}\n")
+    with pytest.raises(SpecError) as info:
+        load_experiment(path)
+    assert len(info.value.lines) == 1, info.value.lines
+    assert f"variants.a.{key}: expected a key of the run config, got {key}" in info.value.lines[0]
+
+
+@pytest.mark.parametrize(("overrides", "values"), [
+    (["swarm.n=3,5", "swarm.n=4"], None), (["swarm.n=4", "swarm.n=3,5"], [3, 5]),
+    (["swarm.n=3,5", "swarm.n=6,7"], [6, 7])])
+def test_the_last_override_of_a_key_wins(overrides, values):
+    plan = load_plan(EXPERIMENTS / "greedy.yaml", overrides)
+    assert plan.axes.get("swarm.n") == values
+    assert {task.spec.swarm.n for task in plan.tasks} == set(values or [4])
 
 
 def test_every_shipped_spec_is_valid():

@@ -268,6 +268,11 @@ def _variant_raw(raw: RawSpec, name: str) -> RawSpec:
     return RawSpec(_merge(base, raw.data["variants"][name]), raw.source, lines, overridden, raw.folder)
 
 
+#: Keys of the whole plan, not of one run: a variant that set them was ignored (``experiment``:
+#: recorded as another experiment), so it is refused.
+PLAN_KEYS = ("experiment", "variants", "sweep", "repetitions", "limits")
+
+
 @dataclass(frozen=True)
 class Experiment:
     """A validated spec and the runs it describes: one per variant, or the spec itself."""
@@ -286,9 +291,10 @@ def validate_experiment(raw: RawSpec) -> Experiment:
     lines: list[str] = []
     runs: list[tuple[str | None, ExperimentSpec]] = []
     for name, patch in spec.variants.items():
-        if "variants" in patch:
-            lines.append(f"{raw.where(('variants', name, 'variants'))}: variants.{name}.variants: "
-                         "expected no variants inside a variant, got a mapping")
+        plan_keys = [key for key in PLAN_KEYS if key in patch]
+        if plan_keys:
+            lines += [f"{raw.where(('variants', name, key))}: variants.{name}.{key}: expected a key of the run "
+                      f"config, got {key} (it belongs to the whole plan; set it at the top level)" for key in plan_keys]
             continue
         merged = _variant_raw(raw, name)
         variant, problems = _problems(merged)

@@ -91,4 +91,9 @@ def apply_overrides(raw: RawSpec, overrides: list[str]) -> RawSpec:
             continue
         set_path(raw.data, key, _yaml_value(value_text, override), f"override '{override}'")
         raw.overridden[key_of(key)] = override
+        # The last override of a key wins: one value after a comma list (or over the file's
+        # sweep axis) fixes the key, so its axis goes (README.md, "Sweeps and Monte Carlo").
+        sweep = raw.data.get("sweep")
+        if isinstance(sweep, dict) and key_text.strip() in sweep:
+            del sweep[key_text.strip()]
     return raw
