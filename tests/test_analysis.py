@@ -224,3 +224,15 @@ def test_planar_shape_errors():
         theory.fastest_meeting_time(np.zeros(2), np.zeros(3), np.ones(2), np.ones(3))
     with pytest.raises(ValueError, match=r"\(n_agents, 2\)"):
         theory.pairwise_meeting_points(np.zeros((3, 3)), np.ones((3, 3)))
+
+
+def test_an_infinite_objective_is_not_called_reachable():
+    """inf <= 1e-12 * inf held, so a goal at an infinite distance was 'reachable' (issue 20)."""
+    from swarmctl.theory.assessment import analyze
+
+    far = SwarmState.create(np.array([[1e300, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.eye(3))
+    with np.errstate(over="ignore"):
+        report = analyze(far, Goal.origin(3, 3))
+    assert report["objective"] == np.inf and report["reachable"] is False
+    near = SwarmState.create(np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.eye(3))
+    assert analyze(near, Goal.origin(3, 3))["reachable"] is True

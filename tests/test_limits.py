@@ -319,3 +319,23 @@ def test_an_orbit_plan_is_made_step_by_step(tmp_path):
     result = swarmctl("run", BASE, "goal={kind: start}", "controller={kind: orbit, substeps: 1000000, "
                       "max_steps: 3}", "--out", tmp_path / "out")
     assert result.returncode == 0, result.output
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("swarm.thrust={sample: normal, scale: 1e308}", "swarm.thrust.scale"),
+    ("swarm.positions={sample: uniform, low: -1e308, high: 1}", "swarm.positions.low"),
+    ("goal={kind: points, targets: [[1e308, 0, 0], [0, 0, 0], [0, 0, 0]]}", "goal.targets.0"),
+    ("goal={kind: coordinates, targets: [{agent: 0, axis: x, value: 1e308}]}", "goal.targets.0.value"),
+])
+def test_coordinates_beyond_what_the_run_can_square_are_refused(override, key):
+    """They validated, then the run failed 'thrust not finite' or ended numerical_error at step 0."""
+    with pytest.raises(SpecError) as caught:
+        load_plan(BASE, [override])
+    assert any(f": {key}: expected " in line and "1e+150" in line for line in caught.value.lines), caught.value.lines
+
+
+def test_coordinates_within_the_bound_run(tmp_path):
+    result = invoke("run", BASE, "goal={kind: points, targets: [[1e149, 0, 0], [0, 0, 0], [0, 0, 0]]}",
+                    "swarm.thrust={sample: normal, scale: 1e150}", "controller.max_steps=3", "--out", tmp_path / "o")
+    assert result.exit_code == 0, result.output
+    assert "numerical_error" not in result.output and "not finite" not in result.output, result.output

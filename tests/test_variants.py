@@ -106,3 +106,20 @@ def test_every_shipped_spec_is_valid():
     for path in specs:
         experiment = load_experiment(path)
         assert experiment.runs, path
+
+
+def test_a_speed_with_explicit_thrust_rows_is_refused_in_one_line():
+    """The rows carry their own speed: a speed sweep over them labelled runs speed 3 that moved at 1."""
+    with pytest.raises(SpecError) as info:
+        load_plan(EXPERIMENTS / "greedy.yaml", ["swarm.thrust=[[1, 0, 0], [0, 1, 0], [0, 0, 1]]", "swarm.speed=1,3"])
+    assert len(info.value.lines) == 1, info.value.lines
+    assert "swarm.speed: expected no speed with explicit thrust rows" in info.value.lines[0]
+    assert load_plan(EXPERIMENTS / "greedy.yaml", ["swarm.thrust=[[1, 0, 0], [0, 1, 0], [0, 0, 1]]"]).tasks
+
+
+def test_sweeping_a_whole_section_makes_no_note(write):
+    path = write(BASE + "sweep:\n  swarm: [{n: 3}, {n: 4}]\n")
+    plan = load_plan(path)
+    assert plan.notes == () and [cell.spec.swarm.n for cell in plan.cells] == [3, 4]
+    shadowed = load_plan(write(BASE + "sweep:\n  swarm: [{n: 3}, {n: 4}]\nvariants:\n  a: {swarm: {n: 5}}\n"))
+    assert len(shadowed.notes) == 1 and "variant a sets swarm" in shadowed.notes[0]

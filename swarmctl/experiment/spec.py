@@ -16,6 +16,7 @@ import math
 import re
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Union, get_args
 
+import numpy as np
 from pydantic import BaseModel, Discriminator, Field, Tag, field_validator, model_validator
 from pydantic.fields import FieldInfo
 
@@ -27,20 +28,25 @@ from swarmctl.core.strict import Int, StrictModel
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
 
 
+#: Coordinates (positions, goal targets, samplers' scales and ends) within this magnitude: the
+#: objective squares differences and sums them over agents, which stays finite (docs/limits.md).
+COORDINATE_BOUND = 1e150
+
+
 class NormalSampler(StrictModel):
     """Independent normal coordinates, ``mean + scale * N(0, 1)``."""
 
     sample: Literal["normal"]
-    scale: float = Field(1.0, gt=0)
-    mean: float = 0.0
+    scale: float = Field(1.0, gt=0, le=COORDINATE_BOUND)
+    mean: float = Field(0.0, ge=-COORDINATE_BOUND, le=COORDINATE_BOUND)
 
 
 class UniformSampler(StrictModel):
     """Independent uniform coordinates on ``[low, high)``."""
 
     sample: Literal["uniform"]
-    low: float = -1.0
-    high: float = 1.0
+    low: float = Field(-1.0, ge=-COORDINATE_BOUND, le=COORDINATE_BOUND)
+    high: float = Field(1.0, ge=-COORDINATE_BOUND, le=COORDINATE_BOUND)
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -61,7 +67,7 @@ class SphereSampler(StrictModel):
     """Points uniform on the sphere of the given radius (unit: directions)."""
 
     sample: Literal["sphere"]
-    radius: float = Field(1.0, gt=0)
+    radius: float = Field(1.0, gt=0, le=COORDINATE_BOUND)
 
 
 Sampler = Annotated[
@@ -168,7 +174,7 @@ class CoordinateTarget(StrictModel):
 
     agent: int = Field(ge=0)
     axis: Literal["x", "y", "z"]
-    value: float = 0.0
+    value: float = Field(0.0, ge=-COORDINATE_BOUND, le=COORDINATE_BOUND)
 
 
 class StartGoal(StrictModel):
@@ -341,6 +347,9 @@ class ExperimentSpec(StrictModel):
         goal = self.goal.model_dump(mode="json")
         problems = consistency_problems(self.swarm.n, self.swarm.dim, self.swarm.model_dump(mode="json"), goal,
                                         self.controller.model_dump(mode="json"))
+        if isinstance(self.swarm.thrust, list) and "speed" in self.swarm.model_fields_set:
+            problems.append((("swarm", "speed"), "expected no speed with explicit thrust rows (each row's length is "
+                             "its agent's speed), got both"))
         problems += self._limit_problems()
         if problems:
             raise SpecConsistencyError(problems)
@@ -408,12 +417,32 @@ def _thrust_length(row: list) -> float | None:
         return math.inf
 
 
+def _far_row(rows: list) -> int | None:
+    """The first row with a coordinate beyond COORDINATE_BOUND (numpy: rows may be a million)."""
+    try:
+        array = np.asarray(rows, dtype=float)
+    except (ValueError, TypeError, OverflowError):  # ragged rows or non-numbers: reported elsewhere
+        return None
+    if array.ndim != 2:
+        return None
+    with np.errstate(invalid="ignore"):
+        far = np.flatnonzero((np.abs(array) > COORDINATE_BOUND).any(axis=1))
+    return int(far[0]) if far.size else None
+
+
+def shown_row(row: list) -> str:
+    return "[" + ", ".join(f"{c:.3g}" if isinstance(c, float) else str(c)[:30] for c in row) + "]"
+
+
 def _row_problems(loc: tuple, rows: Any, n: int, dim: int, thrust: bool) -> list[tuple[tuple, str]]:
     if not isinstance(rows, list):
         return []  # a sampler, or a type error reported elsewhere
     if len(rows) != n:
         return [(loc, f"expected {n} rows (swarm.n = {n}), got {len(rows)}")]
     problems = []
+    if not thrust and (far := _far_row(rows)) is not None:
+        problems.append((loc + (far,), f"expected coordinates within +-{COORDINATE_BOUND:g}, got "
+                         f"{shown_row(rows[far])}"))
     for i, row in enumerate(rows):
         if not isinstance(row, list):
             continue

@@ -238,13 +238,21 @@ def _where(at: list[int], labels: dict[int, str], checked: int, total: int) -> s
     return f"sweep points {listed} of {total}"
 
 
+def _uses(used: Any, value: Any) -> bool:
+    """Whether a run that used ``used`` at a key used the grid's ``value``: a swept section
+    (``swarm: [{n: 3}, {n: 4}]``) is used when its keys are, the section's defaults around them."""
+    if isinstance(value, dict) and isinstance(used, dict):
+        return all(key in used and _uses(used[key], item) for key, item in value.items())
+    return bool(used == value)
+
+
 def _shadowed(axes: dict[str, list], points: list[tuple], cells: list[Cell]) -> tuple[str, ...]:
     """One line per (variant, swept key) whose runs use another value than their grid point's."""
     notes: dict[tuple, set] = {}
     for cell in cells:
         grid = dict(zip(axes, points[cell.grid_index], strict=True))
         for path, used in cell.params.items():
-            if used != grid[path]:
+            if not _uses(used, grid[path]):
                 notes.setdefault((cell.variant, path), set()).add(json.dumps(used))
     return tuple(
         f"variant {variant} {f'has no {path} (its kind takes no such key)' if used == {'null'} else f'sets {path}'}"

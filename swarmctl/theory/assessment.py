@@ -8,6 +8,8 @@ meeting points of the paper (``swarmctl analyze``; ``docs/reachability.md``).
 
 from __future__ import annotations
 
+import math
+
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 
@@ -21,6 +23,7 @@ def analyze(state: SwarmState, goal: Goal) -> dict:
     n, dim = state.n_agents, state.dim
     w = state.world_thrust()
     floor, _ = objective_floor(state, goal)
+    objective = goal.objective(state.positions)
     report: dict = {
         "n_agents": n,
         "dim": dim,
@@ -28,9 +31,10 @@ def analyze(state: SwarmState, goal: Goal) -> dict:
         "rv_rank": rv_rank(w),
         "controllable_dof": controllable_dof(w) if dim == 3 else rv_rank(w),
         "goal_equations": matrix_rank(goal.C),
-        "objective": goal.objective(state.positions),
+        "objective": objective,
         "objective_floor": floor,
-        "reachable": bool(floor <= 1e-12 * max(1.0, goal.objective(state.positions))),
+        # An infinite objective (or floor) is no evidence of anything: inf <= 1e-12 * inf held.
+        "reachable": bool(math.isfinite(objective) and math.isfinite(floor) and floor <= 1e-12 * max(1.0, objective)),
     }
     if dim == 3 and n == 4:
         try:
