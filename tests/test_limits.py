@@ -339,3 +339,12 @@ def test_coordinates_within_the_bound_run(tmp_path):
                     "swarm.thrust={sample: normal, scale: 1e150}", "controller.max_steps=3", "--out", tmp_path / "o")
     assert result.exit_code == 0, result.output
     assert "numerical_error" not in result.output and "not finite" not in result.output, result.output
+
+
+def test_many_unknown_keys_are_refused_naming_the_first_few(tmp_path):
+    """Five named, the rest counted in one line (100,000 were once 100,000 lines and 39 s)."""
+    path = tmp_path / "keys.yaml"
+    path.write_text("experiment: x\ngoal: {kind: origin}\ncontroller: {kind: greedy}\n"
+                    + "".join(f"k{i}: 1\n" for i in range(20_000)))
+    lines = refused(swarmctl("validate", path, timeout=30), ": k0: unknown key", "19995 more than the 5 above")
+    assert len(lines) == 6, lines

@@ -192,6 +192,28 @@ def _raw_consistency(data: dict) -> list[tuple[tuple, str]]:
     return consistency_problems(n, dim, swarm, data.get("goal", {}), data.get("controller"))
 
 
+#: Unknown keys reported per mapping: the rest are counted in one line (100,000 of them took 39 s).
+UNKNOWN_SHOWN = 5
+
+
+def _first_unknown_keys(errors: list[ErrorDetails]) -> list[ErrorDetails]:
+    """The errors, with at most UNKNOWN_SHOWN unknown keys of one mapping and one error that counts the rest."""
+    kept: list[ErrorDetails] = []
+    extra: dict[tuple, int] = {}
+    for error in errors:
+        if error["type"] == "extra_forbidden":
+            parent = tuple(error["loc"][:-1])
+            extra[parent] = extra.get(parent, 0) + 1
+            if extra[parent] > UNKNOWN_SHOWN:
+                continue
+        kept.append(error)
+    for parent, count in extra.items():
+        if count > UNKNOWN_SHOWN:
+            text = f"unknown keys: {count - UNKNOWN_SHOWN} more than the {UNKNOWN_SHOWN} above, got {count} in all"
+            kept.append(ErrorDetails(type="value_error", loc=parent, input=None, ctx={}, msg=text))
+    return kept
+
+
 def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, str]]]:
     """Validate (its plugins first: their kinds are in its ``controller`` union); the spec or the
     problems as (key path, message) pairs."""
@@ -203,7 +225,8 @@ def _problems(raw: RawSpec) -> tuple[ExperimentSpec | None, list[tuple[tuple, st
     except ValidationError as exc:
         problems = []
         consistency_checked = False
-        for error in exc.errors():
+        errors = _first_unknown_keys(exc.errors())
+        for error in errors:
             original = error.get("ctx", {}).get("error")
             if isinstance(original, SpecConsistencyError):
                 consistency_checked = True

@@ -27,7 +27,6 @@ from swarmctl.core.strict import Int, StrictModel
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
 
-
 #: Coordinates (positions, goal targets, samplers' scales and ends) within this magnitude: the
 #: objective squares differences and sums them over agents, which stays finite (docs/limits.md).
 COORDINATE_BOUND = 1e150
@@ -362,10 +361,10 @@ class ExperimentSpec(StrictModel):
         if self.swarm.n > limits.agents:
             problems.append((("swarm", "n"), f"expected at most {limits.agents} agents (raise limits.agents to "
                              f"allow more), got {self.swarm.n}"))
-        for key, limit, count, *how in self.controller.counts():
-            if count > getattr(limits, limit):
+        for key, limit, work, *how in self.controller.counts():
+            if work > getattr(limits, limit):
                 problems.append((("controller", key), f"expected at most {getattr(limits, limit)} {limit} (raise "
-                                 f"limits.{limit} to allow more), got {f'{how[0]} = ' if how else ''}{count}"))
+                                 f"limits.{limit} to allow more), got {f'{how[0]} = ' if how else ''}{work}"))
         if self.record.every != "auto" and self.record.every > limits.steps:
             problems.append((("record", "every"), f"expected at most {limits.steps} steps (raise limits.steps to "
                              f"allow more), got {self.record.every}"))
