@@ -36,6 +36,14 @@ def third_point_fails(monkeypatch):
     monkeypatch.setattr(worker, "build", failing)
 
 
+@pytest.fixture(autouse=True)
+def overflowing_positions_validate(monkeypatch):
+    """Positions of 1e200 are refused since issue 20 (docs/limits.md); this file needs a run that overflows."""
+    from swarmctl.experiment import spec
+
+    monkeypatch.setattr(spec, "COORDINATE_BOUND", 1e300)
+
+
 def _run(out, *extra):
     return invoke("run", EXPERIMENTS / "greedy.yaml", "variants={exact: {}}", POSITIONS, "record.rerun=none",
                   "--out", out, "--quiet", *extra)
