@@ -181,3 +181,71 @@ def test_the_strategies_reach_valid_specs_too(tmp_path):
     """A guard on the fuzzing itself: unmutated specs load, so mutations start from valid input."""
     for path in SPECS:
         assert load_plan(path).tasks, path
+
+
+# --- specs from the JSON Schema (issue 20) -------------------------------------------------
+
+SCHEMA = __import__("swarmctl.experiment.spec", fromlist=["ExperimentSpec"]).ExperimentSpec.model_json_schema()
+EXTREME = st.sampled_from([0, -1, 1, 2**63 - 1, 2**63, 2**64, -(2**63) - 1, 10**30, 1e308, -1e308, 1e150, 1e151,
+                           5e-324, 1e-300, 0.5, -0.0, True, False, None, "", "3", "1e-3", " ", "\n", "ÿ", "nan", [],
+                           {}, [[1, 2, 3]], "../x", "a" * 300])
+HOSTILE = st.one_of(EXTREME, st.integers(), st.floats(), st.text(max_size=8), st.booleans())
+
+
+def _resolve(node) -> dict:
+    if not isinstance(node, dict):  # additionalProperties: true
+        return {}
+    while "$ref" in node:
+        node = SCHEMA["$defs"][node["$ref"].rsplit("/", 1)[-1]]
+    return node
+
+
+@st.composite
+def from_schema(draw, node: dict, depth: int = 0):
+    """A value for a schema node: usually what it asks for, sometimes anything hostile."""
+    node = _resolve(node)
+    if depth > 6 or draw(st.integers(0, 9)) == 0:
+        return draw(HOSTILE)
+    for key in ("anyOf", "oneOf"):
+        if key in node:
+            return draw(from_schema(draw(st.sampled_from(node[key])), depth + 1))
+    if "const" in node:
+        return node["const"]
+    if "enum" in node:
+        return draw(st.sampled_from(node["enum"]))
+    kind = node.get("type")
+    if kind == "object":
+        properties = node.get("properties", {})
+        if not properties:  # a free mapping (variants, sweep): a few keys of the spec's own shape
+            names = st.sampled_from(["swarm.n", "noise.thrust_sigma", "controller.tol", "a", "swarm"])
+            return draw(st.dictionaries(names, from_schema(node.get("additionalProperties") or {}, depth + 1),
+                                        max_size=2))
+        required = set(node.get("required", []))
+        chosen = [k for k in properties if k in required or draw(st.booleans())]
+        return {k: draw(from_schema(properties[k], depth + 1)) for k in chosen}
+    if kind == "array":
+        if "prefixItems" in node:
+            return [draw(from_schema(item, depth + 1)) for item in node["prefixItems"]]
+        return draw(st.lists(from_schema(node.get("items", {}), depth + 1), max_size=4))
+    if kind == "integer":
+        return draw(st.integers(node.get("minimum", -5), node.get("minimum", 0) + 20) | EXTREME)
+    if kind == "number":
+        return draw(st.floats(-10, 10) | EXTREME)
+    if kind == "string":
+        return draw(st.sampled_from(["greedy", "x", "auto"]) | st.text(max_size=8))
+    if kind == "boolean":
+        return draw(st.booleans())
+    return draw(HOSTILE)
+
+
+@examples(500)
+@given(data=from_schema(SCHEMA))
+def test_specs_from_the_json_schema_validate_or_are_refused_in_lines(tmp_path_factory, data):
+    """Every key of the schema, filled with what it asks for or with extreme numbers, wrong types
+    and odd strings: the loader returns a plan or raises SpecError (lines, no traceback), and
+    writes nothing."""
+    folder = tmp_path_factory.mktemp("schema")
+    path = folder / "spec.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
+    _plan_or_spec_error(path)
+    assert sorted(p.name for p in folder.iterdir()) == ["spec.yaml"]
