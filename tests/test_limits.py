@@ -252,7 +252,8 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path, monkeypatch, address, n
      "got length 1e-300"),
     ("swarm.thrust=[[1e200, 0, 1e200]]", "swarm.thrust.0: expected a thrust vector of length in [1e-150, 1e+150], "
      "got length 1.41e+200"),
-    ("swarm.positions={sample: uniform, low: -1e308, high: 1e308}", "swarm.positions: expected a finite width"),
+    ("swarm.positions={sample: uniform, low: -1e308, high: 1e308}",
+     "swarm.positions.low: expected a number >= -1e+150"),
 ])
 def test_thrust_the_run_cannot_take_is_refused(tmp_path, override, needle):
     out = tmp_path / "out"
@@ -262,7 +263,7 @@ def test_thrust_the_run_cannot_take_is_refused(tmp_path, override, needle):
 
 @pytest.mark.parametrize("overrides", [
     ["swarm.speed=1e-150"], ["swarm.speed=1e150"], ["swarm.thrust=[[1e150, 0, 0]]"],
-    ["swarm.thrust={sample: normal, scale: 1e-300}"], ["swarm.thrust={sample: uniform, low: 1e300, high: 2e300}"],
+    ["swarm.thrust={sample: normal, scale: 1e-300}"], ["swarm.thrust={sample: uniform, low: 1e149, high: 1e150}"],
 ])
 def test_thrust_at_the_bounds_runs(tmp_path, overrides):
     """The bounds are where the run still works: a sampled thrust of any scale is a direction times speed."""

@@ -18,7 +18,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pytest
 from helpers import EXPERIMENTS, ROOT
 
@@ -106,21 +105,16 @@ def test_numerical_error_is_a_run_status():
 # --- huge thrust: the run that used to spin forever in LAPACK ----------------------------------------
 
 
-def test_overflowing_positions_cli_ends_numerical_error_in_bounded_time(tmp_path):
+def test_overflowing_positions_are_refused_before_anything_runs(tmp_path):
+    """They ended numerical_error at step 0; validation and the run now agree (docs/limits.md)."""
     out = tmp_path / "out"
     command = [sys.executable, "-m", "swarmctl.cli", "run", str(EXPERIMENTS / "greedy.yaml"), HUGE_POSITIONS,
                "--out", str(out)]
-    try:
-        done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
-                              env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
-    except subprocess.TimeoutExpired:
-        pytest.fail("swarmctl run with huge positions did not end within 120 s")
-    assert done.returncode == 1, done.stdout + done.stderr  # a numerical_error run makes the exit status 1
-    assert "numerical_error at step 0: objective is inf (the positions overflowed)" in done.stdout
-    assert "stopped on a numerical error" in done.stderr
-    assert "2 numerical_error" in done.stdout
-    runs = pd.read_parquet(out / "runs")
-    assert runs.status.tolist() == ["numerical_error", "numerical_error"]
+    done = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120, check=False,
+                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "swarm.positions.0: expected coordinates within +-1e+150" in done.stderr
+    assert "Traceback" not in done.stderr and not out.exists()
 
 
 @pytest.mark.parametrize("controller", ["greedy", "random"])

@@ -20,7 +20,7 @@ from swarmctl.io.tables import RUNS_SCHEMA
 from swarmctl.sim.stop import FAILED, NUMERICAL_ERROR, STATUS_MEANINGS, STATUSES
 
 KEY = "0123456789abcdef"
-HUGE_POSITIONS = "swarm.positions=[[1e200,0,0],[0,1e200,0],[0,0,1e200]]"
+HUGE_POSITIONS = "noise.position_sigma=1e300"  # positions of 1e200 are refused since issue 20
 def record(status: str) -> dict:
     return {"run_key": KEY, "experiment": "e", "variant": None, "spec_hash": "h", "seed": 0, "grid_index": 0,
             "repetition": 0, "params": {}, "controller": "greedy", "goal": "origin", "n_agents": 3, "dim": 3,
@@ -91,7 +91,7 @@ def test_numerical_error_runs_are_done_at_the_next_invocation_and_reported_in_wo
     assert "Warning" not in first.stderr  # a numerical fault is reported once, in words
     again = _assert_done_again(out, spec, [HUGE_POSITIONS], 1)
     for key in _records(out):
-        assert f"error: run {key} stopped on a numerical error: numerical_error at step 0: " in again.stderr
+        assert f"error: run {key} stopped on a numerical error: numerical_error at step 1: " in again.stderr
 
 
 def test_infeasible_runs_are_done_at_the_next_invocation(tmp_path):

@@ -425,7 +425,7 @@ def _far_row(rows: list) -> int | None:
     if array.ndim != 2:
         return None
     with np.errstate(invalid="ignore"):
-        far = np.flatnonzero((np.abs(array) > COORDINATE_BOUND).any(axis=1))
+        far = np.flatnonzero((np.isfinite(array) & (np.abs(array) > COORDINATE_BOUND)).any(axis=1))  # inf: pydantic
     return int(far[0]) if far.size else None
 
 
