@@ -252,7 +252,8 @@ def test_an_unreachable_scheduler_is_bad_input(tmp_path, monkeypatch, address, n
      "got length 1e-300"),
     ("swarm.thrust=[[1e200, 0, 1e200]]", "swarm.thrust.0: expected a thrust vector of length in [1e-150, 1e+150], "
      "got length 1.41e+200"),
-    ("swarm.positions={sample: uniform, low: -1e308, high: 1e308}", "swarm.positions: expected a finite width"),
+    ("swarm.positions={sample: uniform, low: -1e308, high: 1e308}",
+     "swarm.positions.low: expected a number >= -1e+150"),
 ])
 def test_thrust_the_run_cannot_take_is_refused(tmp_path, override, needle):
     out = tmp_path / "out"
@@ -262,7 +263,7 @@ def test_thrust_the_run_cannot_take_is_refused(tmp_path, override, needle):
 
 @pytest.mark.parametrize("overrides", [
     ["swarm.speed=1e-150"], ["swarm.speed=1e150"], ["swarm.thrust=[[1e150, 0, 0]]"],
-    ["swarm.thrust={sample: normal, scale: 1e-300}"], ["swarm.thrust={sample: uniform, low: 1e300, high: 2e300}"],
+    ["swarm.thrust={sample: normal, scale: 1e-300}"], ["swarm.thrust={sample: uniform, low: 1e149, high: 1e150}"],
 ])
 def test_thrust_at_the_bounds_runs(tmp_path, overrides):
     """The bounds are where the run still works: a sampled thrust of any scale is a direction times speed."""
@@ -287,3 +288,64 @@ def test_scheduler_without_dask_names_the_extra(monkeypatch, tmp_path):
     assert not (tmp_path / "out").exists()
     bad = invoke("run", EXPERIMENTS / "steer.yaml", "--scheduler", "local:0", "--out", tmp_path / "out")
     assert bad.exit_code == 2 and "local:N with 1 <= N <= 256" in bad.stderr
+
+
+# --- counts of work (issue 20) -------------------------------------------------------------
+
+COUNTS = [
+    (["controller={kind: lp, rotations: 1000000000}"], "controller.rotations", "limits.candidates"),
+    (["controller={kind: lp_select, first_candidates: 1000000000}"], "controller.first_candidates",
+     "limits.candidates"),
+    (["controller={kind: lp_select, max_resolves: 1000000000}"], "controller.max_resolves", "limits.candidates"),
+    (["controller={kind: orbit, substeps: 1000000000}"], "controller.substeps", "limits.steps"),
+    (["controller={kind: orbit, cycles: 1000000000}"], "controller.substeps", "limits.steps"),
+    (["controller.max_steps=1000000000"], "controller.max_steps", "limits.steps"),
+    (["controller.stall_steps=1000000000"], "controller.stall_steps", "limits.steps"),
+    (["record.every=1000000000"], "record.every", "limits.steps"),
+]
+
+
+@pytest.mark.parametrize(("overrides", "key", "limit"), COUNTS)
+def test_counts_of_work_are_bounded_by_a_raisable_limit(overrides, key, limit):
+    """Refused in validation (it used to hang or run out of memory after it), raisable in limits:."""
+    with pytest.raises(SpecError) as caught:
+        load_plan(BASE, ["goal={kind: origin}", *overrides])
+    assert len(caught.value.lines) == 1, caught.value.lines
+    assert f": {key}: expected at most " in caught.value.lines[0] and f"raise {limit} " in caught.value.lines[0]
+    assert load_plan(BASE, ["goal={kind: origin}", *overrides, f"{limit}=2000000000000"]).tasks
+
+
+def test_an_orbit_plan_is_made_step_by_step(tmp_path):
+    """The plan of a million steps is no list of a million entries: a tiny run of it finishes."""
+    result = swarmctl("run", BASE, "goal={kind: start}", "controller={kind: orbit, substeps: 1000000, "
+                      "max_steps: 3}", "--out", tmp_path / "out")
+    assert result.returncode == 0, result.output
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("swarm.thrust={sample: normal, scale: 1e308}", "swarm.thrust.scale"),
+    ("swarm.positions={sample: uniform, low: -1e308, high: 1}", "swarm.positions.low"),
+    ("goal={kind: points, targets: [[1e308, 0, 0], [0, 0, 0], [0, 0, 0]]}", "goal.targets.0"),
+    ("goal={kind: coordinates, targets: [{agent: 0, axis: x, value: 1e308}]}", "goal.targets.0.value"),
+])
+def test_coordinates_beyond_what_the_run_can_square_are_refused(override, key):
+    """They validated, then the run failed 'thrust not finite' or ended numerical_error at step 0."""
+    with pytest.raises(SpecError) as caught:
+        load_plan(BASE, [override])
+    assert any(f": {key}: expected " in line and "1e+150" in line for line in caught.value.lines), caught.value.lines
+
+
+def test_coordinates_within_the_bound_run(tmp_path):
+    result = invoke("run", BASE, "goal={kind: points, targets: [[1e149, 0, 0], [0, 0, 0], [0, 0, 0]]}",
+                    "swarm.thrust={sample: normal, scale: 1e150}", "controller.max_steps=3", "--out", tmp_path / "o")
+    assert result.exit_code == 0, result.output
+    assert "numerical_error" not in result.output and "not finite" not in result.output, result.output
+
+
+def test_many_unknown_keys_are_refused_naming_the_first_few(tmp_path):
+    """Five named, the rest counted in one line (100,000 were once 100,000 lines and 39 s)."""
+    path = tmp_path / "keys.yaml"
+    path.write_text("experiment: x\ngoal: {kind: origin}\ncontroller: {kind: greedy}\n"
+                    + "".join(f"k{i}: 1\n" for i in range(20_000)))
+    lines = refused(swarmctl("validate", path, timeout=30), ": k0: unknown key", "19995 more than the 5 above")
+    assert len(lines) == 6, lines
