@@ -17,7 +17,8 @@ from swarmctl.cli.common import Commands
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.experiment.campaign import Interrupted
 from swarmctl.experiment.source import SpecError, YAMLLimitError
-from swarmctl.io.store import Busy, Damaged
+from swarmctl.io.lock import Busy
+from swarmctl.io.store import Damaged
 
 
 def exception_classes() -> dict[str, type]:
