@@ -195,3 +195,24 @@ def test_goals_dataset_holds_the_fixed_targets(outputs, tmp_path):
     run_spec(EXPERIMENTS / "meet_mean.yaml", meet, "record.rerun=none")
     # a meeting goal has no fixed point, only where its agents met (tests/test_dictionary.py)
     assert pd.read_parquet(meet / "goals")["kind"].tolist() == ["meeting_point"]
+
+
+def test_a_key_two_kinds_type_differently_is_a_typed_column_per_kind():
+    # greedy's controller.mode is a number, optimal's a word: one text column would keep neither.
+    from datetime import UTC, datetime
+
+    from swarmctl.experiment.worker import record_of
+
+    plan = load_plan(EXPERIMENTS / "optimal.yaml", ["variants={a: {}, b: {controller: {kind: greedy}}}"])
+    records = [record_of(task, "0" * 16, "converged", "", datetime.now(UTC), values=resolved_values(task.spec))
+               for task in plan.tasks]
+    runs = tables.runs_table(records)
+    kinds = runs["spec.controller.kind"].to_pylist()
+    assert {"spec.controller.mode[greedy]", "spec.controller.mode[optimal]"} <= set(runs.schema.names)
+    assert "spec.controller.mode" not in runs.schema.names
+    assert runs.schema.field("spec.controller.mode[greedy]").type == pa.int64()
+    assert runs.schema.field("spec.controller.mode[optimal]").type == pa.string()
+    for kind, greedy, optimal in zip(kinds, runs["spec.controller.mode[greedy]"].to_pylist(),
+                                     runs["spec.controller.mode[optimal]"].to_pylist(), strict=True):
+        assert (greedy == 3 and optimal is None) if kind == "greedy" else (greedy is None and optimal == "exact")
+    assert runs.schema.field("spec.controller.tol").type == pa.float64()  # shared and of one type: one column

@@ -185,9 +185,28 @@ def runs_table(records: list[RunRecord], axes: dict[str, list] | None = None) ->
     for record in records:
         paths.update(dict.fromkeys(record.values))
     for path in sorted(paths):
-        add(SPEC_PREFIX + path, [record.values.get(path) for record in records],
-            f"the run's resolved spec value {path} (null where its kinds have no such key)")
+        values = [record.values.get(path) for record in records]
+        for name, own in _by_kind(path, values, records):
+            add(SPEC_PREFIX + name, own, f"the run's resolved spec value {path} (null where its kinds have no such key"
+                + (f"; of the runs whose {path.split('.')[0]}.kind is {name[name.index('[') + 1:-1]})"
+                   if "[" in name else ")"))
     return pa.table(columns, schema=pa.schema(fields))
+
+
+def _by_kind(path: str, values: list, records: list[RunRecord]) -> list[tuple[str, list]]:
+    """The column(s) of a spec key: one, unless the kinds of its section give it values of types that
+    share no column (greedy's ``controller.mode`` is a number, optimal's a word); then one column per
+    kind, ``controller.mode[greedy]``, each typed (not one text column that no number survives)."""
+    section = path.split(".")[0]
+    kinds = [record.values.get(f"{section}.kind") for record in records]
+    own = {kind: [v if k == kind else None for v, k in zip(values, kinds, strict=True)]
+           for kind in dict.fromkeys(k for k, v in zip(kinds, values, strict=True) if v is not None)}
+    types = {kind: _param_type(column) for kind, column in own.items()}
+    if _param_type(values) != pa.string() or None in own or len(set(types.values())) < 2 or \
+            any(kind == pa.string() and not all(isinstance(v, str) for v in own[k] if v is not None)
+                for k, kind in types.items()):
+        return [(path, values)]  # one type, or one a split would not mend
+    return [(f"{path}[{kind}]", own[kind]) for kind in sorted(own, key=str)]
 
 
 def _pad3(array: np.ndarray) -> np.ndarray:
