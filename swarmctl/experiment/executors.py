@@ -141,9 +141,20 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
     try:
         yield client.get_executor(), client.dashboard_link
     finally:
+        if sys.exc_info()[0] is not None:  # leaving on an error or an interrupt: its futures are cancelled
+            _quiet_dask()
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _quiet_dask() -> None:
+    """Silence the scheduler's and its event loop's loggers: they log the cancellation of a stopped sweep
+    as errors with tracebacks ("Couldn't gather keys", FutureCancelledError), which is what was asked for,
+    not news. Every logger of theirs, since distributed's logging configuration sets some levels of its own."""
+    for name in ["distributed", "tornado", *logging.root.manager.loggerDict]:
+        if name.split(".")[0] in ("distributed", "tornado"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 #: Linux ``prctl(PR_SET_PDEATHSIG, sig)``: the kernel sends ``sig`` to this process when its parent dies.
@@ -197,6 +208,7 @@ def stop(executor: Executor, timeout: float = 10.0) -> None:
         return
     client = getattr(executor, "_client", None)  # distributed's ClientExecutor
     if client is not None:
+        _quiet_dask()
         with contextlib.suppress(Exception):
             executor.shutdown(wait=False)  # cancels its futures
         cluster = getattr(client, "cluster", None)  # ours (local:N); None for a scheduler's address

@@ -133,7 +133,8 @@ class _Rows:
         for name, rows in self.tables.items():
             if rows:
                 table = pa.concat_tables(rows)
-                self.store.write_part(self.batch.id, name, table)
+                if table.num_rows:  # no rows, no part: compaction would have nothing to take from it
+                    self.store.write_part(self.batch.id, name, table)
                 digests = RunDigests(SCHEMAS[name])
                 digests.add(table)
                 self.found[name] = digests.result()

@@ -98,6 +98,8 @@ def _stretches(keys: pa.ChunkedArray) -> list[tuple[str, int, int]]:
     """``(run key, offset, length)`` of each stretch of rows of one run, in row order."""
     encoded = keys.combine_chunks().dictionary_encode()
     codes = encoded.indices.to_numpy(zero_copy_only=False)
+    if not len(codes):  # a run that kept no frame (nine_dof's LP plan records none): no stretch
+        return []
     starts = np.flatnonzero(np.diff(codes, prepend=-1))
     ends = np.append(starts[1:], len(codes))
     names = encoded.dictionary.to_pylist()

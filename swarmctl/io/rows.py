@@ -52,6 +52,8 @@ def segments(source: pq.ParquetFile) -> dict[str, list[tuple[int, int, int]]]:
     its rows, in file order (a row group holds one run's rows, or stretches of several runs)."""
     found: dict[str, list[tuple[int, int, int]]] = {}
     for group, held in enumerate(group_keys(source)):
+        if not held:  # an empty row group (a part of runs that kept no rows)
+            continue
         if len(held) == 1:
             ((key, count),) = held.items()
             found.setdefault(key, []).append((group, 0, count))

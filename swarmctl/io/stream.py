@@ -126,13 +126,13 @@ class TrajectoryPart:
         self._pending, self._rows = [], 0
 
     def close(self) -> None:
-        """Write what is left and move the file into place."""
+        """Write what is left and move the file into place (no frame at all: no file, as for the batch's
+        other datasets without rows)."""
         self._flush(last=True)
-        if self._writer is None:  # no frame at all: an empty, valid table
-            pq.write_table(TRAJECTORIES_SCHEMA.empty_table(), self._tmp, **parquet_options(TRAJECTORIES_SCHEMA))
-        else:
-            self._writer.close()
-            self._writer = None
+        if self._writer is None:
+            return
+        self._writer.close()
+        self._writer = None
         with open(self._tmp, "rb") as handle:
             os.fsync(handle.fileno())
         os.replace(self._tmp, self.path)
