@@ -99,7 +99,9 @@ def test_show_json_aggregates(tmp_path, flaky):
     (row,) = data["records"]
     assert row["variant"] is None and row["runs"] == 2 and row["converged_runs"] in (0, 1)
     assert row["objective_std"] is None  # the std of one value (the failed run has none): NaN -> null
-    assert math.isfinite(row["objective_mean"])
+    assert row["objective_runs"] == 1 and row["objective_mean_low"] is None  # no t interval of one value
+    assert math.isfinite(row["objective_mean"]) and row["objective_median"] == row["objective_mean"]
+    assert 0 <= row["converged_low"] <= row["converged_fraction"] <= row["converged_high"] <= 1
     assert document("show", out, "--runs", "--json")["view"] == "runs"
 
 

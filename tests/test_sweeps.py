@@ -185,22 +185,32 @@ def test_every_executor_gives_the_same_bytes(tmp_path, how):
     pd.testing.assert_frame_equal(dataset(other, "runs"), dataset(inline, "runs"))
 
 
-def test_show_aggregates_over_repetitions(tmp_path):
+def test_show_aggregates_over_repetitions(tmp_path, monkeypatch):
     out = tmp_path / "out"
-    assert invoke("run", SPEC, "noise.thrust_sigma=0,0.1", "-r", "3", "--out", out).exit_code == 0
-    from swarmctl.experiment.aggregate import aggregate
+    ran = invoke("run", SPEC, "noise.thrust_sigma=0,0.1", "-r", "3", "--out", out)
+    assert ran.exit_code == 0
+    from swarmctl.io.summary import summarize
 
-    summary = aggregate(pd.read_parquet(out / "runs"))
+    runs = pd.read_parquet(out / "runs")
+    summary = summarize(runs, ["noise_thrust_sigma"])
     assert summary["runs"].tolist() == [3, 3]
     by_sigma = summary.set_index("noise_thrust_sigma")
     assert by_sigma.loc[0.0, "converged_fraction"] == 0.0  # no perturbations: greedy stalls (Fig. 7d)
     assert by_sigma.loc[0.0, "converged_runs"] == 0
-    runs = pd.read_parquet(out / "runs")
     expected = runs[runs["noise_thrust_sigma"] == 0.1]["final_objective"]
     assert by_sigma.loc[0.1, "objective_mean"] == pytest.approx(expected.mean())
     assert by_sigma.loc[0.1, "objective_std"] == pytest.approx(expected.std())
+    assert by_sigma.loc[0.1, "objective_median"] == pytest.approx(expected.median())
     shown = invoke("show", out)
-    assert shown.exit_code == 0 and "objective_mean" in shown.stdout and "noise_thrust_sigma" in shown.stdout
+    assert shown.exit_code == 0 and "final V: mean [95 %]" in shown.stdout and "noise_thrust_sigma" in shown.stdout
+    assert shown.stdout.count("0/3 = 0 % [0, 56.1 %]") == 2  # Wilson at 0/3: [0, z^2 / (3 + z^2)]
+    assert shown.stdout in ran.stdout  # run ends with the summary, on a pipe too
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("swarmctl.cli.app"), "SUMMARY_ROWS", 1)
+    again = invoke("run", SPEC, "noise.thrust_sigma=0,0.1", "-r", "3", "--out", out).stdout
+    assert again.count("0/3 = 0 % [0, 56.1 %]") == 1  # the second row is left to show
+    assert f"... 2 rows (variant x condition) in all: swarmctl show {out}" in again
 
 
 def test_recordings_of_the_first_repetition_only(tmp_path):

@@ -165,8 +165,24 @@ def run(
         sweep_progress.close()
         step_progress.close()
     code = report_run(summary, target, quiet, out, err)
+    if not quiet:
+        _print_study(target, lines_printed=few)
     if code:
         raise typer.Exit(code)
+
+
+#: Rows of the summary ``run`` ends with; a larger study's says how many and points to ``show``.
+SUMMARY_ROWS = 20
+
+
+def _print_study(target: Path, lines_printed: bool) -> None:
+    """The study's summary (as ``swarmctl show``), unless it only repeats the per-run lines above it."""
+    from .results_commands import wide_console
+    from .summary_view import print_summary, read_study
+
+    study = read_study(target)
+    if len(study.runs) and not (lines_printed and not study.repeated):
+        print_summary(wide_console(), study, limit=SUMMARY_ROWS)
 
 
 def _summarize(record) -> None:

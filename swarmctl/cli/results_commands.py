@@ -9,8 +9,6 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from swarmctl.core.errors import SwarmctlError
-
 from .common import JsonOption, ResultsArg, app, out
 
 
@@ -59,55 +57,53 @@ def check(results_dir: ResultsArg, as_json: JsonOption = False) -> None:
 @app.command()
 def show(
     results_dir: ResultsArg,
-    runs_only: Annotated[bool, typer.Option("--runs", help="List every run instead of aggregating.")] = False,
+    runs_only: Annotated[bool, typer.Option("--runs", help="List every run instead of summarising.")] = False,
     as_json: JsonOption = False,
 ) -> None:
-    """Show a results directory: its runs, or per grid point and variant, aggregates over repetitions.
+    """Show a results directory: per variant and condition, what its runs say, with 95 % intervals.
 
-    With repetitions, each row gives the number of runs, how many converged (count and
-    fraction), and the mean, sample standard deviation (ddof = 1, as in the paper's
-    figures) and 5/50/95 % quantiles of the final objective, plus the mean and standard
-    deviation of the actuation time and the steps. With `--json`, one object on stdout: the
+    A condition is the values the runs recorded for the swept keys (a variant that sets a
+    swept key is counted under the value it ran with). Each row gives the runs, how many
+    converged (count, fraction and its Wilson interval), the mean final objective (Student's t
+    interval) and its median (order-statistic interval, from 6 runs), and over the converged
+    runs only the median actuation time and steps to converge (docs/statistics.md). Without
+    repetitions, or with `--runs`, every run instead. With `--json`, one object on stdout: the
     rows as records, every column, NaN as null (docs/json-output.md).
 
     Example: `swarmctl show results/perturbation`
     """
     import pandas as pd
 
-    from swarmctl.experiment.aggregate import aggregate, group_columns
-    from swarmctl.experiment.plugins import declare_recorded
-    from swarmctl.io.store import ResultsDir
-    from swarmctl.io.verify import read_dataset
+    from .summary_view import print_summary, read_study
 
-    dataset = read_dataset(results_dir, "runs")
-    if dataset is None:  # read_dataset refuses a directory without runs: never None for it
-        raise SwarmctlError(f"RESULTS_DIR: expected a results directory with a runs dataset, got {results_dir}")
-    read_dataset(results_dir, "steps", columns=["run_key"])  # what the runs summarise: damage is exit 1
-    declare_recorded(ResultsDir(results_dir).manifest())  # plugins' metrics are no swept parameters
-    runs = dataset.to_pandas()
-    every_run = runs_only or runs["repetition"].max() == 0
+    study = read_study(results_dir)
+    every_run = runs_only or not study.repeated
     if as_json:
+        from swarmctl.io.verify import read_dataset
+
         from .json_output import emit, show_document
 
-        experiment = runs["experiment"].iloc[0] if len(runs) else None
+        experiment = study.experiment if len(study.runs) else None
         emit(show_document(results_dir, experiment, "runs" if every_run else "aggregates",
-                           dataset if every_run else aggregate(runs)))
+                           read_dataset(results_dir, "runs") if every_run else study.summary()))
         return
-    console = Console(highlight=False, width=max(240, out.width))
-    if every_run:
-        table = Table("run_key", "variant", *group_columns(runs, with_variant=False), "status", "steps",
-                      "total_time", "initial_objective", "final_objective", "wall_seconds", box=None, pad_edge=False)
-        for _, row in runs.iterrows():
-            params = [str(row[c]) for c in group_columns(runs, with_variant=False)]
-            table.add_row(row["run_key"], "" if pd.isna(row["variant"]) else row["variant"], *params, row["status"],
-                          str(row["steps"]), _fmt(row["total_time"]), _fmt(row["initial_objective"]),
-                          _fmt(row["final_objective"]), f"{row['wall_seconds']:.3f}")
-    else:
-        summary = aggregate(runs)
-        table = Table(*summary.columns, box=None, pad_edge=False)
-        for _, row in summary.iterrows():
-            table.add_row(*[_fmt(v) for v in row])
+    console = wide_console()
+    if not every_run:
+        print_summary(console, study)
+        return
+    runs, swept = study.runs, list(study.swept.values())
+    table = Table("run_key", "variant", *swept, "status", "steps", "total_time", "initial_objective",
+                  "final_objective", "wall_seconds", box=None, pad_edge=False)
+    for _, row in runs.iterrows():
+        table.add_row(row["run_key"], "" if pd.isna(row["variant"]) else row["variant"], *[str(row[c]) for c in swept],
+                      row["status"], str(row["steps"]), _fmt(row["total_time"]), _fmt(row["initial_objective"]),
+                      _fmt(row["final_objective"]), f"{row['wall_seconds']:.3f}")
     console.print(table)
+
+
+def wide_console() -> Console:
+    """stdout, at least 240 columns wide: a table's rows stay one line each on a pipe too."""
+    return Console(highlight=False, width=max(240, out.width))
 
 
 def _fmt(value) -> str:
@@ -116,4 +112,3 @@ def _fmt(value) -> str:
     if isinstance(value, float):
         return "" if pd.isna(value) else f"{value:.4g}"
     return "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
-

@@ -1,0 +1,126 @@
+"""The statistics of a study (swarmctl.io.summary, docs/statistics.md), against hand computations."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from swarmctl.io.summary import (
+    band_of,
+    mean_interval,
+    median_band,
+    median_interval,
+    median_ranks,
+    on_grid,
+    summarize,
+    wilson,
+)
+
+Z = 1.959963984540054  # the 97.5 % point of the standard normal
+
+
+def test_wilson_7_of_10_by_hand():
+    # p = 0.7, z^2/n = 0.384146: centre = (0.7 + 0.192073) / 1.384146 = 0.644493,
+    # half = 1.959964 / 1.384146 * sqrt(0.021 + 0.009604) = 0.247716
+    low, high = wilson(7, 10)
+    assert low == pytest.approx(0.396778, abs=1e-6) and high == pytest.approx(0.892209, abs=1e-6)
+
+
+def test_wilson_at_none_and_all_is_not_empty():
+    """0/n and n/n: the bound at the estimate is the estimate, the other z^2 / (n + z^2) away (not the
+    empty [0, 0] of the normal approximation)."""
+    assert wilson(0, 10) == (0.0, pytest.approx(Z**2 / (10 + Z**2)))
+    assert wilson(10, 10) == (pytest.approx(10 / (10 + Z**2)), 1.0)
+    assert wilson(0, 1) == (0.0, pytest.approx(0.793451, abs=1e-6))
+    assert all(math.isnan(v) for v in wilson(0, 0))
+
+
+def test_wilson_coverage_is_near_95_percent():
+    """Exact coverage (a sum over the binomial), averaged over p: near 95 %, where the normal
+    approximation's is far below it at n = 10."""
+    from scipy import stats
+
+    n, ps = 10, np.linspace(0.05, 0.95, 91)
+    intervals = [wilson(k, n) for k in range(n + 1)]
+    coverage = [sum(stats.binom.pmf(k, n, p) for k, (lo, hi) in enumerate(intervals) if lo <= p <= hi) for p in ps]
+    assert 0.93 < np.mean(coverage) < 0.97
+
+
+def test_t_interval_by_hand():
+    # mean 2.5, s = sqrt(5/3) = 1.290994, t(0.975, 3) = 3.182446: half = 3.182446 * 1.290994 / 2 = 2.054260
+    low, high = mean_interval([1.0, 2.0, 3.0, 4.0])
+    assert low == pytest.approx(0.445740, abs=1e-6) and high == pytest.approx(4.554260, abs=1e-6)
+    assert mean_interval([5.0, 5.0, 5.0]) == (5.0, 5.0)  # a deterministic run repeated: no spread
+    assert all(math.isnan(v) for v in mean_interval([3.0]))  # one run: no interval
+    assert mean_interval([1.0, np.nan, 2.0, 3.0, 4.0]) == mean_interval([1.0, 2.0, 3.0, 4.0])
+
+
+def test_median_ranks_by_hand():
+    """n = 10: P(B <= 1) = 11/1024 = 0.0107 <= 0.025 < P(B <= 2) = 56/1024, so ranks 2 and 9
+    (coverage 1 - 22/1024 = 97.9 %); n = 6: P(B = 0) = 1/64, so min and max; n = 5: 1 - 2/32 < 95 %."""
+    assert median_ranks(10) == (2, 9)
+    assert median_ranks(6) == (1, 6)
+    assert median_ranks(5) is None and median_ranks(0) is None
+    assert median_ranks(30) == (10, 21)
+    values = [7.0, 1.0, 9.0, 3.0, 5.0, 2.0, 8.0, 4.0, 10.0, 6.0]
+    assert median_interval(values) == (2.0, 9.0)
+    assert all(math.isnan(v) for v in median_interval(values[:5]))
+
+
+def test_median_interval_covers_as_promised():
+    """Over 4,000 seeded samples of 10 from an exponential (median ln 2), the interval covers the
+    median in 1 - 22/1024 of them (the distribution does not matter)."""
+    rng = np.random.default_rng(0)
+    samples = rng.exponential(size=(4000, 10))
+    covered = [lo <= math.log(2) <= hi for lo, hi in map(median_interval, samples)]
+    assert np.mean(covered) == pytest.approx(1 - 22 / 1024, abs=0.01)
+
+
+def _runs(rows: list[tuple]) -> pd.DataFrame:
+    return pd.DataFrame(rows, columns=["run_key", "variant", "sigma", "status", "final_objective", "total_time",
+                                       "steps"])
+
+
+def test_summarize_by_variant_and_recorded_condition():
+    """A variant that sets the swept key to 0 at every grid point is one condition; a failed run has no
+    final objective; times and steps are over the converged runs only."""
+    runs = _runs([
+        ("a", "off", 0.0, "stalled", 90.0, 9.0, 300), ("b", "off", 0.0, "stalled", 80.0, 8.0, 200),
+        ("c", "on", 0.1, "converged", 0.4, 100.0, 1000), ("d", "on", 0.1, "converged", 0.2, 300.0, 3000),
+        ("e", "on", 0.1, "stalled", 5.0, 50.0, 99), ("f", "on", 0.1, "failed", None, None, 0),
+        ("g", None, 0.1, "converged", 0.3, 10.0, 10),
+    ])
+    summary = summarize(runs, ["sigma"]).set_index("variant")
+    assert list(summary.index) == ["off", "on", ""]
+    on = summary.loc["on"]
+    assert (on["runs"], on["converged_runs"], on["objective_runs"]) == (4, 2, 3)
+    assert (on["converged_low"], on["converged_high"]) == wilson(2, 4)
+    assert on["objective_mean"] == pytest.approx(5.6 / 3) and on["objective_median"] == 0.4
+    assert on["converged_time_median"] == 200.0 and on["converged_steps_median"] == 2000.0
+    off = summary.loc["off"]
+    assert off["converged_fraction"] == 0 and math.isnan(off["converged_time_median"])
+    assert off["objective_mean_low"] == pytest.approx(85 - 12.706205 * math.sqrt(50) / math.sqrt(2), abs=1e-4)
+
+
+def test_on_grid_holds_the_last_value_and_keeps_nan_in_place():
+    x, y = np.array([0.0, 1.0, 3.0]), np.array([4.0, 2.0, 1.0])
+    grid = np.array([0.0, 0.5, 1.0, 2.0, 3.0, 7.0])
+    assert on_grid(x, y, grid).tolist() == [4.0, 3.0, 2.0, 1.5, 1.0, 1.0]
+    assert on_grid(x, y, grid).tolist() == np.interp(grid, x, y, right=y[-1]).tolist()
+    steps = np.array([0.0, np.nan, -1.0])  # log10 V by step, V = 0 at step 1
+    assert np.array_equal(on_grid(np.arange(3), steps, np.arange(5)), [0.0, np.nan, -1.0, -1.0, -1.0],
+                          equal_nan=True)
+
+
+def test_median_band_by_hand():
+    """Three runs of different lengths: after a run ends it counts with its last value."""
+    curves = [(np.array([0.0, 1.0]), np.array([3.0, 1.0])), (np.array([0.0, 2.0]), np.array([6.0, 2.0])),
+              (np.array([0.0, 1.0, 2.0]), np.array([9.0, 0.0, 0.0]))]
+    low, median, high = median_band(curves, np.array([0.0, 1.0, 2.0]))
+    # at t = 1 the runs are at 1, 4, 0; at t = 2 at 1, 2, 0
+    assert median.tolist() == [6.0, 1.0, 1.0]
+    assert low.tolist() == pytest.approx([3.6, 0.2, 0.2]) and high.tolist() == pytest.approx([8.4, 3.4, 1.8])
+    assert np.array_equal(band_of(np.array([[np.nan, 1.0], [np.nan, 3.0]]))[1], [np.nan, 2.0], equal_nan=True)
