@@ -124,3 +124,24 @@ def test_median_band_by_hand():
     assert median.tolist() == [6.0, 1.0, 1.0]
     assert low.tolist() == pytest.approx([3.6, 0.2, 0.2]) and high.tolist() == pytest.approx([8.4, 3.4, 1.8])
     assert np.array_equal(band_of(np.array([[np.nan, 1.0], [np.nan, 3.0]]))[1], [np.nan, 2.0], equal_nan=True)
+
+
+def test_compare_gives_the_differing_keys_and_both_summaries(tmp_path):
+    import json
+
+    from helpers import DATA, invoke
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for out, tol in ((a, "0.5"), (b, "0.25")):
+        assert invoke("run", DATA / "sweep.yaml", f"controller.tol={tol}", "-r", "2", "--out", out, "-q").exit_code == 0
+    result = invoke("compare", a, b, "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["results"] == [str(a), str(b)]
+    assert data["differences"] == [{"key": "controller.tol", "values": [0.5, 0.25], "present": [True, True]}]
+    assert [r["results"] for r in data["records"]] == [str(a), str(b)] and data["columns"][:2] == ["results", "variant"]
+    assert all(r["runs"] == 2 for r in data["records"])
+    text = invoke("compare", a, b).stdout
+    assert "the specs differ in 1 key" in text and "controller.tol" in text and "0.25" in text
+    lone = invoke("compare", a)
+    assert lone.exit_code == 2 and "RESULTS_DIR: expected two or more results directories" in lone.stderr

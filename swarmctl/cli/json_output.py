@@ -88,14 +88,20 @@ def show_document(results_dir: Path, experiment: str | None, view: str, frame) -
     if hasattr(frame, "to_pylist"):
         columns, records = list(frame.column_names), [plain(row) for row in frame.to_pylist()]
     else:
-        columns = [str(c) for c in frame.columns]
-        records = [dict(zip(columns, (plain(v) for v in row), strict=True))
-                   for row in frame.itertuples(index=False, name=None)]
-    for record in records:
-        if record.get("variant") == "":  # the aggregates group a spec without variants under ""
-            record["variant"] = None
+        columns, records = [str(c) for c in frame.columns], summary_records(frame)
     return {"results": str(results_dir), "experiment": experiment, "view": view, "columns": columns,
             "records": records}
+
+
+def summary_records(frame) -> list[dict]:
+    """The rows of a pandas frame of summaries as JSON objects (a spec without variants: variant null)."""
+    columns = [str(c) for c in frame.columns]
+    records = [dict(zip(columns, (plain(v) for v in row), strict=True))
+               for row in frame.itertuples(index=False, name=None)]
+    for record in records:
+        if record.get("variant") == "":  # the summaries group a spec without variants under ""
+            record["variant"] = None
+    return records
 
 
 def check_document(result) -> dict:

@@ -3,11 +3,15 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Annotated
 
 import typer
 from rich.console import Console
 from rich.table import Table
+
+from swarmctl.core.errors import SwarmctlError
 
 from .common import JsonOption, ResultsArg, app, out
 
@@ -112,3 +116,57 @@ def _fmt(value) -> str:
     if isinstance(value, float):
         return "" if pd.isna(value) else f"{value:.4g}"
     return "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
+
+
+@app.command()
+def compare(
+    results_dirs: Annotated[list[Path], typer.Argument(metavar="RESULTS_DIR...", help="Two or more results "
+                                                       "directories.", show_default=False)],
+    as_json: JsonOption = False,
+) -> None:
+    """Compare studies: the keys their specs differ in, and their summaries side by side.
+
+    First the key paths whose values differ between the specs of the directories' manifests
+    (every other key is the same in all), then each directory's rows of `swarmctl show` (per
+    variant and condition, with 95 % intervals, docs/statistics.md), one table, its first column
+    the directory. With `--json`, one object on stdout (docs/json-output.md).
+
+    Example: `swarmctl compare results/perturbation results/perturbation-tol`
+    """
+    import pandas as pd
+
+    from swarmctl.experiment.changes import ABSENT, differing
+
+    from .summary_view import FOOTNOTE, read_study, summary_table
+
+    if len(results_dirs) < 2:
+        raise SwarmctlError(f"RESULTS_DIR: expected two or more results directories to compare, got "
+                            f"{len(results_dirs)} (swarmctl show DIR summarises one)")
+    studies = [read_study(path) for path in results_dirs]
+    differences = differing([study.manifest.get("spec") or {} for study in studies])
+    summaries = [study.summary() for study in studies]
+    labels = [str(path) for path in results_dirs]
+    rows = pd.concat([s.assign(results=label) for s, label in zip(summaries, labels, strict=True)], ignore_index=True)
+    swept = list(dict.fromkeys(c for study in studies for c in study.swept.values()))
+    rows = rows[["results", "variant", *swept, *[c for c in rows.columns if c not in ("results", "variant", *swept)]]]
+    if as_json:
+        from .json_output import emit, summary_records
+
+        emit({"results": labels,
+              "differences": [{"key": key, "values": [None if v is ABSENT else v for v in values],
+                               "present": [v is not ABSENT for v in values]} for key, values in differences.items()],
+              "columns": list(rows.columns), "records": summary_records(rows)})
+        return
+    console = wide_console()
+    if differences:
+        keys = Table("spec key", *labels, box=None, pad_edge=False)
+        for key, values in differences.items():
+            keys.add_row(key, *["(absent)" if v is ABSENT else json.dumps(v) for v in values])
+        console.print(f"the specs differ in {len(differences)} key{'s' if len(differences) > 1 else ''} "
+                      "(every other key is the same):", markup=False)
+        console.print(keys)
+    else:
+        console.print("the specs are the same", markup=False)
+    console.print()
+    console.print(summary_table(rows, swept, labels=list(rows["results"])))
+    console.print(FOOTNOTE, markup=False)

@@ -13,29 +13,37 @@ from swarmctl.io.records import UNHASHED
 
 from .source import shown
 
-_ABSENT = object()
+#: A key a spec does not have (:func:`differing`).
+ABSENT: Any = object()
 
 
 def _text(value: Any) -> str:
-    return "(absent)" if value is _ABSENT else shown(json.dumps(value), 40)
+    return "(absent)" if value is ABSENT else shown(json.dumps(value), 40)
+
+
+def differing(specs: list[dict], skip: frozenset[str] = frozenset()) -> dict[str, list[Any]]:
+    """Every key path whose value is not the same in all of ``specs`` (spec dumps; mappings compared
+    key by key, anything else whole, ``1`` and ``1.0`` differ) -> its value in each (:data:`ABSENT`
+    where a spec has no such key), in key order; top-level keys in ``skip`` left out."""
+    found: dict[str, list[Any]] = {}
+
+    def walk(values: list[Any], path: str) -> None:
+        if all(isinstance(v, dict) for v in values):
+            for key in sorted(set().union(*values), key=str):
+                if not path and key in skip:
+                    continue
+                walk([v.get(key, ABSENT) for v in values], f"{path}.{key}" if path else str(key))
+        elif any(v != values[0] or type(v) is not type(values[0]) for v in values[1:]):
+            found[path] = values
+
+    walk(list(specs), "")
+    return found
 
 
 def changed_keys(old: dict, new: dict) -> list[str]:
-    """``KEY.PATH: OLD -> NEW`` for every leaf that differs between two spec dumps (mappings
-    compared key by key, anything else whole), the unhashed keys left out, in key order."""
-    found: list[str] = []
-
-    def walk(a: Any, b: Any, path: str) -> None:
-        if isinstance(a, dict) and isinstance(b, dict):
-            for key in sorted(set(a) | set(b), key=str):
-                if not path and key in UNHASHED:
-                    continue
-                walk(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{path}.{key}" if path else str(key))
-        elif a != b or type(a) is not type(b):
-            found.append(f"{shown(path)}: {_text(a)} -> {_text(b)}")
-
-    walk(old, new, "")
-    return found
+    """``KEY.PATH: OLD -> NEW`` for every leaf that differs between two spec dumps (:func:`differing`),
+    the unhashed keys left out, in key order."""
+    return [f"{shown(path)}: {_text(a)} -> {_text(b)}" for path, (a, b) in differing([old, new], UNHASHED).items()]
 
 
 def describe_changes(old: Any, new: dict, limit: int = 5) -> str:
