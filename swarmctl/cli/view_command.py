@@ -44,7 +44,7 @@ def view(
     """
     from swarmctl.io.recording_compare import rerun_binary, select_runs, write_compare
     from swarmctl.io.store import ResultsDir
-    from swarmctl.io.tables import param_column
+    from swarmctl.io.summary import condition_columns
     from swarmctl.io.verify import read_dataset
 
     if out_file is not None and out_file.suffix != ".rrd":
@@ -69,8 +69,7 @@ def view(
                 raise SwarmctlError(f"RESULTS_DIR: no steps to compare among the {len(rows)} selected runs of "
                                     f"{results_dir}")
             shown, what = Path(scratch) / "compare.rrd", f"the comparison of {len(rows)} runs"
-            axes = (manifest.get("grid") or {}).get("axes") or {}
-            write_compare(shown, experiment, rows, steps, {key: param_column(key) for key in axes})
+            write_compare(shown, experiment, rows, steps, condition_columns(manifest))
         if out_file is not None:
             with atomic_path(out_file) as tmp:
                 shutil.copyfile(shown, tmp)

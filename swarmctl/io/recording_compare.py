@@ -16,7 +16,6 @@ comparison is a file of its own.
 from __future__ import annotations
 
 import sys
-import warnings
 from pathlib import Path
 from shutil import which
 
@@ -29,6 +28,7 @@ import rerun as rr
 from swarmctl.core.errors import BadInput
 
 from .recording_layout import compare_blueprint
+from .summary import median_band
 
 #: Runs drawn faint behind the median and band of a variant in a view: enough to see the spread
 #: and the outliers, few enough that a sweep of thousands of runs opens in seconds.
@@ -79,11 +79,8 @@ def conditions(rows: list[dict], swept: list[str]) -> dict[tuple, list[dict]]:
 def quantile_lines(values: list[np.ndarray], points: np.ndarray) -> np.ndarray:
     """``(3, len(points))``: the 10 %, 50 % and 90 % quantiles over runs of ``values`` (one array per
     run, indexed by step) at the steps ``points``, a run that ended holding its last value; NaN
-    values (log10 of V = 0) are left out."""
-    table = np.stack([run[np.minimum(points, len(run) - 1)] for run in values])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # a step where every run is NaN stays NaN
-        return np.nanpercentile(table, [10, 50, 90], axis=0)
+    values (log10 of V = 0) are left out (:func:`swarmctl.io.summary.median_band` on the step grid)."""
+    return median_band([(np.arange(len(run)), run) for run in values], points)
 
 
 def _log_objectives(steps: pa.Table, keys: list[str]) -> dict[str, np.ndarray]:

@@ -6,22 +6,36 @@ pandas DataFrames, the manifest and the history. Only swarmctl's own files are r
 (``DATASET/part-00000.parquet``, never the folder) and each is checked against
 ``checksums.json`` first, so a damaged file raises instead of being half read.
 
+Only what is asked for is read (docs/results-layout.md#reading-from-python): ``tables`` are
+read (and checked) by ``load``, any other dataset when it is first used; ``columns`` keeps only
+some columns of a table; ``join_runs`` puts each run's variant and swept values on every row.
+
     >>> results = swarmctl.io.load("results/perturbation")
     >>> results.runs.groupby("variant")["converged"].mean()
     >>> results.steps_of(results.runs.run_key.iloc[0])
+    >>> steps = swarmctl.io.load("results/perturbation", tables=["steps"], columns=["t", "objective"],
+    ...                          join_runs=True).steps   # run_key, t, objective, variant, noise_thrust_sigma
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.io.manifest import HISTORY, read_history
-from swarmctl.io.store import Damaged, Refused, ResultsDir
+from swarmctl.io.store import DATASETS, PART, Damaged, Refused, ResultsDir
+from swarmctl.io.summary import condition_columns
 from swarmctl.io.verify import read_dataset
+
+#: The order of each dataset's rows once read (the files hold them in the order the batches wrote them).
+ORDER = {"runs": [], "steps": ["run_key", "step"], "trajectories": ["run_key", "step", "agent"],
+         "goals": ["run_key", "marker"], "agents": ["run_key", "agent"]}
 
 
 class ResultsError(SwarmctlError, ValueError):
@@ -31,35 +45,103 @@ class ResultsError(SwarmctlError, ValueError):
 @dataclass
 class LoadedResults:
     """One results directory: ``runs``, ``steps``, ``trajectories``, ``goals`` and ``agents`` (DataFrames;
-    None for a dataset the runs did not write), ``manifest`` (the plan and its provenance)
-    and ``history`` (one dict per ``swarmctl run`` on the directory)."""
+    None for a dataset the runs did not write, each read when first used unless :func:`load` was
+    asked for it), ``manifest`` (the plan and its provenance) and ``history`` (one dict per
+    ``swarmctl run`` on the directory)."""
 
     path: Path
     manifest: dict
-    runs: pd.DataFrame
-    steps: pd.DataFrame
-    trajectories: pd.DataFrame | None
-    goals: pd.DataFrame | None = None
     history: list[dict] = field(default_factory=list)
-    agents: pd.DataFrame | None = None
+    #: What to read of each dataset (None: every column) and whether to join the runs onto it.
+    columns: dict[str, list[str] | None] = field(default_factory=dict, repr=False)
+    join_runs: bool = False
+    _tables: dict[str, pd.DataFrame | None] = field(default_factory=dict, repr=False)
 
     @classmethod
-    def load(cls, path: str | Path):
+    def load(cls, path: str | Path, tables: Iterable[str] | None = None,
+             columns: Mapping[str, Iterable[str]] | Iterable[str] | None = None, join_runs: bool = False):
         path = Path(path)
+        asked = list(DATASETS if tables is None else ([tables] if isinstance(tables, str) else tables))
+        for name in asked:
+            if name not in DATASETS:
+                raise ResultsError(f"tables: expected some of {', '.join(DATASETS)}, got {name!r}")
         try:
             manifest = ResultsDir(path).manifest()
-            tables = {name: read_dataset(path, name) for name in ("runs", "steps", "trajectories", "goals", "agents")}
+            read_dataset(path, "runs", columns=["run_key"])  # a results directory at all, its runs intact
         except (Refused, Damaged) as exc:
             raise ResultsError(str(exc)) from None
-        runs, steps = tables.pop("runs"), tables.pop("steps")
-        if manifest is None or runs is None or steps is None:
+        if manifest is None:
             raise ResultsError(f"Expected a results directory with manifest.json, runs/ and steps/, got {path}")
-        order = {"trajectories": ["run_key", "step", "agent"], "goals": ["run_key", "marker"],
-                 "agents": ["run_key", "agent"]}
-        more = {name: None if table is None else table.to_pandas().sort_values(order[name], kind="stable")
-                for name, table in tables.items()}
-        return cls(path, manifest, runs.to_pandas(), steps.to_pandas().sort_values(["run_key", "step"], kind="stable"),
-                   more["trajectories"], more["goals"], read_history(path / HISTORY), more["agents"])
+        results = cls(path, manifest, read_history(path / HISTORY), _columns_of(asked, columns), join_runs)
+        for name in asked:
+            if results.table(name) is None and name == "steps":
+                raise ResultsError(f"Expected a results directory with manifest.json, runs/ and steps/, got {path}")
+        return results
+
+    def table(self, name: str) -> pd.DataFrame | None:
+        """The dataset ``name`` (read, checked and kept at its first use); None if the runs did not write it."""
+        if name not in self._tables:
+            self._tables[name] = self._read(name)
+        return self._tables[name]
+
+    def _read(self, name: str) -> pd.DataFrame | None:
+        wanted = self.columns.get(name)
+        try:
+            if wanted is not None:
+                wanted = list(dict.fromkeys(["run_key", *wanted]))  # each row's run, always
+                _check_columns(self.path, name, wanted)
+            table = read_dataset(self.path, name, columns=wanted)
+        except (Refused, Damaged) as exc:
+            raise ResultsError(str(exc)) from None
+        if table is None:
+            return None
+        frame = table.to_pandas()
+        order = [c for c in ORDER[name] if c in frame.columns]
+        if order:
+            frame = frame.sort_values(order, kind="stable")
+        if self.join_runs and name != "runs":
+            frame = frame.merge(self.run_conditions(), on="run_key", how="left", validate="many_to_one",
+                                suffixes=("", "_run"))
+        return frame
+
+    def run_conditions(self) -> pd.DataFrame:
+        """Each run's ``run_key``, ``variant`` and swept values (the runs table's swept columns,
+        docs/statistics.md#conditions): what ``join_runs`` puts on every row of the other tables."""
+        keep = ["run_key", "variant", *condition_columns(self.manifest).values()]
+        runs = self._tables.get("runs")
+        if runs is None or not set(keep) <= set(runs.columns):
+            present = pq.read_schema(self.path / "runs" / PART).names  # checked by load, its columns only
+            table = read_dataset(self.path, "runs", columns=[c for c in keep if c in present])
+            if table is None:  # read_dataset refuses a directory without a runs table: never None for it
+                raise ResultsError(f"Expected a results directory with a runs table, got {self.path}")
+            runs = table.to_pandas()
+        return runs[[c for c in keep if c in runs.columns]]
+
+    @property
+    def runs(self) -> pd.DataFrame:
+        runs = self.table("runs")
+        if runs is None:  # read_dataset refuses a directory without a runs table: never None for it
+            raise ResultsError(f"Expected a results directory with a runs table, got {self.path}")
+        return runs
+
+    @property
+    def steps(self) -> pd.DataFrame:
+        steps = self.table("steps")
+        if steps is None:
+            raise ResultsError(f"Expected a results directory with manifest.json, runs/ and steps/, got {self.path}")
+        return steps
+
+    @property
+    def trajectories(self) -> pd.DataFrame | None:
+        return self.table("trajectories")
+
+    @property
+    def goals(self) -> pd.DataFrame | None:
+        return self.table("goals")
+
+    @property
+    def agents(self) -> pd.DataFrame | None:
+        return self.table("agents")
 
     @property
     def experiment(self) -> str:
@@ -74,7 +156,42 @@ class LoadedResults:
         return None if self.trajectories is None else self.trajectories[self.trajectories["run_key"] == run_key]
 
 
-def load(path: str | Path) -> LoadedResults:
+def _columns_of(asked: list[str], columns) -> dict[str, list[str] | None]:
+    """``columns`` as a table -> columns mapping (a plain list: the columns of the one table asked for)."""
+    if columns is None:
+        return {}
+    if isinstance(columns, Mapping):
+        for name in columns:
+            if name not in DATASETS:
+                raise ResultsError(f"columns: expected a mapping of tables ({', '.join(DATASETS)}) to columns, "
+                                   f"got the key {name!r}")
+        return {name: [columns[name]] if isinstance(columns[name], str) else list(columns[name]) for name in columns}
+    if len(asked) != 1:
+        raise ResultsError(f"columns: expected a mapping {{table: [columns]}} when several tables are asked for, "
+                           f"got a list for tables {', '.join(asked)}")
+    return {asked[0]: [columns] if isinstance(columns, str) else list(columns)}
+
+
+def _check_columns(root: Path, name: str, wanted: list[str]) -> None:
+    """A column the dataset does not have is a mistake of the caller, not damage: say so by name."""
+    try:
+        names = pq.read_schema(root / name / PART).names
+    except (OSError, pa.ArrowException):
+        return  # no file, or not Parquet: read_dataset says which, with what to do
+    unknown = [c for c in wanted if c not in names]
+    if unknown:
+        raise ResultsError(f"columns: expected columns of the {name} table (swarmctl describe {name}), got "
+                           f"{', '.join(map(repr, unknown))}")
+
+
+def load(path: str | Path, tables: Iterable[str] | None = None,
+         columns: Mapping[str, Iterable[str]] | Iterable[str] | None = None, join_runs: bool = False) -> LoadedResults:
     """Read a results directory (see the module docstring); :class:`ResultsError` if it is
-    not one or is damaged (``swarmctl check DIR`` says what is wrong)."""
-    return LoadedResults.load(path)
+    not one or is damaged (``swarmctl check DIR`` says what is wrong), or for a table or column
+    it does not have.
+
+    ``tables``: the datasets to read (and check) now, of ``runs``, ``steps``, ``trajectories``,
+    ``goals``, ``agents`` (all of them by default); any other is read when first used.
+    ``columns``: ``{table: [columns]}``, or a list when one table is asked for (``run_key`` is always
+    read). ``join_runs``: every table but ``runs`` gets each row's run's ``variant`` and swept values."""
+    return LoadedResults.load(path, tables, columns, join_runs)

@@ -28,13 +28,12 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
+from swarmctl.io.summary import BAND, band_of
 from swarmctl.paper.style import AGENT_COLORS, BLUE, GREEN, GREY, PNG_DPI, VERMILLION
 
 T_LABEL = "actuation time t (time units)"
 V_LABEL = "objective V (length units$^2$)"
 LEN = "(length units)"
-#: Quantiles of the band drawn around the median of a log-scale quantity (:func:`median_band`).
-BAND = (0.1, 0.9)
 
 #: Colours and labels of the methods compared in Fig. 6b and 7 (never agent colours);
 #: line styles differ too, so that the figures read in grey print.
@@ -221,6 +220,6 @@ def median_band(ax, grid, values, style: dict, label: str | None = None, band: t
     For a quantity drawn on a log axis (V spans decades and runs converge one by one):
     the mean +- std is dominated by the runs not yet converged, sits above every run
     that has, and its lower edge goes negative (off a log axis) wherever std > mean."""
-    low, mid, high = np.quantile(values, [band[0], 0.5, band[1]], axis=0)
+    low, mid, high = band_of(values, band)  # swarmctl.io.summary.median_band's quantiles
     ax.fill_between(grid, low, high, color=style["color"], alpha=0.2, lw=0)
     ax.plot(grid, mid, color=style["color"], ls=style.get("ls", "-"), lw=1.4, label=label or style["label"])

@@ -20,6 +20,7 @@ from scipy.spatial.transform import Rotation
 
 from swarmctl.core.goals import Goal
 from swarmctl.io.results import LoadedResults, ResultsError
+from swarmctl.io.summary import on_grid
 from swarmctl.theory import meeting
 
 
@@ -144,14 +145,14 @@ def resample(results: Results, keys: list[str], grid: np.ndarray) -> np.ndarray:
     """Objective of each run on a common time grid, ``(len(keys), len(grid))``.
 
     Runs take steps of different lengths, so their ``(t_k, V_k)`` samples do not line
-    up. Each run is linearly interpolated between its recorded steps (``np.interp``:
+    up. Each run is linearly interpolated between its recorded steps
+    (:func:`swarmctl.io.summary.on_grid`, the figures' half of :func:`~swarmctl.io.summary.median_band`:
     within one hold V is a convex quadratic in t, so the straight segment lies on or
     above the true curve) and, after its last step, held at its final value (a run that
     converged or stalled stays there). Medians and quantiles over runs are taken on these
     rows, point by point.
     """
-    curves = [results.curve(key) for key in keys]
-    return np.array([np.interp(grid, t, v, right=v[-1]) for t, v in curves])
+    return np.array([on_grid(t, v, grid) for t, v in (results.curve(key) for key in keys)])
 
 
 def fig4_variants(results: Results) -> list[tuple[str, float, str]]:
