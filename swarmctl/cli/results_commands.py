@@ -120,7 +120,7 @@ def _fmt(value) -> str:
 
 @app.command()
 def compare(
-    results_dirs: Annotated[list[Path], typer.Argument(metavar="RESULTS_DIR...", help="Two or more results "
+    results_dirs: Annotated[list[Path], typer.Argument(metavar="RESULTS_DIR", help="Two or more results "
                                                        "directories.", show_default=False)],
     as_json: JsonOption = False,
 ) -> None:
@@ -131,7 +131,7 @@ def compare(
     variant and condition, with 95 % intervals, docs/statistics.md), one table, its first column
     the directory. With `--json`, one object on stdout (docs/json-output.md).
 
-    Example: `swarmctl compare results/perturbation results/perturbation-tol`
+    Example: `swarmctl compare results/greedy results/try` (after the examples of `swarmctl run -h`)
     """
     import pandas as pd
 
