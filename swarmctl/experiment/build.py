@@ -74,11 +74,23 @@ def build(spec: ExperimentSpec, spawn_key: tuple[int, int] = (0, 0)) -> RunInput
     into three independent streams: the initial conditions (positions, then thrust,
     then goal targets), the controller, and the noise. Changing the controller or the
     noise therefore never changes the initial conditions, so controllers are compared
-    on the same problems. With ``problem_seed`` set, the initial conditions come from
-    ``SeedSequence(problem_seed)`` instead, the same for every run.
+    on the same problems. ``seeding`` (docs/seeding.md) gives a stream marked ``common``
+    the spawn key ``(0, repetition)``: the same at every grid point. With ``problem_seed`` set, the
+    initial conditions come from ``SeedSequence(problem_seed)`` instead, the same for every run.
     """
-    root = np.random.SeedSequence(spec.seed, spawn_key=tuple(spawn_key))
-    initial, control, noise = (np.random.default_rng(s) for s in root.spawn(3))
+    grid_index, repetition = spawn_key
+    roots: dict[int, list[np.random.SeedSequence]] = {}
+
+    def stream(mode: str, which: int) -> np.random.Generator:
+        # common: grid point 0's stream at every grid point (docs/seeding.md); independent is
+        # the stream it always was, to the bit
+        point = 0 if mode == "common" else grid_index
+        if point not in roots:
+            roots[point] = np.random.SeedSequence(spec.seed, spawn_key=(point, repetition)).spawn(3)
+        return np.random.default_rng(roots[point][which])
+
+    seeding = spec.seeding
+    initial, control, noise = stream(seeding.problems, 0), stream(seeding.controller, 1), stream(seeding.noise, 2)
     if spec.problem_seed is not None:
         initial = np.random.default_rng(np.random.SeedSequence(spec.problem_seed).spawn(3)[0])
     n, dim = spec.swarm.n, spec.swarm.dim

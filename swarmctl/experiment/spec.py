@@ -267,6 +267,43 @@ class RecordSpec(StrictModel):
         return value
 
 
+#: The values of each ``seeding`` key: a stream of its own per grid point, or one per repetition shared by them.
+SEEDING_VALUES = ("independent", "common")
+Seeding = Literal["independent", "common"]
+
+
+class SeedingSpec(StrictModel):
+    """Which of a run's three random streams repetition r shares with the other grid points
+    (common random numbers, docs/seeding.md). Variants of one grid point always share all
+    three; ``common`` makes grid points share them too, so a sweep compares its values on the same
+    problems (and, with ``noise: common``, the same noise draws)."""
+
+    problems: Seeding = Field("independent", description="the initial conditions (positions, thrust, goal "
+                              "targets): common gives repetition r the same problem at every grid point")
+    noise: Seeding = Field("independent", description="the disturbances' stream (noise.*): common gives "
+                           "repetition r the same standard-normal draws at every grid point (scaled by its sigma)")
+    controller: Seeding = Field("independent", description="a randomized controller's stream (random "
+                                "increments, sampled candidate rotations)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shorthand(cls, value: Any) -> Any:
+        """``seeding: common`` (or ``independent``) sets all three streams."""
+        if isinstance(value, str):
+            if value not in SEEDING_VALUES:
+                raise ValueError(f"expected 'independent', 'common' or a mapping {{problems: ..., noise: ..., "
+                                 f"controller: ...}}, got {value!r}")
+            return dict.fromkeys(cls.model_fields, value)
+        return value
+
+    def mode(self) -> str:
+        """One word when the three streams agree (``independent``, ``common``), else ``problems=common,...``."""
+        values = self.model_dump()
+        if len(set(values.values())) == 1:
+            return self.problems
+        return ",".join(f"{key}={value}" for key, value in values.items())
+
+
 #: Not part of the spec hash: a directory's grid may grow, and limits bound what may run.
 
 #: Seeds go to numpy's SeedSequence (any size) and to the int64 ``seed`` column of the runs table.
@@ -288,6 +325,10 @@ class ExperimentSpec(StrictModel):
         None, ge=0, lt=SEED_BOUND, description="when set, the initial conditions (positions, thrust, goal targets) of "
         "every run come from this seed alone: one fixed problem, with Monte Carlo over the noise and the "
         "controller's randomness (paper Fig. 7c-d: 'given the same initial conditions')")
+    seeding: SeedingSpec = Field(
+        default_factory=SeedingSpec, exclude_if=lambda seeding: seeding == SeedingSpec(),
+        description="common random numbers: 'common' gives repetition r the same problem (and noise and controller "
+        "draws) at every grid point; default 'independent', each grid point its own (docs/seeding.md)")
     swarm: SwarmSpec = Field(default_factory=SwarmSpec)
     goal: GoalSection
     controller: ControllerSection
@@ -334,6 +375,21 @@ class ExperimentSpec(StrictModel):
                 raise ValueError(f"expected variant names of at most 100 letters, digits, '_', '-' or '.', got "
                                  f"{name if len(name) <= 40 else name[:40] + '...'!r}")
         return value
+
+    @model_validator(mode="after")
+    def _seeding_of_the_study(self):
+        """``seeding`` says how the grid points of a study relate; a variant or a grid point with a
+        mode of its own would no longer share its streams with the others of its point."""
+        problems: list[tuple[tuple, str]] = [
+            (("variants", name, "seeding"), f"expected no seeding in a variant (it applies to the whole study: set "
+             f"it at the top level), got {variant['seeding']!r}")
+            for name, variant in self.variants.items() if isinstance(variant, dict) and "seeding" in variant]
+        problems += [(("sweep", key), f"expected a key path inside the run config, got {key!r} (seeding applies to "
+                      "the whole study: run each mode into a directory of its own)")
+                     for key in self.sweep if key.split(".")[0] == "seeding"]
+        if problems:
+            raise SpecConsistencyError(problems)
+        return self
 
     @model_validator(mode="after")
     def _consistent(self):

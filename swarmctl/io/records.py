@@ -84,7 +84,7 @@ class RunRecord(BaseModel):
     spec_hash: str = _column("string", "SHA-256 (16 hex digits) of the canonical resolved experiment spec "
                                        "without its grid")
     seed: int = _column("int64", "root seed; the run's streams are SeedSequence(seed, spawn_key=(grid_index, "
-                                 "repetition))")
+                                 "repetition)), (0, repetition) for a stream its seeding makes common")
     grid_index: int = _column("int64", "index of the run's grid point (0 without a sweep)")
     repetition: int = _column("int64", "Monte Carlo repetition at the grid point, 0-based")
     controller: str = _column("string", "controller kind")
