@@ -141,7 +141,9 @@ def test_run_writes_to_results_experiment_by_default(cwd):
     result = invoke("run", "spec.yaml", "record.rerun=true", "--quiet")
     assert result.exit_code == 0, result.output
     assert result.output == ""
-    target = cwd / "results" / "greedy"
+    # the spec file says record.rerun: false, so the override changed it: its own directory in results/greedy
+    (target,) = (cwd / "results" / "greedy").iterdir()
+    assert target.name.startswith("record.rerun=first-")
     assert {"runs", "steps", "trajectories", "manifest.json", "recordings"} <= written(target)
     key = pd.read_parquet(target / "runs").run_key.iloc[0]
     assert (target / "recordings" / f"{key}.rrd").is_file()

@@ -31,7 +31,11 @@ Overrides = Annotated[
 SpecArg = Annotated[Path, typer.Argument(metavar="SPEC", help="Experiment spec: a YAML file, or the name of a "
                                          "shipped spec (`swarmctl list`).", show_default=False)]
 OutOption = Annotated[str | None, typer.Option("--out", metavar="DIR", help="Output directory [default: "
-                                                  "results/EXPERIMENT].", show_default=False)]
+                                                  "results/EXPERIMENT, or results/EXPERIMENT/CHANGES-HASH for a spec "
+                                                  "that overrides changed].", show_default=False)]
+VariantOption = Annotated[list[str] | None, typer.Option(
+    "--variant", metavar="NAME", help="Only this variant of the spec (repeatable); the plan is a subset of the "
+    "spec's runs, with the same run keys and directory.", show_default=False)]
 RepetitionsOption = Annotated[int | None, typer.Option("--repetitions", "-r", help="Monte Carlo runs per grid "
                                                           "point and variant (overrides the spec's repetitions).",
                                                           show_default=False)]
@@ -64,12 +68,13 @@ def _spec_file(spec_path: Path) -> Path:
     return path
 
 
-def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None):
+def _load_plan(spec_path: Path, overrides: list[str] | None, repetitions: int | None = None,
+               variants: list[str] | None = None):
     from swarmctl.experiment.sweep import load_plan
 
     if repetitions is not None and repetitions < 1:
         raise SwarmctlError(f"--repetitions: expected an integer >= 1, got {repetitions}")
-    return load_plan(_spec_file(spec_path), overrides, repetitions)
+    return load_plan(_spec_file(spec_path), overrides, repetitions, variants)
 
 
 @app.command()
@@ -78,6 +83,7 @@ def run(
     overrides: Overrides = None,
     out_dir: OutOption = None,
     repetitions: RepetitionsOption = None,
+    variants: VariantOption = None,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Run in this many local processes.", min=1)] = 1,
     scheduler: Annotated[str | None, typer.Option("--scheduler", help="Dask: local:N starts a LocalCluster of N "
                                                      "workers; an address (tcp://HOST:8786) uses a running "
@@ -106,7 +112,16 @@ def run(
 
         swarmctl run experiments/greedy.yaml controller.tol=0.01 swarm.n=4 --out results/try
 
+        swarmctl run greedy controller.tol=0.001      # writes results/greedy/controller.tol=0.001-HASH/
+
         swarmctl run experiments/perturbation.yaml noise.thrust_sigma=0,0.05,0.1 --repetitions 50 --jobs 2
+
+        swarmctl run perturbation --variant perturbed --repetitions 5
+
+    Without `--out`, a spec that overrides changed (sweeps and `-r` aside) gets a directory of its
+    own, named from the changes and the spec hash and printed; the same overrides find it again.
+    `--variant NAME` (repeatable) runs only those variants: the same runs, with the same keys, as
+    in the whole spec's directory.
 
     Outputs: the datasets `runs/`, `steps/`, `trajectories/` (read each with
     `pandas.read_parquet(DIR)`), `manifest.json` and `recordings/RUN_KEY.rrd` (open with
@@ -119,22 +134,25 @@ def run(
 
     from .outcome import report_run
 
-    plan = _load_plan(spec_path, overrides, repetitions)
+    plan = _load_plan(spec_path, overrides, repetitions, variants)
     scheduler = parse_scheduler(scheduler)
     if scheduler is not None and jobs > 1:
         raise SwarmctlError(f"--jobs: expected 1 together with --scheduler (the scheduler's workers run the runs), "
                             f"got {jobs}")
-    target = output_dir(out_dir, Path("results") / plan.spec.experiment)
+    target = output_dir(out_dir, plan.default_out())
     if dry_run:
         _print_plan(plan, target)
         return
     if not quiet:
+        if out_dir is None and plan.changes:
+            err.print(f"out: {target} (the default directory of this spec: {', '.join(plan.changes)}; --out DIR "
+                      "chooses another)", markup=False)
         for note in plan.notes:
             err.print(f"note: {note}", markup=False)
     executor_name = scheduler or (f"processes:{jobs}" if jobs > 1 else "inline")
     base = environment(source=str(spec_path), overrides=list(overrides or []), executor=executor_name,
                        command=command_words(spec_path, overrides, out_dir, repetitions, jobs, scheduler, retry_failed,
-                                             force))
+                                             force, variants=variants))
     workers = int(scheduler.partition(":")[2]) if scheduler and scheduler.startswith("local") else jobs
     few = len(plan.tasks) <= 12  # a line per run; more runs get a progress bar instead
     sweep_progress = SweepProgress(plan.spec.experiment, enabled=not quiet and not few, workers=workers, console=err)
@@ -158,8 +176,8 @@ def run(
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the finished runs are compacted (docs/signals.md)
         sweep_progress.close()
         step_progress.close()
-        err.print(interrupted_line(exc, spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed),
-                  markup=False)
+        err.print(interrupted_line(exc, spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed,
+                                   variants=variants), markup=False)
         raise typer.Exit(130) from None
     finally:
         sweep_progress.close()
@@ -193,12 +211,14 @@ def _print_plan(plan, target: Path, as_json: bool = False) -> None:
         return
     counts = document["counts"]
     out.print(f"{plan.spec.experiment}: {plural(len(plan.tasks), 'run')} = {plural(plan.grid_points, 'grid point')} x "
-              f"{plural(max(1, len(plan.spec.variants)), 'variant')} x {plural(plan.spec.repetitions, 'repetition')}",
+              f"{plural(max(1, len(plan.variants)), 'variant')} x {plural(plan.spec.repetitions, 'repetition')}",
               markup=False)
     for path, values in plan.axes.items():
         out.print(f"  sweep {path}: {values}", markup=False)
-    if plan.spec.variants:
-        out.print(f"  variants: {', '.join(plan.spec.variants)}", markup=False)
+    if plan.variants:
+        others = [name for name in plan.spec.variants if name not in plan.variants]
+        out.print(f"  variants: {', '.join(plan.variants)}" + (f" (not {', '.join(others)}: --variant)" if others
+                                                                 else ""), markup=False)
     for note in plan.notes:
         out.print(f"  note: {note}", markup=False)
     out.print(f"  in {target}: {counts['done']} done, {counts['failed']} failed, {counts['todo']} to run",
@@ -211,15 +231,38 @@ def plan_command(
     overrides: Overrides = None,
     out_dir: OutOption = None,
     repetitions: RepetitionsOption = None,
+    variants: VariantOption = None,
+    resolved: Annotated[bool, typer.Option("--resolved", help="Print the resolved spec (YAML) a run uses, after "
+                                           "the overrides and its variant: one document per grid point and "
+                                           "variant.")] = False,
+    grid: Annotated[int | None, typer.Option("--grid", metavar="INDEX", help="With --resolved: only this grid "
+                                             "point (0-based, as the runs table's grid_index).",
+                                             show_default=False)] = None,
+    run_key: Annotated[str | None, typer.Option("--run", metavar="RUN_KEY", help="With --resolved: only the "
+                                                "run with this key.", show_default=False)] = None,
     as_json: JsonOption = False,
 ) -> None:
-    """Print the runs a spec asks for: the grid, the variants, and how many are already done
-    (with `--json`, each run and its state: docs/json-output.md).
+    """Print the runs a spec asks for: the grid, the variants, the directory and how many runs are
+    already done there (with `--json`, each run and its state: docs/json-output.md). With
+    `--resolved`, the spec each run uses: the overrides, its grid point's values and its variant
+    merged in (Hydra's `--cfg job`).
 
-    Example: `swarmctl plan experiments/perturbation.yaml noise.thrust_sigma=0,0.1 -r 50`
+    Examples:
+
+        swarmctl plan experiments/perturbation.yaml noise.thrust_sigma=0,0.1 -r 50
+
+        swarmctl plan perturbation noise.thrust_sigma=0,0.1 --resolved --variant perturbed --grid 1
     """
-    plan = _load_plan(spec_path, overrides, repetitions)
-    _print_plan(plan, output_dir(out_dir, Path("results") / plan.spec.experiment), as_json)
+    plan = _load_plan(spec_path, overrides, repetitions, variants)
+    if resolved:
+        from .resolved import print_resolved
+
+        print_resolved(plan, grid, run_key, as_json)
+        return
+    for option, value in (("--grid", grid), ("--run", run_key)):
+        if value is not None:
+            raise SwarmctlError(f"{option}: expected together with --resolved, got {option} {value} alone")
+    _print_plan(plan, output_dir(out_dir, plan.default_out()), as_json)
 
 
 @app.command("validate")
@@ -227,6 +270,7 @@ def validate_command(
     spec_path: SpecArg,
     overrides: Overrides = None,
     repetitions: RepetitionsOption = None,
+    variants: VariantOption = None,
     as_json: JsonOption = False,
 ) -> None:
     """Check a spec (and overrides), with every run of its grid, without running it; exit 2
@@ -234,7 +278,7 @@ def validate_command(
 
     Example: `swarmctl validate experiments/greedy.yaml swarm.n=4`
     """
-    plan = _load_plan(spec_path, overrides, repetitions)
+    plan = _load_plan(spec_path, overrides, repetitions, variants)
     if as_json:
         from .json_output import emit, validate_document
 

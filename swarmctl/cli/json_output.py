@@ -66,7 +66,7 @@ def plan_document(plan, states: list[str], target: Path, runs: bool = True) -> d
         "grid_points": plan.grid_points,
         "repetitions": plan.spec.repetitions,
         "axes": plan.axes,
-        "variants": list(plan.spec.variants),
+        "variants": plan.variants,
         "notes": list(plan.notes),
         "counts": {state: found[state] for state in PLAN_STATES},
         **({"plan": [{"run_key": t.key, "variant": t.variant, "grid_index": t.grid_index, "repetition": t.repetition,

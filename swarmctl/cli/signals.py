@@ -36,9 +36,12 @@ def terminate_as_interrupt() -> Iterator[None]:
 
 
 def command_words(spec_path: Path, overrides: list[str] | None, out: str | Path | None, repetitions: int | None,
-                  jobs: int, scheduler: str | None, retry_failed: bool, force: bool = False) -> list[str]:
+                  jobs: int, scheduler: str | None, retry_failed: bool, force: bool = False, *,
+                  variants: list[str] | None = None) -> list[str]:
     """A ``swarmctl run`` command with these arguments, spelled out (for the history and to resume)."""
     words = ["swarmctl", "run", str(spec_path), *(overrides or [])]
+    for name in variants or []:
+        words += ["--variant", name]
     words += ["--out", str(out)] if out is not None else []
     words += ["--repetitions", str(repetitions)] if repetitions is not None else []
     words += ["--jobs", str(jobs)] if jobs > 1 else []
@@ -47,10 +50,12 @@ def command_words(spec_path: Path, overrides: list[str] | None, out: str | Path 
 
 
 def interrupted_line(exc: KeyboardInterrupt, spec_path: Path, overrides: list[str] | None, target: Path,
-                     repetitions: int | None, jobs: int, scheduler: str | None, retry_failed: bool) -> str:
+                     repetitions: int | None, jobs: int, scheduler: str | None, retry_failed: bool, *,
+                     variants: list[str] | None = None) -> str:
     """What an interrupted ``swarmctl run`` prints on stderr: how many runs finished, how to resume
     (the same command, never with ``--force``)."""
-    command = shlex.join(command_words(spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed))
+    command = shlex.join(command_words(spec_path, overrides, target, repetitions, jobs, scheduler, retry_failed,
+                                       variants=variants))
     done, planned, new = (getattr(exc, name, None) for name in ("done", "planned", "new"))
     if done is None:  # before the sweep started, or a second interrupt while it compacted
         return (f"interrupted: run `{command}` again to resume (`swarmctl compact {shlex.quote(str(target))}` "

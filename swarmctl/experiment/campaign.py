@@ -356,7 +356,7 @@ def _write_manifest(store: ResultsDir, plan: RunPlan, base: dict, first: dict | 
         "spec": plan.spec.model_dump(mode="json"),
         "seeding": plan.spec.seeding.model_dump(),  # also when it is the default, absent from the spec
         "grid": {"axes": plan.axes, "points": plan.grid_points, "repetitions": plan.spec.repetitions,
-                 "variants": list(plan.spec.variants) or None},
+                 "variants": plan.variants or None},
         "plan": {"file": PLAN, "runs": len(plan.keys), "sha256": sha256_of(path), "sha256_keys": digest},
         "plugins": list({p["module"]: p for t in plan.cells for p in plugins.used(t.spec)}.values()),
         "notes": list(plan.notes),

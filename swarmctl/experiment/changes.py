@@ -20,10 +20,11 @@ def _text(value: Any) -> str:
     return "(absent)" if value is _ABSENT else shown(json.dumps(value), 40)
 
 
-def changed_keys(old: dict, new: dict) -> list[str]:
-    """``KEY.PATH: OLD -> NEW`` for every leaf that differs between two spec dumps (mappings
-    compared key by key, anything else whole), the unhashed keys left out, in key order."""
-    found: list[str] = []
+def differences(old: dict, new: dict) -> list[tuple[str, Any, Any]]:
+    """``(KEY.PATH, OLD, NEW)`` for every leaf that differs between two specs (dumps or raw YAML data;
+    mappings compared key by key, anything else whole; a missing key is ``ABSENT``), the unhashed
+    keys left out, in key order."""
+    found: list[tuple[str, Any, Any]] = []
 
     def walk(a: Any, b: Any, path: str) -> None:
         if isinstance(a, dict) and isinstance(b, dict):
@@ -32,10 +33,19 @@ def changed_keys(old: dict, new: dict) -> list[str]:
                     continue
                 walk(a.get(key, _ABSENT), b.get(key, _ABSENT), f"{path}.{key}" if path else str(key))
         elif a != b or type(a) is not type(b):
-            found.append(f"{shown(path)}: {_text(a)} -> {_text(b)}")
+            found.append((path, a, b))
 
     walk(old, new, "")
     return found
+
+
+#: What :func:`differences` gives for a key one side does not have.
+ABSENT = _ABSENT
+
+
+def changed_keys(old: dict, new: dict) -> list[str]:
+    """``KEY.PATH: OLD -> NEW`` for every leaf that differs between two spec dumps, in key order."""
+    return [f"{shown(path)}: {_text(a)} -> {_text(b)}" for path, a, b in differences(old, new)]
 
 
 def describe_changes(old: Any, new: dict, limit: int = 5) -> str:

@@ -15,6 +15,7 @@ on every machine and Python version; file names carry no timestamps.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -106,6 +107,13 @@ class RunPlan:
     cells: tuple[Cell, ...]
     keys: list[str]  # every run's key, in order
     notes: tuple[str, ...] = ()  # variants whose runs do not use a swept value (they set the key themselves)
+    changes: tuple[str, ...] = ()  # KEY=VALUE the overrides changed in the spec file: name its default directory
+
+    def default_out(self) -> Path:
+        """Where ``swarmctl run`` writes without ``--out`` (``experiment.naming``)."""
+        from .naming import default_out
+
+        return default_out(self.spec.experiment, self.changes, self.spec.spec_hash())
 
     @cached_property
     def tasks(self) -> Tasks:
@@ -114,6 +122,11 @@ class RunPlan:
     @property
     def grid_points(self) -> int:
         return math.prod(len(values) for values in self.axes.values())
+
+    @property
+    def variants(self) -> list[str]:
+        """The variants the plan runs, in the spec's order: all of them, or those ``--variant`` chose."""
+        return list(dict.fromkeys(cell.variant for cell in self.cells if cell.variant is not None))
 
 
 def run_key(spec: ExperimentSpec, grid_index: int = 0, repetition: int = 0, variant: str | None = None) -> str:
@@ -191,9 +204,13 @@ def _point_raw(raw: RawSpec, point: dict[str, Any]) -> RawSpec:
     return RawSpec(data, raw.source, lines, overridden, raw.folder)
 
 
-def expand(raw: RawSpec) -> RunPlan:
-    """Validate the spec and every run of its grid; raise SpecError listing the problems."""
+def expand(raw: RawSpec, variants: Sequence[str] | None = None) -> RunPlan:
+    """Validate the spec and every run of its grid; raise SpecError listing the problems.
+
+    ``variants`` (``--variant``): run only these of the spec's variants. The spec stays whole (its
+    hash, and so its directory, and every run's key are the full plan's): a subset of its runs."""
     whole = validate_experiment(raw).spec
+    chosen = _chosen(whole, variants)
     axes = {path: axis_values(axis) for path, axis in whole.sweep.items()}
     cells: list[Cell] = []
     keys: list[str] = []
@@ -214,6 +231,8 @@ def expand(raw: RawSpec) -> RunPlan:
                 break  # the first problems say enough; a huge grid need not list every point
             continue
         for variant, declared in experiment.runs:
+            if chosen is not None and variant not in chosen:
+                continue
             spec = declared.model_copy(update={"sweep": {}, "repetitions": 1})
             # A variant that sets a swept key wins (an unperturbed baseline stays unperturbed
             # at every noise level); the runs record the value they used, not the grid's.
@@ -222,6 +241,18 @@ def expand(raw: RawSpec) -> RunPlan:
     if found:
         raise SpecError([f"{line} ({_where(at, labels, checked, len(points))})" for line, at in found.items()])
     return RunPlan(whole, axes, tuple(cells), keys, _shadowed(axes, points, cells))
+
+
+def _chosen(spec: ExperimentSpec, variants: Sequence[str] | None) -> set[str] | None:
+    """The ``--variant`` names, checked against the spec's variants (None: every variant)."""
+    if not variants:
+        return None
+    known = list(spec.variants)
+    for name in variants:
+        if name not in known:
+            listed = f"one of {', '.join(known)}" if known else f"none: {spec.experiment} has no variants"
+            raise SpecError([f"--variant: expected a variant of the spec ({listed}), got {shown(repr(name))}"])
+    return set(variants)
 
 
 def _where(at: list[int], labels: dict[int, str], checked: int, total: int) -> str:
@@ -252,10 +283,27 @@ def _shadowed(axes: dict[str, list], points: list[tuple], cells: list[Cell]) -> 
         for (variant, path), used in notes.items())
 
 
-def load_plan(path: str | Path, overrides: list[str] | None = None, repetitions: int | None = None) -> RunPlan:
-    """Read a spec file, apply overrides (comma lists become sweep axes) and expand its runs."""
-    raw = apply_overrides(read_yaml(path), list(overrides or []))
+def load_plan(path: str | Path, overrides: list[str] | None = None, repetitions: int | None = None,
+              variants: Sequence[str] | None = None) -> RunPlan:
+    """Read a spec file, apply overrides (comma lists become sweep axes) and expand its runs (of
+    ``variants`` only, when given)."""
+    raw = read_yaml(path)
+    before = RawSpec(copy.deepcopy(raw.data), raw.source, dict(raw.lines), {}, raw.folder)
+    raw = apply_overrides(raw, list(overrides or []))
     if repetitions is not None:
         raw.data["repetitions"] = repetitions
         raw.overridden[("repetitions",)] = f"--repetitions {repetitions}"
-    return expand(raw)
+    plan = expand(raw, variants)
+    return dataclasses.replace(plan, changes=_changes(before, raw, plan.spec) if overrides else ())
+
+
+def _changes(before: RawSpec, after: RawSpec, spec: ExperimentSpec) -> tuple[str, ...]:
+    """What the overrides changed in the spec file: its resolved values (``record.rerun=true`` where the
+    file says first changes nothing; ``1e-3`` and ``0.001`` are one value), or, when the file alone is
+    no valid spec, its raw data."""
+    from .naming import overridden
+
+    try:
+        return overridden(validate_experiment(before).spec.model_dump(mode="json"), spec.model_dump(mode="json"))
+    except SpecError:
+        return overridden(before.data, after.data)

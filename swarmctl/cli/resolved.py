@@ -1,0 +1,94 @@
+"""``swarmctl plan --resolved``: the spec each run of a plan uses, after the overrides, its grid
+point's values and its variant (as Hydra's ``--cfg job`` prints a job's config)."""
+
+from __future__ import annotations
+
+import yaml
+
+from swarmctl.core.errors import SwarmctlError
+
+from .common import out
+from .outcome import plural
+
+#: Keys of a resolved run spec that hold nothing of it: its grid and variants are expanded.
+_EXPANDED = {"sweep", "repetitions", "variants"}
+
+
+class _Dumper(yaml.SafeDumper):
+    """Block mappings, flow lists: a row of coordinates stays on one line."""
+
+
+_Dumper.add_representer(list, lambda dumper, data: dumper.represent_sequence("tag:yaml.org,2002:seq", data,
+                                                                               flow_style=True))
+
+
+def _spec(spec) -> dict:
+    """The run's spec as data, its seeding spelled out also when it is the default (the dump leaves it out)."""
+    data = spec.model_dump(mode="json", exclude=_EXPANDED)
+    ordered: dict = {}
+    for key, value in data.items():
+        ordered[key] = value
+        if key == "problem_seed":
+            ordered["seeding"] = spec.seeding.model_dump()
+    return ordered
+
+
+def _documents(plan, grid: int | None, run_key: str | None) -> list[dict]:
+    """One entry per cell of the plan (grid point and variant), or the one of ``--grid`` / ``--run``."""
+    if grid is not None and not 0 <= grid < plan.grid_points:
+        points = f"0 to {plan.grid_points - 1}" if plan.grid_points > 1 else "0, its only one"
+        raise SwarmctlError(f"--grid: expected a grid point of the plan, {points}, got {grid}")
+    reps = plan.spec.repetitions
+    cells = [(i, cell) for i, cell in enumerate(plan.cells) if grid is None or cell.grid_index == grid]
+    if run_key is not None:
+        try:
+            index = plan.keys.index(run_key)
+        except ValueError:
+            raise SwarmctlError(f"--run: expected the key of a run of the plan ({plural(len(plan.keys), 'run')}, "
+                                f"e.g. {plan.keys[0]}), got {run_key!r}") from None
+        cell_index, repetition = divmod(index, reps)
+        cells = [(cell_index, plan.cells[cell_index])]
+        if grid is not None and plan.cells[cell_index].grid_index != grid:
+            raise SwarmctlError(f"--run: run {run_key} is at grid point {plan.cells[cell_index].grid_index}, "
+                                f"not --grid {grid}")
+    documents = []
+    for index, cell in cells:
+        document = {"variant": cell.variant, "grid_index": cell.grid_index, "params": cell.params,
+                    "run_keys": plan.keys[index * reps:(index + 1) * reps],
+                    "spec": _spec(cell.spec)}
+        if run_key is not None:
+            document.update(run_keys=[run_key], repetition=repetition, spawn_key=[cell.grid_index, repetition])
+        documents.append(document)
+    return documents
+
+
+def _header(plan, document: dict) -> str:
+    where = f"{plan.spec.experiment}" + (f" [{document['variant']}]" if document["variant"] else "")
+    where += f", grid point {document['grid_index']}"
+    if document["params"]:
+        where += ": " + ", ".join(f"{key}={value}" for key, value in document["params"].items())
+    common = [stream for stream, mode in document["spec"]["seeding"].items() if mode == "common"]
+    if "repetition" in document:
+        r = document["repetition"]
+        shared = f"; {', '.join(common)}: (0, {r}), common (docs/seeding.md)" if common else ""
+        return f"# {where}; run {document['run_keys'][0]}, repetition {r}, seed {plan.spec.seed}, spawn key " \
+               f"({document['grid_index']}, {r}){shared}"
+    keys = document["run_keys"]
+    reps = "repetition 0" if len(keys) == 1 else f"repetitions r = 0-{len(keys) - 1}"
+    shared = f"; {', '.join(common)}: (0, r), common (docs/seeding.md)" if common else ""
+    return f"# {where}; {plural(len(keys), 'run')} ({reps}, seed {plan.spec.seed}, spawn keys " \
+           f"({document['grid_index']}, r){shared})"
+
+
+def print_resolved(plan, grid: int | None, run_key: str | None, as_json: bool) -> None:
+    """Print each resolved spec as a YAML document with a comment saying whose it is (or, with ``as_json``,
+    one JSON object: docs/json-output.md)."""
+    documents = _documents(plan, grid, run_key)
+    if as_json:
+        from .json_output import emit
+
+        emit({"experiment": plan.spec.experiment, "spec_hash": plan.spec.spec_hash(), "resolved": documents})
+        return
+    texts = [_header(plan, d) + "\n" + yaml.dump(d["spec"], Dumper=_Dumper, sort_keys=False, width=100)
+             for d in documents]
+    out.print("---\n".join(texts), markup=False, end="")

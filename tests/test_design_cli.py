@@ -1,0 +1,172 @@
+"""Choosing and inspecting the runs of a study from the command line: ``--variant``, ``plan --resolved``
+and the default directory of a changed spec (README "Sweeps and Monte Carlo", docs/results-layout.md)."""
+
+from __future__ import annotations
+
+import json
+import shlex
+
+import pandas as pd
+import pytest
+import yaml
+from helpers import DATA, EXPERIMENTS, invoke
+
+from swarmctl.cli.signals import command_words, interrupted_line
+from swarmctl.experiment.naming import SLUG_CHARS, directory_name
+from swarmctl.experiment.spec import ExperimentSpec
+from swarmctl.experiment.sweep import load_plan
+
+PERTURBATION = EXPERIMENTS / "perturbation.yaml"
+SWEEP = DATA / "sweep.yaml"
+#: perturbation.yaml on a budget of 20 steps, without recordings: fast runs of both variants.
+FAST = ("controller.max_steps=20", "record.rerun=none", "record.trajectories=false")
+
+
+@pytest.fixture
+def cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
+# --- --variant -----------------------------------------------------------------------
+
+
+def test_variant_runs_a_subset_of_the_whole_specs_runs(tmp_path):
+    out = tmp_path / "out"
+    one = invoke("run", PERTURBATION, *FAST, "-r", "3", "--variant", "perturbed", "--out", out)
+    assert one.exit_code == 0, one.output
+    runs = pd.read_parquet(out / "runs")
+    assert list(runs["variant"]) == ["perturbed"] * 3
+    whole = load_plan(PERTURBATION, list(FAST), repetitions=3)
+    assert set(runs["run_key"]) < set(whole.keys)  # the same runs, with the same keys
+    assert json.loads((out / "manifest.json").read_text())["grid"]["variants"] == ["perturbed"]
+    both = invoke("run", PERTURBATION, *FAST, "-r", "3", "--out", out)  # the same directory: nothing refused
+    assert both.exit_code == 0 and "3 runs executed (0 failed), 3 already done" in both.stdout, both.output
+    assert sorted(pd.read_parquet(out / "runs")["variant"]) == ["perturbed"] * 3 + ["unperturbed"] * 3
+
+
+def test_variant_is_repeatable_on_plan_and_validate():
+    def planned(*names: str) -> dict:
+        result = invoke("plan", EXPERIMENTS / "orbit.yaml", *[w for n in names for w in ("--variant", n)], "--json")
+        assert result.exit_code == 0, result.output
+        return json.loads(result.stdout)
+
+    assert planned()["variants"] == ["single_axis", "eq7_body", "eq7_world", "eq7_w2", "eq7_w4"]
+    chosen = planned("eq7_w4", "single_axis", "eq7_w4")  # the spec's order, each once
+    assert chosen["variants"] == ["single_axis", "eq7_w4"] and chosen["runs"] == 2
+    assert {run["variant"] for run in chosen["plan"]} == {"single_axis", "eq7_w4"}
+    text = invoke("plan", EXPERIMENTS / "orbit.yaml", "--variant", "eq7_w2")
+    assert "1 run = 1 grid point x 1 variant x 1 repetition" in text.stdout
+    assert "variants: eq7_w2 (not single_axis, eq7_body, eq7_world, eq7_w4: --variant)" in text.stdout
+    valid = invoke("validate", EXPERIMENTS / "orbit.yaml", "--variant", "eq7_w2", "--variant", "eq7_body")
+    assert valid.exit_code == 0 and "2 runs)" in valid.stdout
+
+
+@pytest.mark.parametrize("command", ["run", "plan", "validate"])
+def test_an_unknown_variant_is_one_line_listing_the_known_ones(command, cwd):
+    result = invoke(command, PERTURBATION, "--variant", "perturbed", "--variant", "purturbed", allow_traceback=False)
+    assert result.exit_code == 2
+    assert result.stderr == "error: --variant: expected a variant of the spec (one of unperturbed, perturbed), got " \
+                            "'purturbed'\n"
+    assert not (cwd / "results").exists()
+    plain = invoke(command, SWEEP, "--variant", "a")
+    assert plain.exit_code == 2 and "(none: sweep has no variants), got 'a'" in plain.stderr
+
+
+def test_the_resume_command_keeps_the_variants():
+    words = command_words(PERTURBATION, ["seed=2"], None, 4, 1, None, False, variants=["perturbed", "x"])
+    assert words[3:] == ["seed=2", "--variant", "perturbed", "--variant", "x", "--repetitions", "4"]
+    line = interrupted_line(KeyboardInterrupt(), PERTURBATION, None, "out", None, 1, None, False,
+                            variants=["perturbed"])
+    assert shlex.join(["--variant", "perturbed", "--out", "out"]) in line
+
+
+def test_run_help_documents_variant_and_the_default_directory():
+    text = " ".join(invoke("run", "-h").stdout.split())
+    assert "--variant" in text and "swarmctl run perturbation --variant perturbed" in text
+    assert "results/EXPERIMENT/CHANGES-HASH" in text
+
+
+# --- plan --resolved -----------------------------------------------------------------
+
+
+def test_resolved_prints_the_spec_each_run_uses():
+    overrides = ["noise.thrust_sigma=0,0.1", "controller.tol=0.25"]
+    result = invoke("plan", PERTURBATION, *overrides, "-r", "2", "--resolved")
+    assert result.exit_code == 0, result.output
+    documents = list(yaml.safe_load_all(result.stdout))
+    plan = load_plan(PERTURBATION, overrides, repetitions=2)
+    assert len(documents) == len(plan.cells) == 4
+    headers = [line for line in result.stdout.splitlines() if line.startswith("# ")]
+    assert headers[1] == "# perturbation [perturbed], grid point 0: noise.thrust_sigma=0.0; 2 runs (repetitions " \
+                         "r = 0-1, seed 1, spawn keys (0, r))"
+    for document, cell in zip(documents, plan.cells, strict=True):
+        # what is printed is the spec the runs use: read back, it is the same model
+        assert ExperimentSpec.model_validate(document) == cell.spec
+        assert document["controller"]["tol"] == 0.25 and document["seeding"]["problems"] == "independent"
+    by_cell = {(c.variant, c.grid_index): d["noise"]["thrust_sigma"]
+               for c, d in zip(plan.cells, documents, strict=True)}
+    assert by_cell == {("unperturbed", 0): 0.0, ("perturbed", 0): 0.0, ("unperturbed", 1): 0.0,
+                       ("perturbed", 1): 0.1}  # the unperturbed variant sets the swept key itself
+
+
+def test_resolved_filters_and_json():
+    plan = load_plan(PERTURBATION, ["noise.thrust_sigma=0,0.1"], repetitions=3)
+    one = invoke("plan", PERTURBATION, "noise.thrust_sigma=0,0.1", "-r", "3", "--resolved", "--grid", "1",
+                 "--variant", "perturbed", "--json")
+    assert one.exit_code == 0, one.output
+    (document,) = json.loads(one.stdout)["resolved"]
+    assert document["grid_index"] == 1 and document["variant"] == "perturbed"
+    assert document["params"] == {"noise.thrust_sigma": 0.1} and document["spec"]["noise"]["thrust_sigma"] == 0.1
+    task = plan.tasks[len(plan.tasks) - 2]  # perturbed at grid point 1, repetition 1
+    run = json.loads(invoke("plan", PERTURBATION, "noise.thrust_sigma=0,0.1", "-r", "3", "--resolved", "--run",
+                            task.key, "--json").stdout)["resolved"]
+    assert [(r["run_keys"], r["repetition"], r["spawn_key"]) for r in run] == [([task.key], 1, [1, 1])]
+    assert ExperimentSpec.model_validate(run[0]["spec"]) == task.spec
+
+
+@pytest.mark.parametrize(("args", "expected"), [
+    (("--resolved", "--grid", "2"), "error: --grid: expected a grid point of the plan, 0 to 1, got 2"),
+    (("--resolved", "--run", "0123456789abcdef"), "error: --run: expected the key of a run of the plan (4 runs, "),
+    (("--grid", "1"), "error: --grid: expected together with --resolved, got --grid 1 alone"),
+])
+def test_resolved_filters_that_match_nothing_exit_2(args, expected):
+    result = invoke("plan", PERTURBATION, "noise.thrust_sigma=0,0.1", *args, allow_traceback=False)
+    assert result.exit_code == 2 and result.stderr.startswith(expected) and not result.stdout
+
+
+# --- the default directory of a changed spec -----------------------------------------
+
+
+def test_a_changed_spec_gets_a_directory_of_its_own_found_again(cwd):
+    plain = invoke("run", SWEEP, "-q")
+    assert plain.exit_code == 0 and (cwd / "results" / "sweep" / "runs").is_dir()
+    changed = invoke("run", SWEEP, "controller.tol=0.25")  # refused before: results/sweep holds another spec
+    assert changed.exit_code == 0, changed.output
+    spec_hash = load_plan(SWEEP, ["controller.tol=0.25"]).spec.spec_hash()
+    target = cwd / "results" / "sweep" / f"controller.tol=0.25-{spec_hash[:8]}"
+    assert f"out: results/sweep/controller.tol=0.25-{spec_hash[:8]} (the default directory" in changed.stderr
+    assert json.loads((target / "manifest.json").read_text())["spec"]["controller"]["tol"] == 0.25
+    again = invoke("run", SWEEP, "controller.tol=2.5e-1")  # the same value, spelled otherwise: the same runs
+    assert again.exit_code == 0 and f"nothing to do: 1 run of {target.relative_to(cwd)} is done" in again.stdout
+    # a sweep, more repetitions and limits change no run: the spec's own directory
+    assert load_plan(SWEEP, ["noise.thrust_sigma=0.1,0.2", "limits.runs=50"], 4).changes == ()
+    grown = invoke("plan", SWEEP, "noise.thrust_sigma=0.1,0.2", "-r", "4", "--json")
+    assert json.loads(grown.stdout)["out"] == "results/sweep"
+
+
+def test_an_explicit_out_of_another_spec_is_still_refused(cwd):
+    assert invoke("run", SWEEP, "-q", "--out", "mine").exit_code == 0
+    refused = invoke("run", SWEEP, "controller.tol=0.25", "--out", "mine")
+    assert refused.exit_code == 2 and "mine holds results of another spec" in refused.stderr
+
+
+def test_directory_names_are_safe_and_unique():
+    name = directory_name(("swarm.positions=[[0, 0, 1], [1, 2, 3]]", "goal.kind=a/b\\c:d*e"), "0123456789abcdef")
+    assert name == "swarm.positions=_0,_0,_1_,_1,_2,_3_,goal.kind=a_b_c_d_e-01234567"
+    long = directory_name(tuple(f"controller.k{i}=1" for i in range(40)), "fedcba9876543210")
+    assert len(long) == SLUG_CHARS + 9 and long.endswith("-fedcba98")
+    assert directory_name(("description=..",), "ab" * 8).startswith("description=")
+    assert directory_name(("x=1",), "a" * 16) != directory_name(("x=1",), "b" * 16)
+    plan = load_plan(PERTURBATION, ["variants={perturbed: {}}", "controller.tol=0.1"])
+    assert plan.changes == ("controller.tol=0.1", "variants.unperturbed=absent")
