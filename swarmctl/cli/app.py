@@ -112,14 +112,15 @@ def run(
 
         swarmctl run experiments/greedy.yaml controller.tol=0.01 swarm.n=4 --out results/try
 
-        swarmctl run greedy controller.tol=0.001      # writes results/greedy/controller.tol=0.001-HASH/
+        swarmctl run greedy controller.tol=0.001
 
         swarmctl run experiments/perturbation.yaml noise.thrust_sigma=0,0.05,0.1 --repetitions 50 --jobs 2
 
         swarmctl run perturbation --variant perturbed --repetitions 5
 
     Without `--out`, a spec that overrides changed (sweeps and `-r` aside) gets a directory of its
-    own, named from the changes and the spec hash and printed; the same overrides find it again.
+    own, named from the changes and the spec hash and printed (the third example writes
+    `results/greedy/controller.tol=0.001-f1c7d234/`); the same overrides find it again.
     `--variant NAME` (repeatable) runs only those variants: the same runs, with the same keys, as
     in the whole spec's directory.
 

@@ -25,6 +25,7 @@ from swarmctl.core.strict import StrictModel
 from swarmctl.io.records import spec_hash_of
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
+from .seeding import SeedingSpec
 
 
 class NormalSampler(StrictModel):
@@ -265,43 +266,6 @@ class RecordSpec(StrictModel):
             raise ValueError(f"expected one of 'first', 'all', 'none', true (= first) or false (= none), "
                              f"got {value!r}{hint}")
         return value
-
-
-#: The values of each ``seeding`` key: a stream of its own per grid point, or one per repetition shared by them.
-SEEDING_VALUES = ("independent", "common")
-Seeding = Literal["independent", "common"]
-
-
-class SeedingSpec(StrictModel):
-    """Which of a run's three random streams repetition r shares with the other grid points
-    (common random numbers, docs/seeding.md). Variants of one grid point always share all
-    three; ``common`` makes grid points share them too, so a sweep compares its values on the same
-    problems (and, with ``noise: common``, the same noise draws)."""
-
-    problems: Seeding = Field("independent", description="the initial conditions (positions, thrust, goal "
-                              "targets): common gives repetition r the same problem at every grid point")
-    noise: Seeding = Field("independent", description="the disturbances' stream (noise.*): common gives "
-                           "repetition r the same standard-normal draws at every grid point (scaled by its sigma)")
-    controller: Seeding = Field("independent", description="a randomized controller's stream (random "
-                                "increments, sampled candidate rotations)")
-
-    @model_validator(mode="before")
-    @classmethod
-    def _shorthand(cls, value: Any) -> Any:
-        """``seeding: common`` (or ``independent``) sets all three streams."""
-        if isinstance(value, str):
-            if value not in SEEDING_VALUES:
-                raise ValueError(f"expected 'independent', 'common' or a mapping {{problems: ..., noise: ..., "
-                                 f"controller: ...}}, got {value!r}")
-            return dict.fromkeys(cls.model_fields, value)
-        return value
-
-    def mode(self) -> str:
-        """One word when the three streams agree (``independent``, ``common``), else ``problems=common,...``."""
-        values = self.model_dump()
-        if len(set(values.values())) == 1:
-            return self.problems
-        return ",".join(f"{key}={value}" for key, value in values.items())
 
 
 #: Not part of the spec hash: a directory's grid may grow, and limits bound what may run.
