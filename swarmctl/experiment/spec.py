@@ -26,6 +26,7 @@ from swarmctl.core.strict import Int, StrictModel
 from swarmctl.io.records import spec_hash_of
 
 from .grid import LimitsSpec, SweepAxis, axis_count, count_text
+from .seeding import SeedingSpec
 
 #: Coordinates (positions, goal targets, samplers' scales and ends) within this magnitude: the
 #: objective squares differences and sums them over agents, which stays finite (docs/limits.md).
@@ -293,6 +294,10 @@ class ExperimentSpec(StrictModel):
         None, ge=0, lt=SEED_BOUND, description="when set, the initial conditions (positions, thrust, goal targets) of "
         "every run come from this seed alone: one fixed problem, with Monte Carlo over the noise and the "
         "controller's randomness (paper Fig. 7c-d: 'given the same initial conditions')")
+    seeding: SeedingSpec = Field(
+        default_factory=SeedingSpec, exclude_if=lambda seeding: seeding == SeedingSpec(),
+        description="common random numbers: 'common' gives repetition r the same problem (and noise and controller "
+        "draws) at every grid point; default 'independent', each grid point its own (docs/seeding.md)")
     swarm: SwarmSpec = Field(default_factory=SwarmSpec)
     goal: GoalSection
     controller: ControllerSection
@@ -339,6 +344,21 @@ class ExperimentSpec(StrictModel):
                 raise ValueError(f"expected variant names of at most 100 letters, digits, '_', '-' or '.', got "
                                  f"{name if len(name) <= 40 else name[:40] + '...'!r}")
         return value
+
+    @model_validator(mode="after")
+    def _seeding_of_the_study(self):
+        """``seeding`` says how the grid points of a study relate; a variant or a grid point with a
+        mode of its own would no longer share its streams with the others of its point."""
+        problems: list[tuple[tuple, str]] = [
+            (("variants", name, "seeding"), f"expected no seeding in a variant (it applies to the whole study: set "
+             f"it at the top level), got {variant['seeding']!r}")
+            for name, variant in self.variants.items() if isinstance(variant, dict) and "seeding" in variant]
+        problems += [(("sweep", key), f"expected a key path inside the run config, got {key!r} (seeding applies to "
+                      "the whole study: run each mode into a directory of its own)")
+                     for key in self.sweep if key.split(".")[0] == "seeding"]
+        if problems:
+            raise SpecConsistencyError(problems)
+        return self
 
     @model_validator(mode="after")
     def _consistent(self):
