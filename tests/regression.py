@@ -39,7 +39,8 @@ CASES: dict[str, tuple[str, tuple[str, ...]]] = {
     "lp_vs_optimal": ("lp_vs_optimal.yaml", ("-r", "2")),
     "scaling": ("scaling.yaml", ("-r", "3", "variants={n10: {}, n100: {swarm: {n: 100}, controller: {tol: 5.0}}}")),
     **{name: (f"paper/{name}.yaml", ()) for name in ("fig2", "fig3", "fig4", "fig5")},
-    "fig6ab": ("paper/fig6ab.yaml", ("-r", "4")),
+    # The budget the digest was written with (issue 22 raised the spec's): the same runs, the same keys.
+    "fig6ab": ("paper/fig6ab.yaml", ("-r", "4", "controller.max_steps=10000")),
     "fig6cd": ("paper/fig6cd.yaml", ("-r", "4")),
     "fig7a": ("paper/fig7a.yaml", ("-r", "2")),
     "fig7b": ("paper/fig7b.yaml", ("-r", "3")),

@@ -59,11 +59,13 @@ def _fmt(x: float, digits: int = 4) -> str:
 
 def _monotone_measurement(results: Results, keys: list[str]) -> Measurement:
     """The largest step-to-step increase of V relative to V0 over the runs ``keys``.
-    Pass: no step raises V by more than 1e-12 V0 (round-off), in any run."""
-    curves = [results.curve(key)[1] for key in keys]
-    worst = max((float(np.max(np.diff(v)) / v[0]) for v in curves if len(v) > 1), default=-math.inf)
+    Pass: no step raises V by more than 1e-12 V0 (round-off), in any run; no run with a step: fail."""
+    curves = [v for v in (results.curve(key)[1] for key in keys) if len(v) > 1]
+    if not curves:
+        return Measurement(f"nothing to measure: none of the {len(keys)} runs took a step", False, None)
+    worst = max(float(np.max(np.diff(v)) / v[0]) for v in curves)
     verdict = "V never rises" if worst <= 1e-12 else "V rises"
-    return Measurement(f"over {len(keys)} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
+    return Measurement(f"over {len(curves)} runs {verdict}: the largest step-to-step change of V is {worst:+.3g} V0",
                        worst <= 1e-12, worst)
 
 
@@ -84,7 +86,7 @@ def check_fig2(r: Results) -> dict[str, Measurement]:
         direct, _, _ = meeting.planar_fastest_meeting(pos[0, i], pos[0, j], thrust[0, i], thrust[0, j])
         worst = max(worst, float(np.linalg.norm(eq3 - direct)) / max(1.0, float(np.linalg.norm(direct))))
     out["fig2.eq3"] = Measurement(f"largest |eq. 3 - direct solve| over the {len(pairs)} pairs: {_fmt(worst, 2)} "
-                                  "(relative)", worst <= 1e-9, worst)
+                                  "(relative)", len(pairs) > 0 and worst <= 1e-9, worst)
     a, b = r.task(key).spec.goal.agents
     meet = meeting.planar_meeting_point_from_thrust(pos[0, a], pos[0, b], thrust[0, a], thrust[0, b])
     miss = float(max(np.linalg.norm(pos[-1, a] - meet), np.linalg.norm(pos[-1, b] - meet)))
@@ -135,7 +137,7 @@ def check_fig4(r: Results) -> dict[str, Measurement]:
     out = {"fig4.closed": Measurement(
         f"largest distance of any of the seven agents from its start at the end: {_fmt(back, 2)} "
         f"({len(variants)} runs: w = {', '.join(f'{w:g}' for _, w, f in variants if f == 'body')} about body axes"
-        f"{', w = 1 about world axes' if 'world' in frames else ''})", back <= 1e-9, back)}
+        f"{', w = 1 about world axes' if 'world' in frames else ''})", len(variants) > 0 and back <= 1e-9, back)}
     rates = [w for _, w, frame in variants if frame == "body"]
     devs = [max_deviation(r, variant) for variant, _, frame in variants if frame == "body"]
     slope = float(np.polyfit(np.log(rates), np.log(devs), 1)[0])
@@ -149,8 +151,9 @@ def check_fig4(r: Results) -> dict[str, Measurement]:
 
 def check_fig5(r: Results) -> dict[str, Measurement]:
     words_time, words_dist, words_seg = [], [], []
-    ok_time = ok_dist = ok_seg = True
     worst_end, worst_spread, max_segments = 0.0, 0.0, 0
+    # Every variant (swarm size) is one problem; an empty table measures nothing and fails.
+    ok_time = ok_dist = ok_seg = len(r.runs) > 0
     for variant in sorted(r.runs["variant"].unique(), key=lambda v: int(r.run(v).n_agents)):
         run = r.run(variant)
         key = run.run_key
@@ -190,17 +193,41 @@ def _first_time_below(t: np.ndarray, v: np.ndarray, level: float) -> float:
     return float(t[below[0]]) if len(below) else math.inf
 
 
+def _reach_measurement(r: Results, exact: pd.DataFrame, tol: float) -> Measurement:
+    """Every exact-greedy problem, with the steps docs/greedy.md#how-fast predicts from its thrusts
+    (``theory.greedy_rate``): a problem that misses ``tol`` is named with its prediction, so a
+    budget too small for it is told from a stall. Pass: every problem converges (none: fail)."""
+    from swarmctl.theory.greedy_rate import predicted_steps, thrust_condition
+
+    words, predicted = [], {}
+    for run in exact.to_dict("records"):
+        key = str(run["run_key"])
+        body = r.thrust(key)[0] @ r.orientation(key, 0)
+        predicted[key] = predicted_steps(float(r.curve(key)[1][0]), tol, body)
+        if run["status"] != "converged":
+            words.append(f"repetition {run['repetition']} {run['status']} at V = "
+                         f"{_fmt(float(run['final_objective']), 3)} after {int(run['steps'])} steps (predicted "
+                         f"{_fmt(predicted[key], 3)}, thrust condition {_fmt(thrust_condition(body), 3)})")
+    converged = int((exact["status"] == "converged").sum())
+    budget = int(r.task(exact["run_key"].iloc[0]).spec.controller.max_steps) if len(exact) else 0
+    slowest = ""
+    if converged:
+        done = exact[exact["status"] == "converged"]
+        row = done.sort_values("steps", kind="stable").iloc[-1]
+        slowest = (f"; the slowest took {int(row.steps)} steps (repetition {int(row.repetition)}, predicted "
+                   f"{_fmt(predicted[row.run_key], 3)})")
+    worst = float(exact["final_objective"].max()) if len(exact) else None
+    return Measurement(
+        f"{converged}/{len(exact)} problems reach V <= tol {tol:g} within {budget} steps{slowest}"
+        + ("; " + "; ".join(words) if words else ""),
+        len(exact) > 0 and converged == len(exact), worst)
+
+
 def check_fig6ab(r: Results) -> dict[str, Measurement]:
     out = {"fig6ab.monotone": _monotone_measurement(r, list(r.runs["run_key"]))}
     exact = r.select("exact")
-    shown = r.run("exact")
-    converged = int((exact["status"] == "converged").sum())
-    tol = float(r.task(shown.run_key).spec.controller.tol)
-    out["fig6ab.reach"] = Measurement(
-        f"shown run: {shown.status}, V = {_fmt(shown.final_objective, 3)} <= tol {tol:g} after t = "
-        f"{_fmt(shown.total_time)}; {converged}/{len(exact)} problems within "
-        f"{r.task(shown.run_key).spec.controller.max_steps} steps",
-        shown.status == "converged", float(shown.final_objective))
+    tol = float(r.task(exact["run_key"].iloc[0]).spec.controller.tol) if len(exact) else math.nan
+    out["fig6ab.reach"] = _reach_measurement(r, exact, tol)
     # Ours: the exact rotation is at least as good as Nelder-Mead's, step by step. From
     # every state on Nelder-Mead's path, the step of eq. (31) along the exact rotation
     # lowers V at least as much as the step along the rotation Nelder-Mead chose (the
@@ -254,12 +281,12 @@ def check_fig6cd(r: Results) -> dict[str, Measurement]:
               for k in done["run_key"]]
     shown = r.run()
     worst = max(misses) if misses else math.inf
-    # Pass: the shown run converged, and every converged run ends within 1e-3 of eq. (26)'s point.
+    # Pass: every problem converged (none: fail), and every one ends within 1e-3 of eq. (26)'s point.
     out["fig6cd.eq26"] = Measurement(
         f"{len(done)}/{len(runs)} problems converged (V <= {r.task(shown.run_key).spec.controller.tol:g}); "
         f"their agents end at most {_fmt(worst, 2)} from eq. (26)'s point (shown run: "
         f"{_fmt(misses[0], 2) if shown.status == 'converged' else shown.status})",
-        shown.status == "converged" and worst <= 1e-3, worst)
+        len(runs) > 0 and len(done) == len(runs) and worst <= 1e-3, worst)
     return out
 
 
@@ -282,13 +309,13 @@ def check_fig7a(r: Results) -> dict[str, Measurement]:
         + (f"; infeasible LPs: {', '.join(f'N={n}: {c}' for n, c in infeasible.items())}" if infeasible else ""),
         decreasing, float(steps.max()) if len(steps) else None)}
     large = [n for n in grid if n >= 200]
-    # Pass: from N = 200 to the largest N the mean changes by less than 5 %.
+    # Pass: from N = 200 to the largest N the mean changes by less than 5 %, either way.
     change = float((means[200] - means[large[-1]]) / means[200]) if 200 in means and large else math.nan
     out["fig7a.flat"] = Measurement(
         f"mean LP(N)/T* from N = 200 to N = {large[-1] if large else '?'}: {_fmt(means.get(200, math.nan), 4)} -> "
         f"{_fmt(means[large[-1]], 4) if large else '?'}, a change of {_fmt(100 * change, 3)} %",
-        bool(change < 0.05), change)
-    lowest = float(ok["time_ratio"].min())
+        bool(abs(change) < 0.05), change)
+    lowest = float(ok["time_ratio"].min()) if len(ok) else math.nan
     opt = r.runs[r.runs["controller"] == "optimal"]
     opt_words = ""
     if len(opt):
@@ -297,7 +324,7 @@ def check_fig7a(r: Results) -> dict[str, Measurement]:
     # Pass: no LP plan is shorter than T* (1e-6 relative slack for the solver's tolerance).
     out["fig7a.above_tstar"] = Measurement(
         f"smallest LP(N)/T* over {len(ok)} feasible LP runs: {_fmt(lowest, 7)}" + opt_words,
-        lowest >= 1 - 1e-6, lowest)
+        len(ok) > 0 and lowest >= 1 - 1e-6, lowest)
     at200 = lp[lp["N"] == 200]
     r200 = at200["time_ratio"].dropna()
     # Pass: LP(200) is feasible on every problem and >= T* (a reported number).
@@ -308,6 +335,11 @@ def check_fig7a(r: Results) -> dict[str, Measurement]:
     return out
 
 
+#: The least share of Fig. 7b's problems on which all three methods must converge for their
+#: times to be compared (docs/validation.md).
+FIG7B_COMMON_SHARE = 0.75
+
+
 def check_fig7b(r: Results) -> dict[str, Measurement]:
     times = converged_times(r, ["random", "lp_select", "greedy"])
     both = times.dropna()
@@ -315,18 +347,25 @@ def check_fig7b(r: Results) -> dict[str, Measurement]:
     lp_ratio = float(both["lp_select"].mean() / both["greedy"].mean()) if len(both) else math.nan
     random_ratio = float(both["random"].mean() / both["greedy"].mean()) if len(both) else math.nan
     per = (both["random"] / both["greedy"]) if len(both) else both["random"]
+    # The times are compared on the problems where all three converge; a method's misses
+    # (runs that hit max_steps) are left out of every method's mean. Pass only if that common
+    # set holds at least FIG7B_COMMON_SHARE of the problems, so the ratio speaks for most of them.
+    enough = len(times) > 0 and len(both) >= FIG7B_COMMON_SHARE * len(times)
     basis = (f"mean time to converge over the {len(both)} of {len(times)} problems where all three converge "
-             f"(converged: random {counts['random']}, LP-selected {counts['lp_select']}, greedy {counts['greedy']})")
+             f"(converged: random {counts['random']}, LP-selected {counts['lp_select']}, greedy {counts['greedy']}; "
+             f"required: at least {FIG7B_COMMON_SHARE:.0%} of the problems"
+             + ("" if enough else ", not met") + ")")
     # Pass: "competitive" = LP-selected's mean time within [2/3, 3/2] of greedy's;
     # "about twice" = random's mean time within [1.5, 2.5] x greedy's.
     return {
         "fig7b.competitive": Measurement(
             f"LP-selected / greedy = {_fmt(lp_ratio, 3)} ({_fmt(both['lp_select'].mean(), 4)} vs "
-            f"{_fmt(both['greedy'].mean(), 4)} time units); {basis}", 2 / 3 <= lp_ratio <= 1.5, lp_ratio),
+            f"{_fmt(both['greedy'].mean(), 4)} time units); {basis}", enough and 2 / 3 <= lp_ratio <= 1.5, lp_ratio),
         "fig7b.random_twice": Measurement(
             f"random / greedy = {_fmt(random_ratio, 3)} ({_fmt(both['random'].mean(), 4)} vs "
-            f"{_fmt(both['greedy'].mean(), 4)}; per-problem median {_fmt(float(np.median(per)), 3)}); {basis}",
-            1.5 <= random_ratio <= 2.5, random_ratio),
+            f"{_fmt(both['greedy'].mean(), 4)}; per-problem median "
+            f"{_fmt(float(np.median(per)) if len(per) else math.nan, 3)}); {basis}",
+            enough and 1.5 <= random_ratio <= 2.5, random_ratio),
     }
 
 
@@ -371,13 +410,33 @@ def check_fig7d(r: Results) -> dict[str, Measurement]:
     }
 
 
+def _falls_measurement(table: pd.DataFrame, words: str) -> Measurement:
+    """``scaling.large``: the fraction converged against n. Pass: at least two swarm sizes, the
+    fraction never rises from one n to the next, and it falls from the smallest n to the largest.
+    A row of equal fractions (all zero, all one) never rises but shows no fall: it fails. Where
+    the fraction is already zero the steps after it cannot rise; the words say from which n."""
+    n, fractions = table["n_agents"].to_numpy(), table["fraction"].to_numpy(dtype=float)
+    if len(fractions) < 2:
+        return Measurement(f"{words}; fewer than two swarm sizes: nothing to compare", False, None)
+    never_rises = bool(np.all(np.diff(fractions) <= 0))
+    falls = bool(fractions[-1] < fractions[0])
+    zero = np.nonzero(fractions == 0)[0]
+    note = ""
+    if len(zero) == len(fractions):
+        note = "; no run converges at any n: the fraction cannot rise, and shows nothing"
+    elif len(zero) and zero[0] < len(fractions) - 1 and (fractions[zero[0]:] == 0).all():
+        note = (f"; none converges from n = {int(n[zero[0]]):,} on, so only n <= {int(n[zero[0]]):,} "
+                f"decide it ({zero[0] + 1} of {len(fractions)} sizes)")
+    verdict = "" if never_rises else "; the fraction rises"
+    return Measurement(words + note + verdict, never_rises and falls, float(fractions[-1]))
+
+
 def check_scaling(r: Results) -> dict[str, Measurement]:
     from swarmctl.paper.drawing_scaling import FIT_FROM, by_agents, step_fit
 
     table = by_agents(r)
     budget = int(table["max_steps"].max())
     small = table[table["n_agents"] == table["n_agents"].min()].iloc[0]
-    fractions = table["fraction"].to_numpy()
     rows = table.to_dict("records")
     per_n = ", ".join(f"n = {row['n_agents']:,}: {row['converged']}/{row['runs']} (median V/V0 "
                       f"{_fmt(row['v_ratio'], 3)})" for row in rows)
@@ -388,10 +447,7 @@ def check_scaling(r: Results) -> dict[str, Measurement]:
         "scaling.small": Measurement(
             f"{int(small.converged)}/{int(small.runs)} runs at n = {int(small.n_agents)} converge within {budget} "
             f"steps, median time {_fmt(small.t_median, 4)}", small.fraction == 1.0, float(small.fraction)),
-        # Pass: the fraction never rises with n.
-        "scaling.large": Measurement(
-            f"converged within {budget} steps: {per_n}", bool(np.all(np.diff(fractions) <= 0)),
-            float(fractions[-1])),
+        "scaling.large": _falls_measurement(table, f"converged within {budget} steps: {per_n}"),
         # Pass: the fitted slope above FIT_FROM agents is within [0.7, 1.3].
         "scaling.linear": Measurement(
             f"wall time per step: {costs}; log-log slope of the cost above n = {table['n_agents'].iloc[0]:,}'s "

@@ -118,7 +118,7 @@ FIGURES: dict[str, FigureDef] = {f.name: f for f in [
         "scaling.small": "thrust perturbations let greedy converge for n > 3 agents (section III-G): here every "
                          "run at n = 10 within the step budget",
         "scaling.large": "ours: within a fixed budget of steps the fraction of runs that converge falls as n "
-                         "grows (it never rises from one n to the next)",
+                         "grows (it never rises from one n to the next, and ends below where it starts)",
         "scaling.linear": "ours: a control step costs O(n): the log-log slope of its wall time above the "
                           f"smallest swarm's, for n >= {DS.FIT_FROM:,}, is between 0.7 and 1.3",
     }, DS.draw_scaling, C.check_scaling,

@@ -189,5 +189,6 @@ def converged_times(results: Results, variants: list[str]) -> pd.DataFrame:
     """Total time to convergence per problem (rows: repetition) and variant (columns); NaN if not converged."""
     runs = results.runs[results.runs["variant"].isin(variants)]
     times = runs.assign(tt=np.where(runs["status"] == "converged", runs["total_time"], np.nan))
-    return times.pivot_table(index="repetition", columns="variant", values="tt", dropna=False)[variants]
+    # reindex, not [variants]: a method without runs is a column of NaN (no problem converged), not an error
+    return times.pivot_table(index="repetition", columns="variant", values="tt", dropna=False).reindex(columns=variants)
 
