@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from helpers import plan_keys
+from helpers import invoke, plan_keys
 
 from swarmctl.paper.registry import CLAIMS, FIGURES, QUICK_CLAIMS, figure_names
 from swarmctl.paper.reproduce import redraw, reproduce
@@ -150,8 +150,47 @@ def test_redraw_gives_the_same_claims_without_running(quick):
 @pytest.mark.slow
 def test_redraw_of_one_figure(quick):
     report = redraw(quick.out_dir, ["fig3"])
-    assert [c.figure for c in report.claims] == ["fig3", "fig3"]
-    assert report.ok
+    assert report.updated == ["fig3"] and [c.figure for c in report.current] == ["fig3", "fig3"]
+    assert [c.id for c in report.claims] == QUICK_CLAIMS  # the other figures' rows are kept
+    assert report.ok and report.quick is True
+
+
+@pytest.mark.slow
+def test_a_subset_keeps_the_other_figures_and_each_mode(tmp_path):
+    """fig2 with --quick, then fig3 without: the report holds both, each with its own mode; a
+    redraw keeps them; a rerun of fig2 in full mode changes only fig2's entries."""
+    first = reproduce(["fig2"], quick=True, out_dir=tmp_path)
+    assert first.quick is True and [c.figure for c in first.claims] == ["fig2"] * 3
+    second = reproduce(["fig3"], quick=False, out_dir=tmp_path)
+    assert [c.id for c in second.claims] == list(FIGURES["fig2"].claims) + list(FIGURES["fig3"].claims)
+    assert second.modes == {"fig2": True, "fig3": False} and second.quick is None and second.updated == ["fig3"]
+    assert [c.figure for c in second.current] == ["fig3", "fig3"]
+    for old, new in zip(first.claims, second.claims[:3], strict=True):
+        assert (new.measured, new.passed, new.value) == (old.measured, old.passed, old.value)
+    text = (tmp_path / "report.md").read_text()
+    assert "Mode: mixed: quick (fig2); full (fig3)." in text and "Mode: full" not in text
+    assert "## fig2: planar pairwise meeting points; two agents brought together (quick)" in text
+    assert "## fig3: helix under single-axis revolution (full)" in text
+    assert sum(line.startswith("| fig2 | quick |") for line in text.splitlines()) == 4  # 3 claims + timing
+    assert sum(line.startswith("| fig3 | full |") for line in text.splitlines()) == 3
+    captions = (tmp_path / "captions.md").read_text()
+    assert "## fig2 (`figures/fig2.pdf`)" in captions and "## fig3 (`figures/fig3.pdf`)" in captions
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert {name: entry["mode"] for name, entry in data["figures"].items()} == {"fig2": "quick", "fig3": "full"}
+    assert data["quick"] is None and len(data["claims"]) == 5 and set(data["timings"]) == {"fig2", "fig3"}
+    # `swarmctl figures DIR`: every figure redrawn, each keeping the mode it ran in.
+    result = invoke("figures", tmp_path)
+    assert result.exit_code == 0, result.output
+    assert "5 of 5 claims pass" in result.output
+    assert "Mode: mixed: quick (fig2); full (fig3)." in (tmp_path / "report.md").read_text()
+    third = reproduce(["fig2"], quick=False, out_dir=tmp_path)
+    assert third.modes == {"fig2": False, "fig3": False} and third.quick is False
+    assert "Mode: full for every figure." in (tmp_path / "report.md").read_text()
+    # A figure whose results are gone is not kept from the old report.
+    import shutil
+
+    shutil.rmtree(tmp_path / "fig2")
+    assert [c.figure for c in redraw(tmp_path, ["fig3"]).claims] == ["fig3", "fig3"]
 
 
 def test_unknown_figure_is_a_clear_error(tmp_path):

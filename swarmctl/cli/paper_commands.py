@@ -30,7 +30,8 @@ def reproduce(
     and check each of the paper's claims against the measured value.
 
     Writes `OUT/<figure>/` (the same outputs as `swarmctl run`), the figures as PNG and
-    PDF, and `OUT/report.md` with one row per claim. Exit code 1 if a claim fails.
+    PDF, and `OUT/report.md` with one row per claim (figures not named keep their rows from
+    earlier runs into OUT, each with its own mode). Exit code 1 if a claim of these figures fails.
 
     Example: `swarmctl reproduce --quick`
     """
@@ -57,11 +58,20 @@ def figures(results_dir: ResultsArg) -> None:
 
 
 def _claims_summary(report) -> None:
-    passed = len(report.claims) - len(report.failed)
-    out.print(f"{passed} of {len(report.claims)} claims pass; report: {report.path}", markup=False)
-    for claim in report.failed:
+    """The claims of the figures worked on decide the exit code; the report also keeps the other
+    figures' rows from earlier runs, counted apart."""
+    current = report.current
+    failed = [c for c in current if not c.passed]
+    kept = [c for c in report.claims if c.figure not in report.updated]
+    words = f"{len(current) - len(failed)} of {len(current)} claims pass"
+    if kept:
+        others = sorted({c.figure for c in kept}, key=list(report.modes).index)
+        words += (f"; the report keeps {len(kept)} claims of {len(others)} other figure(s) from earlier runs "
+                  f"({sum(c.passed for c in kept)} pass)")
+    out.print(f"{words}; report: {report.path}", markup=False)
+    for claim in failed:
         err.print(f"error: claim failed: {claim}", markup=False)
-    if report.failed:
+    if failed:
         raise typer.Exit(1)
 
 

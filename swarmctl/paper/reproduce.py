@@ -115,13 +115,28 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
         else:
             done = {name: one(name, executor) for name in selected}
     wall = time.perf_counter() - start
-    report = assemble(out_dir, selected, {n: ev for n, (_, ev) in done.items()}, quick, wall,
-                      {n: seconds for n, (seconds, _) in done.items()})
+    modes = {**recorded_modes(out_dir), **{name: quick for name in selected}}
     with contextlib.suppress(OSError):
-        (out_dir / "reproduce.json").write_text(json.dumps({"quick": quick, "figures": selected,
-                                                            "wall_seconds": wall, "jobs": jobs}, indent=1) + "\n")
+        (out_dir / "reproduce.json").write_text(json.dumps({
+            "figures": {name: {"quick": modes[name]} for name in FIGURES if name in modes},
+            "last": {"figures": selected, "quick": quick, "wall_seconds": wall, "jobs": jobs}}, indent=1) + "\n")
+    report = assemble(out_dir, selected, {n: ev for n, (_, ev) in done.items()}, modes, wall,
+                      {n: seconds for n, (seconds, _) in done.items()})
     say(f"report: {report.path} ({len(report.claims) - len(report.failed)}/{len(report.claims)} claims pass)")
     return report
+
+
+def recorded_modes(out_dir: Path) -> dict[str, bool | None]:
+    """Each figure's ``--quick`` as the last reproduce of it in ``out_dir`` recorded in reproduce.json
+    (``{"figures": {name: {"quick": bool}}}``; before issue 22 one ``quick`` for a list of figures)."""
+    try:
+        data = json.loads((out_dir / "reproduce.json").read_text())
+        figures = data["figures"]
+        if isinstance(figures, list):
+            return {str(name): data.get("quick") for name in figures}
+        return {str(name): entry.get("quick") for name, entry in figures.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
 
 
 def redraw(out_dir: str | Path = DEFAULT_OUT, names: Sequence[str] | None = None) -> PaperReport:
@@ -140,7 +155,6 @@ def redraw(out_dir: str | Path = DEFAULT_OUT, names: Sequence[str] | None = None
     selected = requested if names else present
     start = time.perf_counter()
     evaluated = {name: evaluate(name, out_dir) for name in selected}
-    quick = None
-    with contextlib.suppress(OSError, ValueError):
-        quick = json.loads((out_dir / "reproduce.json").read_text()).get("quick")
-    return assemble(out_dir, selected, evaluated, quick, time.perf_counter() - start, {})
+    modes = recorded_modes(out_dir)
+    return assemble(out_dir, selected, evaluated, {name: modes.get(name) for name in selected},
+                    time.perf_counter() - start, {})
