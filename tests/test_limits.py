@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import DATA, EXPERIMENTS, ROOT, invoke
 
@@ -64,8 +65,8 @@ def bomb(levels: int = 9) -> str:
 def test_alias_bomb_is_refused_while_composing(tmp_path):
     path = tmp_path / "bomb.yaml"
     path.write_text(bomb())  # 9^10 nodes expanded: 3.85 GB and MemoryError before the limit
-    lines = refused(swarmctl("validate", path), "SWARMCTL_MAX_YAML_NODES", "expected at most 2000000 YAML nodes")
-    assert lines[0].startswith(f"error: {path}:7:")  # where the expansion first passes the bound
+    lines = refused(swarmctl("validate", path), "SWARMCTL_MAX_YAML_NODES", "expected at most 500000 YAML nodes")
+    assert lines[0].startswith(f"error: {path}:6:")  # where the expansion first passes the bound (9^6 > 500,000)
 
 
 def test_aliases_within_the_bound_still_load(tmp_path):
@@ -349,3 +350,36 @@ def test_many_unknown_keys_are_refused_naming_the_first_few(tmp_path):
                     + "".join(f"k{i}: 1\n" for i in range(20_000)))
     lines = refused(swarmctl("validate", path, timeout=30), ": k0: unknown key", "19995 more than the 5 above")
     assert len(lines) == 6, lines
+
+
+def test_libyaml_and_the_python_composer_read_every_shipped_spec_alike():
+    """The fast composer is only a faster way to the same nodes, lines and data."""
+    from swarmctl.experiment import source
+
+    assert source._FastLoader is not None  # the wheels are built with libyaml: the fast path is what runs
+    for path in sorted(EXPERIMENTS.rglob("*.yaml")):
+        text = path.read_text()
+        fast = source._FastLoader(text)
+        slow = source.LineLoader(text)
+        try:
+            nodes = fast.get_single_node(), slow.get_single_node()
+            assert fast.construct_document(nodes[0]) == slow.construct_document(nodes[1]), path
+        finally:
+            fast.dispose()
+            slow.dispose()
+        lines: list[dict] = [{}, {}]
+        for node, out in zip(nodes, lines, strict=True):
+            source._lines(node, (), out, [], str(path))
+        assert lines[0] == lines[1], path
+
+
+def test_a_hundred_thousand_explicit_rows_validate(tmp_path):
+    """They took 69 s (PyYAML's composer in Python); libyaml's reads them in a few seconds. A guard, not
+    a speed test: the point is that they validate at all within the suite's patience."""
+    rows = np.random.default_rng(0).normal(size=(100_000, 3)).round(6)
+    path = tmp_path / "big.yaml"
+    path.write_text("experiment: big\nswarm:\n  n: 100000\n  positions:\n"
+                    + "".join(f"  - [{a}, {b}, {c}]\n" for a, b, c in rows)
+                    + "  thrust: {sample: positive-octant}\ngoal: {kind: origin}\ncontroller: {kind: greedy}\n")
+    result = swarmctl("validate", path, timeout=120)
+    assert result.returncode == 0 and "valid" in result.output, result.output

@@ -30,7 +30,7 @@ class SpecError(SwarmctlError):
 FILE_LIMITS = {
     "SWARMCTL_MAX_SPEC_BYTES": 10 * 1024 * 1024,  # far above any hand-written spec
     "SWARMCTL_MAX_YAML_DEPTH": 64,  # specs nest 5 levels; the composer and pydantic recurse
-    "SWARMCTL_MAX_YAML_NODES": 2_000_000,  # after aliases: a "billion laughs" file is a few lines
+    "SWARMCTL_MAX_YAML_NODES": 500_000,  # after aliases (a "billion laughs" file is a few lines); 125,000 rows
 }
 
 
@@ -124,6 +124,16 @@ LineLoader.yaml_implicit_resolvers = {
 LineLoader.yaml_implicit_resolvers = {k: v for k, v in LineLoader.yaml_implicit_resolvers.items() if v}
 LineLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
 LineLoader.add_implicit_resolver("tag:yaml.org,2002:bool", _BOOL, list("tTfF"))
+
+
+class _CLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):  # type: ignore[misc]
+    """libyaml's parser and composer with :class:`LineLoader`'s scalars (YAML 1.2 floats and booleans)."""
+
+    yaml_implicit_resolvers = LineLoader.yaml_implicit_resolvers
+
+
+#: The fast composer, where PyYAML was built with libyaml.
+_FastLoader: type | None = _CLoader if getattr(yaml, "__with_libyaml__", False) else None
 
 
 def shown(text: str, limit: int = 200) -> str:
@@ -265,13 +275,74 @@ def _read_bounded(path: Path, source: str, limit: int) -> bytes:
 
 
 def _compose_and_construct(text: str) -> tuple[Any, Any]:
-    """The node tree (for line numbers) and the data, from one parse of ``text``."""
+    """The node tree (for line numbers) and the data, from one parse of ``text``.
+
+    libyaml's composer (about six times faster: 100,000 explicit rows in about 5 s rather than 30)
+    is tried first; a document it cannot read, or whose node graph passes a bound, is read again by
+    :class:`LineLoader`, which stops at the first node over a bound and says where, so every error
+    is that loader's."""
+    if _FastLoader is not None:
+        loader = _FastLoader(text)
+        try:
+            node = loader.get_single_node()
+            if node is None or (_tree_within_bounds(node) if "&" not in text else _within_bounds(node)):
+                return node, (loader.construct_document(node) if node is not None else None)
+        except yaml.YAMLError:
+            pass
+        finally:
+            loader.dispose()
     loader = LineLoader(text)
     try:
         node = loader.get_single_node()
         return node, (loader.construct_document(node) if node is not None else None)
     finally:
         loader.dispose()
+
+
+def _tree_within_bounds(root: yaml.Node) -> bool:
+    """:func:`_within_bounds` of a document without anchors, hence without aliases: a tree, counted level
+    by level (what a large explicit array needs to be fast)."""
+    size = height = 0
+    level = [root]
+    while level:
+        height += 1
+        size += len(level)
+        below: list[yaml.Node] = []
+        for node in level:
+            if isinstance(node, yaml.SequenceNode):
+                below.extend(node.value)
+            elif isinstance(node, yaml.MappingNode):
+                for pair in node.value:
+                    below.extend(pair)
+        level = below
+    return height <= file_limit("SWARMCTL_MAX_YAML_DEPTH") and size <= file_limit("SWARMCTL_MAX_YAML_NODES")
+
+
+def _within_bounds(root: yaml.Node) -> bool:
+    """True when the node graph, aliases expanded, is at most SWARMCTL_MAX_YAML_DEPTH levels high and
+    SWARMCTL_MAX_YAML_NODES nodes large (what :class:`LineLoader` checks as it composes); False for a
+    recursive alias. Walked without recursion, each node once: an alias bomb's graph is small."""
+    counts: dict[int, tuple[int, int]] = {}  # id(node) -> (expanded nodes, expanded height)
+    open_: set[int] = set()
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    while stack:
+        node, children_done = stack.pop()
+        children = node.value if isinstance(node, yaml.SequenceNode) else \
+            [n for pair in node.value for n in pair] if isinstance(node, yaml.MappingNode) else []
+        if children_done:
+            done = [counts[id(child)] for child in children]
+            counts[id(node)] = (1 + sum(c[0] for c in done), 1 + max((c[1] for c in done), default=0))
+            open_.discard(id(node))
+            continue
+        if id(node) in counts:
+            continue
+        if id(node) in open_:
+            return False  # a node inside itself: a recursive alias
+        open_.add(id(node))
+        stack.append((node, True))
+        stack.extend((child, False) for child in children if id(child) not in counts)
+    size, height = counts[id(root)]
+    return height <= file_limit("SWARMCTL_MAX_YAML_DEPTH") and size <= file_limit("SWARMCTL_MAX_YAML_NODES")
 
 
 def describe_value(value: Any) -> str:

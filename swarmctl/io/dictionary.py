@@ -57,7 +57,10 @@ def columns(dataset: str) -> list[dict[str, str]]:
                          "description": f"{doc} (present when a run's controller reports it)"})
         rows.append({"name": f"{tables.SPEC_PREFIX}<key path>", "type": "as the value", "unit": "as the key",
                      "description": "every value of the run's resolved spec (spec.controller.tol, spec.swarm.n, ...); "
-                                    "lists such as explicit rows as JSON text"})
+                                    "lists such as explicit rows as JSON text; a key that two kinds of one section "
+                                    "give values of different types (greedy's `controller.mode` is a number, "
+                                    "optimal's a word) is one column per kind, `spec.controller.mode[greedy]`, "
+                                    "`spec.controller.mode[optimal]`, each of its own type"})
     return rows
 
 
