@@ -44,8 +44,9 @@ def report_run(summary, target: Path, quiet: bool, out: Console, err: Console) -
                       f"{summary.skipped} already done{earlier}; wrote {target}/ ({', '.join(wrote)})", markup=False)
             if len(recorded) == 1:
                 out.print(f"view: rerun {target / 'recordings' / (recorded[0].run_key + '.rrd')}", markup=False)
-            elif recorded:
-                out.print(f"view: rerun {target / 'recordings'}/*.rrd", markup=False)
+            elif recorded:  # the viewer shows one recording at a time: the comparison first
+                out.print(f"view: swarmctl view {target} (the runs compared); one run: rerun "
+                          f"{target / 'recordings'}/KEY.rrd", markup=False)
     failed = [(r, "failed") for r in summary.failed] + [(r, "failed before (--retry-failed runs it again)")
                                                         for r in before]
     _first_ten(err, [f"error: run {record.run_key} {how}: {record.message} (traceback in the error column of "
