@@ -39,9 +39,9 @@ def third_point_fails(monkeypatch):
 @pytest.fixture(autouse=True)
 def overflowing_positions_validate(monkeypatch):
     """Positions of 1e200 are refused since issue 20 (docs/limits.md); this file needs a run that overflows."""
-    from swarmctl.experiment import spec
+    from swarmctl.experiment import consistency
 
-    monkeypatch.setattr(spec, "COORDINATE_BOUND", 1e300)
+    monkeypatch.setattr(consistency, "COORDINATE_BOUND", 1e300)
 
 
 def _run(out, *extra):

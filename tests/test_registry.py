@@ -12,7 +12,8 @@ from swarmctl.control.lp_plan import LPPlan, LPSettings
 from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.experiment.build import build
-from swarmctl.experiment.spec import ExperimentSpec, consistency_problems
+from swarmctl.experiment.consistency import consistency_problems
+from swarmctl.experiment.spec import ExperimentSpec
 from swarmctl.sim.loop import simulate
 
 KINDS = list(registry.kinds())

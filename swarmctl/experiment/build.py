@@ -23,7 +23,8 @@ from swarmctl.sim.loop import RunResult
 from swarmctl.sim.runs import Disturbance, RunInputs
 from swarmctl.sim.stop import StopRule
 
-from .spec import AXIS_INDEX, ExperimentSpec
+from .consistency import AXIS_INDEX
+from .spec import ExperimentSpec
 
 
 def _vectors(value, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:

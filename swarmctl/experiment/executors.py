@@ -127,7 +127,7 @@ def make_executor(jobs: int = 1, scheduler: str | None = None) -> Iterator[tuple
         kind, _, count = scheduler.partition(":")
         with _pinned_environment(), _workers_ignore_ctrl_c():
             cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=(kind == "local"),
-                                   dashboard_address=":0", silence_logs=logging.ERROR)
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
     else:
         try:

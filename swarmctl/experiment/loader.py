@@ -19,10 +19,11 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
 
+from .consistency import SpecConsistencyError, consistency_problems
 from .overrides import apply_overrides
 from .plugins import load_spec_plugins
 from .source import RawSpec, SpecError, describe_value, key_of, read_yaml, shown
-from .spec import ExperimentSpec, SpecConsistencyError, consistency_problems
+from .spec import ExperimentSpec
 
 
 def _tag(node: Any) -> Any:
