@@ -76,7 +76,7 @@ def test_recording_reads_back(tmp_path, spatial):
     assert len(reader.blueprints()) == 1
 
     entities = {c.entity_path for c in reader.stream().to_chunks()}
-    assert {"/world/agents", "/world/thrust", "/world/goals", "/world/trails", "/objective", "/tau",
+    assert {"/world/agents", "/world/thrust", "/world/goals", "/world/trails", "/objective", "/tau/log10_tau",
             "/run/summary"} <= entities
 
     K, n = spatial.steps, spatial.n_agents
@@ -156,7 +156,7 @@ def test_a_sampled_large_run_shows_its_sample_and_its_targets_only(tmp_path):
     steps, positions = _temporal(path, "/world/agents", "Points3D:positions")
     assert steps.tolist() == list(range(6)) and all(len(p) == 7 for p in positions.to_pylist())
     static = RrdReader(path).stream().filter(content="/world/goals", is_static=True).to_chunks()
-    goals = pa.concat_arrays([c.to_record_batch().column("Points3D:positions") for c in static])
+    goals = pa.concat_arrays([c.to_record_batch().column("Boxes3D:centers") for c in static])
     np.testing.assert_allclose(_vec3(goals), goal.markers[agents], rtol=1e-6)  # float32 in the recording
 
 
@@ -193,9 +193,9 @@ def test_control_input_objective_and_errors_are_recorded(tmp_path, spatial):
     from scipy.spatial.transform import Rotation
 
     path = _write_full(tmp_path, spatial, None)
-    assert {"/world/body", "/control/angle", "/control/axis", "/objective_log/log10_V", "/objective_log/log10_tol",
-            "/error/agents", "/tau"} <= _entities(path)
-    assert {"Transform3D:quaternion", "TransformAxes3D:axis_length", "step", "t"} <= _columns(path, "/world/body")
+    assert {"/world/body", "/world/body/axes", "/control/angle", "/control/axis", "/objective_log/log10_V",
+            "/objective_log/log10_tol", "/error/agents", "/tau/log10_tau"} <= _entities(path)
+    assert {"Transform3D:quaternion", "step", "t"} <= _columns(path, "/world/body")
     steps, quat = _temporal(path, "/world/body", "Transform3D:quaternion")
     np.testing.assert_array_equal(steps, np.arange(spatial.steps + 1))  # every step, on both timelines
     np.testing.assert_allclose(quat.flatten().flatten().to_numpy().reshape(-1, 4), spatial.quaternions(), atol=1e-6)
@@ -213,7 +213,11 @@ def test_control_input_objective_and_errors_are_recorded(tmp_path, spatial):
 
     steps, errors = _temporal(path, "/error/agents", "Scalars:scalars")  # points goal: distance to each target
     expected = np.linalg.norm(spatial.positions - spatial.markers[None], axis=2)
-    np.testing.assert_allclose(errors.flatten().to_numpy().reshape(len(steps), -1), expected, rtol=1e-9)
+    np.testing.assert_allclose(errors.flatten().to_numpy().reshape(len(steps), -1), np.log10(expected), rtol=1e-9)
+    _, log_tau = _temporal(path, "/tau/log10_tau", "Scalars:scalars")
+    log_tau = log_tau.flatten().to_numpy()
+    assert spatial.duration[0] == 0 and np.isnan(log_tau[0])  # no step yet: a gap, not log10(0)
+    np.testing.assert_allclose(log_tau[1:], np.log10(spatial.duration[1:]), rtol=1e-12)
 
 
 def test_trails_grow_and_thrust_arrows_are_decimated(tmp_path, spatial):
@@ -230,6 +234,72 @@ def test_trails_grow_and_thrust_arrows_are_decimated(tmp_path, spatial):
 def _static_columns(path: Path, entity: str) -> set[str]:
     return {name for c in RrdReader(path).stream().filter(content=entity, is_static=True).to_chunks()
             for name in c.to_record_batch().schema.names}
+
+
+def _blueprint(path: Path) -> dict[str, dict]:
+    """entity path -> {component: value} of the default blueprint, for the panels, axes and camera."""
+    reader = RrdReader(path)
+    found: dict[str, dict] = {}
+    for chunk in reader.stream(store=reader.blueprints()[0]).to_chunks():
+        batch = chunk.to_record_batch()
+        # /time_panel, /blueprint_panel, ...; a view's properties: /view/UUID/ScalarAxis
+        key = chunk.entity_path.rsplit("/", 1)[1]
+        for name in batch.schema.names:
+            if ":" in name:
+                found.setdefault(key, {})[name] = batch.column(name).to_pylist()[0]
+    return found
+
+
+def test_default_layout_reads_at_a_glance(tmp_path, spatial):
+    # docs/recordings.md "The default layout": side panels folded, the cursor at the end, the log10 V axis
+    # fitted to the values even when tol is 30 decades below them, the camera on what is drawn.
+    import rerun.blueprint as rrb
+
+    from swarmctl.io.recording_views import EYE_DIRECTION, EYE_DISTANCE
+
+    path = _write_full(tmp_path, spatial, None, tol=1e-30)
+    found = _blueprint(path)
+    collapsed = rrb.components.PanelState.Collapsed.value
+    assert found["blueprint_panel"]["PanelBlueprint:state"] == [collapsed]
+    assert found["selection_panel"]["PanelBlueprint:state"] == [collapsed]
+    assert found["time_panel"]["TimePanelBlueprint:state"] == [collapsed]
+    assert found["time_panel"]["TimePanelBlueprint:play_state"] == [rrb.components.PlayState.Following.value]
+    log_v = np.log10(spatial.objective)
+    span = log_v.max() - log_v.min()
+    ((low, high),) = found["ScalarAxis"]["ScalarAxis:range"]
+    np.testing.assert_allclose([low, high], [log_v.min() - 0.05 * span, log_v.max() + 0.05 * span])
+    points = np.concatenate([spatial.positions.reshape(-1, 3), spatial.markers])
+    centre = (points.min(axis=0) + points.max(axis=0)) / 2
+    radius = np.linalg.norm(points.max(axis=0) - points.min(axis=0)) / 2
+    np.testing.assert_allclose(found["EyeControls3D"]["EyeControls3D:look_target"][0], centre, rtol=1e-6)
+    np.testing.assert_allclose(found["EyeControls3D"]["EyeControls3D:position"][0],
+                               centre + EYE_DIRECTION * radius * EYE_DISTANCE, rtol=1e-6)
+
+
+def test_agents_goals_starts_and_the_body_frame_are_told_apart(tmp_path, spatial):
+    from swarmctl.io.recording import BODY_COLORS, PALETTE
+
+    path = _write_full(tmp_path, spatial, None)
+    n = spatial.n_agents
+
+    def static(entity: str, component: str) -> list:
+        chunks = RrdReader(path).stream().filter(content=entity, is_static=True).to_chunks()
+        return next(c.to_record_batch().column(component).to_pylist()[0] for c in chunks
+                if component in c.to_record_batch().schema.names)
+
+    assert static("/world/agents", "Points3D:labels") == [f"agent {i}" for i in range(1, n + 1)]  # as the figures
+    # Goals: cubes in their agent's colour, labels on hover only (an agent on its goal keeps its own label).
+    np.testing.assert_allclose(_vec3(pa.array([static("/world/goals", "Boxes3D:centers")])), spatial.markers,
+                               rtol=1e-6)
+    colour = [int.from_bytes(bytes([*rgb, 255]), "big") for rgb in PALETTE[:n].tolist()]
+    assert static("/world/goals", "Boxes3D:colors") == colour
+    assert static("/world/goals", "Boxes3D:labels") == [f"goal {i}" for i in range(1, n + 1)]
+    assert static("/world/goals", "Boxes3D:show_labels") == [False]
+    np.testing.assert_allclose(_vec3(pa.array([static("/world/starts", "Points3D:positions")])),
+                               spatial.positions[0], rtol=1e-6)
+    assert static("/world/body/axes", "Arrows3D:labels") == ["body x", "body y", "body z"]
+    assert len(static("/world/body/axes", "Arrows3D:colors")) == len(BODY_COLORS)
+    assert static("/error/agents", "SeriesLines:names") == [f"agent {i}" for i in range(1, n + 1)]
 
 
 def test_blueprint_names_its_views_and_the_recording(tmp_path, spatial):

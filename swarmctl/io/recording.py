@@ -18,13 +18,16 @@ from swarmctl.sim.loop import RunResult
 
 from .atomic import atomic_path
 from .recording_layout import recording_blueprint
-from .recording_views import GoalViews, evenly, step_rotations
+from .recording_views import GoalViews, camera, evenly, step_rotations
 
 #: matplotlib's ``tab10``, as 8-bit RGB.
 PALETTE = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
                     (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)], dtype=np.uint8)
-GOAL_COLOR = (0, 200, 0)
+#: A goal shared by agents (the origin, a final meeting point): in no agent's colour.
+SHARED_GOAL_COLOR = (235, 235, 235)
 MEETING_COLOR = (0, 0, 0)
+#: The body frame's axes, red x, green y, blue z (as Rerun draws a frame).
+BODY_COLORS = np.array([(230, 60, 60), (60, 200, 60), (70, 110, 240)], dtype=np.uint8)
 
 #: Thrust arrows are drawn at most at this many recorded steps (evenly spaced, the last included).
 ARROW_FRAMES = 200
@@ -82,7 +85,8 @@ def _summary(result: RunResult, run_key: str, name: str, description: str, warni
         f"* **steps:** {result.steps}",
         f"* **actuation time:** {result.total_time:.6g}",
         f"* **objective:** {result.initial_objective:.6g} -> {result.final_objective:.6g}",
-        f"* **agents:** {result.n_agents} in {result.dim}D",
+        f"* **agents:** {result.n_agents} in {result.dim}D, numbered from 1",
+        "* **timelines:** `step` (control steps) and `t` (actuation time, s), in the time bar's menu",
     ]
     if shown != result.n_agents or not frames.every_step:
         stride = int(frames.steps[1] - frames.steps[0]) if len(frames.steps) > 1 else 1
@@ -109,6 +113,49 @@ def _index(steps: np.ndarray, t: np.ndarray) -> list:
     return [rr.TimeColumn("step", sequence=steps), rr.TimeColumn("t", duration=t[steps])]
 
 
+#: A goal's cube has this edge, as a fraction of the largest coordinate of the recorded agents.
+GOAL_SIZE = 0.04
+
+
+def agent_labels(agents: np.ndarray, word: str = "agent") -> list[str]:
+    """``agent 1`` for swarm index 0: agents are numbered from 1, as in the figures (paper.drawing)."""
+    return [f"{word} {int(i) + 1}" for i in agents]
+
+
+def _extent(positions: np.ndarray) -> float:
+    """The largest coordinate of the recorded agents (1 when there is none or it is not finite)."""
+    with np.errstate(invalid="ignore"):
+        extent = float(np.nanmax(np.abs(positions))) if positions.size and not np.isnan(positions).all() else 1.0
+    return extent if np.isfinite(extent) and extent > 0 else 1.0
+
+
+def _log_boxes(rec: rr.RecordingStream, path: str, centers: np.ndarray, edge: float, colors: np.ndarray,
+               labels: list[str]) -> None:
+    """Static wireframe cubes, a shape no agent has, their labels shown on hover only: at convergence
+    an agent sits on its goal, and the goal's label would cover the agent's."""
+    rec.log(path, rr.Boxes3D(centers=centers, half_sizes=np.full((len(centers), 3), edge / 2), colors=colors,
+                             radii=rr.Radius.ui_points(1.5), fill_mode="majorwireframe", labels=labels,
+                             show_labels=False), static=True, strict=True)
+
+
+def _log10(values) -> np.ndarray:
+    """log10 of positive values, NaN (a gap in the plot) elsewhere."""
+    values = np.asarray(values, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        return np.where(values > 0, np.log10(np.where(values > 0, values, 1.0)), np.nan)
+
+
+def log_range(log_v: np.ndarray) -> tuple[float, float] | None:
+    """The log10 V axis fitted to the data, 5 % of the span either side (0.5 for a constant V): a tolerance
+    far below the values, or V's level, is not allowed to flatten them (None when no value is finite)."""
+    finite = log_v[np.isfinite(log_v)]
+    if not len(finite):
+        return None
+    low, high = float(finite.min()), float(finite.max())
+    pad = 0.05 * (high - low) if high > low else 0.5
+    return low - pad, high + pad
+
+
 def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views: GoalViews) -> list[str]:
     """The 3D entities under ``world``; returns the summary's notes."""
     frames = result.frames
@@ -116,12 +163,16 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
     count, n = positions.shape[:2]
     agents = np.arange(n) if frames.agents is None else frames.agents
     colors = PALETTE[agents % len(PALETTE)]
-    labels = [f"agent {i}" for i in agents]
     notes = []
 
     # Colours and labels never change, so they are logged once as static components and
     # only the geometry goes into the time-indexed columns.
-    rec.log("world/agents", rr.Points3D.from_fields(colors=colors, labels=labels), static=True, strict=True)
+    rec.log("world/agents", rr.Points3D.from_fields(colors=colors, labels=agent_labels(agents)), static=True,
+            strict=True)
+    # Where each agent started: a smaller, darker point, its label shown on hover only.
+    rec.log("world/starts", rr.Points3D(positions[0], colors=colors // 2, radii=rr.Radius.ui_points(5.0),
+                                        labels=agent_labels(agents, "start"), show_labels=False),
+            static=True, strict=True)
     rec.send_columns("world/agents", indexes=_index(frames.steps, t),
                      columns=rr.Points3D.columns(positions=positions.reshape(-1, 3)).partition(np.full(count, n)),
                      strict=True)
@@ -149,13 +200,14 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
                          columns=rr.LineStrips3D.columns(strips=strips).partition(np.full(len(pieces) - 1, n)),
                          strict=True)
 
+    size = _extent(positions) * GOAL_SIZE
     if len(result.markers):
         markers = _as_3d(result.markers)
-        names = np.arange(len(markers))
-        if frames.agents is not None and len(markers) == result.n_agents:  # one target per agent: the sample's
-            markers, names = markers[frames.agents], frames.agents
-        rec.log("world/goals", rr.Points3D(markers, colors=GOAL_COLOR, radii=rr.Radius.ui_points(6.0),
-                                           labels=[f"goal {i}" for i in names]), static=True, strict=True)
+        if len(markers) == result.n_agents:  # one target per agent: the shown agents', in their colours
+            markers, goal_colors, names = markers[agents], colors, agent_labels(agents, "goal")
+        else:
+            goal_colors, names = np.array([SHARED_GOAL_COLOR] * len(markers), np.uint8), ["goal"] * len(markers)
+        _log_boxes(rec, "world/goals", markers, size, goal_colors, names)
 
     if views.meets:
         meeting = _as_3d(views.meeting_point(frames.positions))
@@ -164,8 +216,8 @@ def _log_world(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views:
         rec.send_columns("world/meeting", indexes=_index(frames.steps, t),
                          columns=rr.Points3D.columns(positions=meeting), strict=True)
         final = _as_3d(views.final_meeting_point(result.final.positions)[None])
-        rec.log("world/meeting_final", rr.Points3D(final, colors=GOAL_COLOR, radii=rr.Radius.ui_points(6.0),
-                                                   labels="final meeting point"), static=True, strict=True)
+        _log_boxes(rec, "world/meeting_final", final, size, np.array([SHARED_GOAL_COLOR], np.uint8),
+                   ["final meeting point"])
     return notes
 
 
@@ -175,12 +227,12 @@ def _log_series(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views
     every = _index(np.arange(result.steps + 1), t)
     notes = []
     objective = np.asarray(result.objective, dtype=np.float64)
-    for path, values in (("objective", objective), ("tau", result.duration)):
-        _series(rec, path, path)
-        _scalars(rec, path, every, values)
+    _series(rec, "objective", "V")
+    _scalars(rec, "objective", every, objective)
+    _series(rec, "tau/log10_tau", "log10 tau")
+    _scalars(rec, "tau/log10_tau", every, _log10(result.duration))
 
-    with np.errstate(divide="ignore", invalid="ignore"):
-        log_v = np.where(objective > 0, np.log10(objective), np.nan)
+    log_v = _log10(objective)
     _series(rec, "objective_log/log10_V", "log10 V", colors=[(31, 119, 180)], width=2.0)
     _scalars(rec, "objective_log/log10_V", every, log_v)
     if tol is not None and tol > 0 and np.isfinite(tol):
@@ -199,19 +251,21 @@ def _log_series(rec: rr.RecordingStream, result: RunResult, t: np.ndarray, views
     frames = result.frames
     agents, errors = views.errors(frames.positions)
     if len(agents):  # one entity, one series per agent: a row of e values costs far less than e rows
-        _series(rec, "error/agents", [f"agent {i}" for i in agents], colors=PALETTE[agents % len(PALETTE)])
+        _series(rec, "error/agents", agent_labels(agents), colors=PALETTE[agents % len(PALETTE)])
         rec.send_columns("error/agents", indexes=_index(frames.steps, t),
-                         columns=rr.Scalars.columns(scalars=errors.reshape(-1)).partition(
+                         columns=rr.Scalars.columns(scalars=_log10(errors).reshape(-1)).partition(
                              np.full(len(errors), len(agents))), strict=True)
     notes.append(f"**per-agent error:** {views.describe(len(agents))}")
     return notes
 
 
 def _log_body(rec: rr.RecordingStream, result: RunResult, t: np.ndarray) -> None:
-    """The shared rotation as the body frame at the origin, every step."""
-    extent = np.abs(_as_3d(result.frames.positions)).max() if result.frames.positions.size else 1.0
-    length = float(extent) * 0.3 if np.isfinite(extent) and extent > 0 else 1.0
-    rec.log("world/body", rr.TransformAxes3D(axis_length=length), static=True, strict=True)
+    """The shared rotation as the body frame at the origin, every step: three labelled arrows
+    (``body x/y/z``) under the rotating transform, not to be taken for thrust arrows."""
+    length = _extent(result.frames.positions) * 0.3
+    rec.log("world/body/axes", rr.Arrows3D(vectors=np.eye(3) * length, colors=BODY_COLORS,
+                                           radii=rr.Radius.ui_points(3.0), labels=["body x", "body y", "body z"]),
+            static=True, strict=True)
     with np.errstate(invalid="ignore"):
         quaternions = np.nan_to_num(result.quaternions(), nan=0.0)
     quaternions[~np.any(quaternions != 0, axis=1)] = (0.0, 0.0, 0.0, 1.0)  # a non-finite orientation: identity
@@ -270,7 +324,11 @@ def write_recording(
     name = recording_name(experiment, variant, grid_index, repetition, run_key)
     with atomic_path(path) as tmp:
         try:
-            rec.save(tmp, default_blueprint=recording_blueprint())
+            eye = camera(np.concatenate([_as_3d(result.frames.positions).reshape(-1, 3),
+                                         _as_3d(result.markers).reshape(-1, 3)]))
+            # Past ten agents the colours repeat, so a legend of agents would only cover the errors.
+            legend = result.frames.positions.shape[1] <= len(PALETTE)
+            rec.save(tmp, default_blueprint=recording_blueprint(log_range(_log10(result.objective)), eye, legend))
             rec.send_recording_name(name)
             rec.send_property("swarmctl", rr.AnyValues(
                 experiment=experiment, variant=variant or "", grid_index=-1 if grid_index is None else grid_index,

@@ -7,15 +7,16 @@ names are what the viewer shows in their title bars (docs/recordings.md).
 
 from __future__ import annotations
 
+import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
 #: The view names of one run's recording, by role.
 VIEW_NAMES = {
-    "world": "world: agents, trails, goals, body frame R(t)",
+    "world": "world: agents (starts dark, goals as cubes), trails, body frame R(t)",
     "objective_log": "objective: log10 V and log10 tol",
-    "error": "per-agent error (distance to goal)",
-    "tau": "tau: actuation time per step",
+    "error": "per-agent error: log10 distance to goal",
+    "tau": "log10 tau: actuation time per step",
     "angle": "commanded rotation angle (rad)",
     "summary": "summary",
     "objective": "objective V (linear)",
@@ -30,13 +31,24 @@ def _up_to_cursor() -> rrb.VisibleTimeRanges:
                                   rr.VisibleTimeRange("t", start=start, end=end(seconds=0.0))])
 
 
-def recording_blueprint() -> rrb.Blueprint:
+def recording_blueprint(log_v_range: tuple[float, float] | None = None,
+                        eye: tuple[np.ndarray, np.ndarray] | None = None, error_legend: bool = True) -> rrb.Blueprint:
+    """The 3D view on two thirds of the window, the series beside it, the side panels folded (the time
+    bar keeps its timeline menu, ``step`` or ``t``) and the cursor following the data: a recording
+    opens at its last step. ``log_v_range`` fits the log10 V axis to the data (a far tolerance would
+    flatten it); ``eye`` (position, look target) frames the swarm (recording_views.camera);
+    ``error_legend`` False hides the per-agent error's legend."""
+    axis = None if log_v_range is None else rrb.ScalarAxis(range=log_v_range)
+    controls = None if eye is None else rrb.EyeControls3D(position=eye[0], look_target=eye[1])
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(origin="world", name=VIEW_NAMES["world"], overrides={"world/trails": _up_to_cursor()}),
+            rrb.Spatial3DView(origin="world", name=VIEW_NAMES["world"], overrides={"world/trails": _up_to_cursor()},
+                              eye_controls=controls),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="objective_log", name=VIEW_NAMES["objective_log"]),
-                rrb.TimeSeriesView(origin="error", name=VIEW_NAMES["error"]),
+                rrb.TimeSeriesView(origin="objective_log", name=VIEW_NAMES["objective_log"], axis_y=axis),
+                rrb.TimeSeriesView(origin="error", name=VIEW_NAMES["error"],
+                                   plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop,
+                                                              visible=error_legend)),
                 rrb.Horizontal(
                     rrb.TimeSeriesView(origin="tau", name=VIEW_NAMES["tau"]),
                     rrb.TimeSeriesView(origin="control/angle", name=VIEW_NAMES["angle"]),
@@ -48,9 +60,11 @@ def recording_blueprint() -> rrb.Blueprint:
                 ),
                 row_shares=[3, 2, 2, 2],
             ),
-            column_shares=[3, 2],
+            column_shares=[2, 1],
         ),
-        rrb.TimePanel(timeline="step"),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="step", state="collapsed", play_state="following"),
     )
 
 

@@ -135,3 +135,23 @@ class GoalViews:
         capped = f", capped at {ERROR_AGENTS} evenly spaced agents" if self.capped else ""
         line = f"{count} agents ({what}){capped}" if count else "none (the goal constrains no shown agent)"
         return line + (f"; {self.note}" if self.note else "")
+
+
+#: The 3D view's camera looks at the scene from this direction (world frame; z is up) ...
+EYE_DIRECTION = np.array([1.0, -1.4, 0.9]) / np.linalg.norm([1.0, -1.4, 0.9])
+#: ... at this many times the radius of the box around what is drawn: near enough that the box fills the view.
+EYE_DISTANCE = 1.9
+
+
+def camera(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The eye position and look target ``(3,), (3,)`` that frame the finite points ``(..., 3)``: the
+    viewer's own default frames every entity, thrust arrows included, and leaves the swarm small
+    (None when no point is finite)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    points = points[np.isfinite(points).all(axis=1)]
+    if not len(points):
+        return None
+    low, high = points.min(axis=0), points.max(axis=0)
+    target = (low + high) / 2
+    radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
+    return target + EYE_DIRECTION * radius * EYE_DISTANCE, target
