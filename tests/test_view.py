@@ -115,8 +115,41 @@ def test_web_runs_the_web_viewer(results, monkeypatch):
     monkeypatch.setattr(view.subprocess, "run",
                         lambda command, check: seen.append(command) or subprocess.CompletedProcess(command, 0))
     assert invoke("view", results, "--web", "--run", _keys(results)[0]).exit_code == 0
-    (command,) = seen
-    assert command[1] == "--web-viewer" and command[2].endswith(".rrd")
+    assert invoke("view", results, "--web", "--bind", "0.0.0.0", "--run", _keys(results)[0]).exit_code == 0
+    first, asked = seen
+    assert first[1] == "--web-viewer" and first[-1].endswith(".rrd")
+    assert first[2:4] == ["--bind", "127.0.0.1"] and asked[2:4] == ["--bind", "0.0.0.0"]  # this machine unless asked
+    result = invoke("view", results, "--web", "--bind", "localhost:80", allow_traceback=False)
+    assert result.exit_code == 2 and "--bind" in result.output and "'localhost:80'" in result.output
+    assert len(seen) == 2
+
+
+def test_rerun_listens_on_the_bound_address_only(results):
+    # What the flag view passes does in rerun 0.41 itself: both servers (web page and gRPC) on 127.0.0.1.
+    import selectors
+    import time
+
+    recording = next((results / "recordings").glob("*.rrd"))
+    command = [str(RERUN), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "0", "--port", "auto",
+               str(recording)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    try:
+        with selectors.DefaultSelector() as selector:
+            assert process.stdout is not None
+            selector.register(process.stdout, selectors.EVENT_READ)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and not ("Hosting" in "".join(lines) and "Listening" in "".join(lines)):
+                if selector.select(timeout=1) and (line := process.stdout.readline()):
+                    lines.append(line)
+                elif process.poll() is not None:
+                    break
+    finally:
+        process.terminate()
+        process.wait(timeout=10)
+    text = "".join(lines)
+    assert "Hosting a web-viewer at http://127.0.0.1:" in text, text
+    assert "Listening for gRPC connections on 127.0.0.1:" in text, text
 
 
 def _keys(results: Path) -> list[str]:

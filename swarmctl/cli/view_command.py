@@ -3,6 +3,7 @@ registered on :data:`swarmctl.cli.common.app` (docs/recordings.md)."""
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import shutil
 import subprocess
@@ -30,6 +31,9 @@ def view(
                                                      "opening the viewer.", metavar="FILE.rrd")] = None,
     web: Annotated[bool, typer.Option("--web", help="Open it in the web viewer (`rerun --web-viewer`): for a "
                                       "machine without a display.")] = False,
+    bind: Annotated[str, typer.Option("--bind", help="The address the viewer's servers listen on (rerun --bind): "
+                                      "this machine only unless you ask for another, e.g. 0.0.0.0 for every "
+                                      "interface.", metavar="ADDR")] = "127.0.0.1",
 ) -> None:
     """Open the selected runs of a results directory in the Rerun viewer: one run, its recording;
     several, a comparison of their objectives (median, 10-90 % band and the runs of each variant,
@@ -47,6 +51,10 @@ def view(
     from swarmctl.io.tables import param_column
     from swarmctl.io.verify import read_dataset
 
+    try:
+        ipaddress.ip_address(bind)
+    except ValueError:
+        raise SwarmctlError(f"--bind: expected an IP address (127.0.0.1, 0.0.0.0, ::), got {bind!r}") from None
     if out_file is not None and out_file.suffix != ".rrd":
         raise SwarmctlError(f"--out: expected a FILE.rrd, got {out_file}")
     if out_file is None and not web and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -78,7 +86,8 @@ def view(
             if not web:
                 return
             shown = out_file
-        command = [rerun_binary(), *(["--web-viewer"] if web else []), str(shown)]
+        # rerun listens on 0.0.0.0 unless told: a recording is served to this machine only by default.
+        command = [rerun_binary(), *(["--web-viewer"] if web else []), "--bind", bind, str(shown)]
         if web:
             err.print("serving the web viewer (open the address rerun prints; Ctrl-C stops it)", markup=False)
         try:
