@@ -108,9 +108,9 @@ def run(
 
         swarmctl run experiments/perturbation.yaml noise.thrust_sigma=0,0.05,0.1 --repetitions 50 --jobs 2
 
-    Outputs: the datasets `runs/`, `steps/`, `trajectories/` (read each with
-    `pandas.read_parquet(DIR)`), `manifest.json` and `recordings/RUN_KEY.rrd` (open with
-    `rerun FILE.rrd`).
+    Outputs: the datasets `runs/`, `steps/`, `trajectories/`, `goals/`, `agents/` (read each with
+    `pandas.read_parquet(DIR)`; `swarmctl describe` lists their columns), `manifest.json` and
+    `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
     """
     from swarmctl.cli.signals import command_words, interrupted_line, terminate_as_interrupt
     from swarmctl.experiment.campaign import run_plan
@@ -326,6 +326,7 @@ def schema(
         except OSError as exc:  # a missing or read-only folder
             raise SwarmctlError(f"--out: expected a writable file path, got {output} ({exc.strerror or exc})") \
                 from None
+        out.print(f"wrote {output} (the JSON Schema of experiment specs, {len(text.encode()):,} bytes)", markup=False)
 
 
 from . import paper_commands, results_commands, spec_commands, view_command  # noqa: E402

@@ -31,7 +31,7 @@ def compact(results_dir: ResultsArg) -> None:
 @app.command()
 def check(results_dir: ResultsArg, as_json: JsonOption = False) -> None:
     """Verify a results directory against its manifest: every run record, every dataset (runs,
-    steps, trajectories, goals: readable, their schema, their run keys, the SHA-256 of
+    steps, trajectories, goals, agents: readable, their schema, their run keys, the SHA-256 of
     `checksums.json`) and no file of another program in a dataset folder.
 
     Exit 1 with one line per problem (its path and what to do), 0 with a one-line summary.

@@ -8,23 +8,25 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from swarmctl.core.errors import SwarmctlError
 from swarmctl.experiment.source import SpecError
 
-from .common import app, out
+from .common import JsonOption, app, out
 
 
 @app.command("list")
 def list_specs(
     directory: Annotated[Path | None, typer.Argument(help="A directory of specs [default: the specs shipped "
                                                         "with swarmctl].", show_default=False)] = None,
+    as_json: JsonOption = False,
 ) -> None:
     """List specs with their descriptions: the ones shipped with swarmctl (run them by name:
     `swarmctl run greedy`), or those in a directory.
 
-    Example: `swarmctl list`, then `swarmctl run greedy`; `swarmctl list my-specs/`
+    Example: `swarmctl list`, then `swarmctl run greedy`; `swarmctl list my-specs/`; `swarmctl list --json`
     """
     from swarmctl.experiment import shipped
     from swarmctl.experiment.loader import load
@@ -35,16 +37,31 @@ def list_specs(
         specs = {str(path): path for path in sorted(directory.rglob("*.yaml"))}
     else:
         raise SwarmctlError(f"DIRECTORY: expected a directory of specs, got {directory} (not found)")
-    table = Table(box=None, pad_edge=False)
-    table.add_column("spec", no_wrap=True)
-    table.add_column("experiment", no_wrap=True)
-    table.add_column("description")
+    found = []
     for label, path in specs.items():
         try:
             spec = load(path)
-            table.add_row(label, spec.experiment, spec.description)
+            found.append({"spec": label, "path": str(path), "valid": True, "experiment": spec.experiment,
+                          "description": spec.description, "error": None})
         except SpecError as exc:
-            table.add_row(label, "[red]invalid[/red]", exc.lines[0])
+            found.append({"spec": label, "path": str(path), "valid": False, "experiment": None, "description": None,
+                          "error": exc.lines[0]})
+    if as_json:
+        from .json_output import emit
+
+        emit({"specs": found})
+        return
+    # The experiment column only when some spec's experiment is not its file's name: at 80 columns
+    # a column that repeats the first would leave the descriptions a third of the width.
+    named = any(row["valid"] and row["experiment"] != Path(row["path"]).stem for row in found)
+    table = Table(box=None, pad_edge=False)
+    table.add_column("spec", no_wrap=True)
+    if named:
+        table.add_column("experiment", no_wrap=True)
+    table.add_column("description")
+    for row in found:
+        cells = [row["description"]] if row["valid"] else [f"[red]invalid:[/red] {escape(row['error'])}"]
+        table.add_row(row["spec"], *([row["experiment"] or ""] if named else []), *cells)
     out.print(table)
 
 
@@ -84,8 +101,8 @@ def init(
 def describe(
     dataset: Annotated[str | None, typer.Argument(help="runs, steps, trajectories, goals or agents [default: all].",
                                                      show_default=False)] = None,
-    markdown: Annotated[bool, typer.Option("--markdown", help="Print the dictionary as Markdown "
-                                           "(docs/data-dictionary.md is this output).")] = False,
+    markdown: Annotated[bool, typer.Option("--markdown", help="Print it as Markdown (docs/data-dictionary.md "
+                                           "is the output without DATASET).")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print a JSON object: dataset -> list of {name, type, "
                                           "unit, description}.")] = False,
 ) -> None:
@@ -99,18 +116,22 @@ def describe(
     from swarmctl.io.dictionary import DATASETS, columns
     from swarmctl.io.dictionary import markdown as as_markdown
 
-    if markdown:
-        sys.stdout.write(as_markdown() + "\n")
-        return
     names = list(DATASETS) if dataset is None else [dataset]
+    if markdown:
+        sys.stdout.write(as_markdown(None if dataset is None else names) + "\n")
+        return
     found = {name: columns(name) for name in names}
     if as_json:
         sys.stdout.write(json.dumps(found, indent=2) + "\n")
         return
     for name, rows in found.items():
         table = Table(box=None, pad_edge=False, title=f"{name}/: {DATASETS[name][1]}", title_justify="left")
-        for column in ("column", "type", "unit", "description"):
-            table.add_column(column, no_wrap=column != "description")
+        # Long types and units ("timestamp (UTC)", "s (wall clock)") fold, so the descriptions keep
+        # most of an 80-column terminal.
+        table.add_column("column", no_wrap=True)
+        table.add_column("type", max_width=10)
+        table.add_column("unit", max_width=10)
+        table.add_column("description", ratio=1)
         for row in rows:
             table.add_row(row["name"], row["type"], row["unit"], row["description"])
         out.print(table)

@@ -94,7 +94,8 @@ def write_report(report: PaperReport) -> Path:
                      f"{'pass' if c.passed else '**FAIL**'} | [png]({c.figure_png}) | "
                      f"[{c.recordings}]({c.recordings}) |")
     lines += ["", ("Recordings open with `rerun FILE.rrd`; each figure's results directory holds the Parquet datasets "
-              "`runs/`, `steps/`, `trajectories/` and `manifest.json`, as `swarmctl run` writes them."), ""]
+              "`runs/`, `steps/`, `trajectories/`, `goals/`, `agents/` and `manifest.json`, as `swarmctl run` writes "
+              "them."), ""]
     if report.timings:
         lines += ["| figure | simulation of its runs (s, summed over runs) |", "| --- | --- |"]
         lines += [f"| {name} | {seconds:.1f} |" for name, seconds in report.timings.items()]
