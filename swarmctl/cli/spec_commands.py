@@ -51,17 +51,18 @@ def list_specs(
 
         emit({"specs": found})
         return
-    # The experiment column only when some spec's experiment is not its file's name: at 80 columns
-    # a column that repeats the first would leave the descriptions a third of the width.
-    named = any(row["valid"] and row["experiment"] != Path(row["path"]).stem for row in found)
+    # The experiment column only when some spec's experiment is not its file's name (or a spec is
+    # invalid, said there): at 80 columns a column that repeats the first would leave the
+    # descriptions a third of the width.
+    named = any(row["experiment"] != Path(row["path"]).stem for row in found)
     table = Table(box=None, pad_edge=False)
     table.add_column("spec", no_wrap=True)
     if named:
         table.add_column("experiment", no_wrap=True)
     table.add_column("description")
     for row in found:
-        cells = [row["description"]] if row["valid"] else [f"[red]invalid:[/red] {escape(row['error'])}"]
-        table.add_row(row["spec"], *([row["experiment"] or ""] if named else []), *cells)
+        experiment = [row["experiment"] if row["valid"] else "[red]invalid[/red]"] if named else []
+        table.add_row(row["spec"], *experiment, escape(row["description"] if row["valid"] else row["error"]))
     out.print(table)
 
 

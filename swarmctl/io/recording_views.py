@@ -146,12 +146,16 @@ EYE_DISTANCE = 1.9
 def camera(points: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The eye position and look target ``(3,), (3,)`` that frame the finite points ``(..., 3)``: the
     viewer's own default frames every entity, thrust arrows included, and leaves the swarm small
-    (None when no point is finite)."""
+    (None when no point is finite, or the eye is past float32, which the viewer stores)."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     points = points[np.isfinite(points).all(axis=1)]
     if not len(points):
         return None
-    low, high = points.min(axis=0), points.max(axis=0)
-    target = (low + high) / 2
-    radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
-    return target + EYE_DIRECTION * radius * EYE_DISTANCE, target
+    with np.errstate(over="ignore", invalid="ignore"):  # a numerical_error run's positions overflow here
+        low, high = points.min(axis=0), points.max(axis=0)
+        target = (low + high) / 2
+        radius = max(float(np.linalg.norm(high - low)) / 2, 1e-6)
+        position = target + EYE_DIRECTION * radius * EYE_DISTANCE
+    if not (np.abs(np.concatenate([position, target])) < np.finfo(np.float32).max).all():
+        return None
+    return position, target
