@@ -4,6 +4,8 @@ one line."""
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -132,24 +134,36 @@ def test_rerun_listens_on_the_bound_address_only(results):
     recording = next((results / "recordings").glob("*.rrd"))
     command = [str(RERUN), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", "0", "--port", "auto",
                str(recording)]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # The venv's rerun is a Python wrapper that starts the viewer binary as its child: the test starts
+    # them in a session of their own and ends that whole group, or the viewer would outlive the test.
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               start_new_session=True)
     lines: list[str] = []
     try:
         with selectors.DefaultSelector() as selector:
             assert process.stdout is not None
             selector.register(process.stdout, selectors.EVENT_READ)
-            deadline = time.monotonic() + 30
+            deadline = time.monotonic() + 120  # generous: a loaded machine starts it slowly; success ends it early
             while time.monotonic() < deadline and not ("Hosting" in "".join(lines) and "Listening" in "".join(lines)):
                 if selector.select(timeout=1) and (line := process.stdout.readline()):
                     lines.append(line)
                 elif process.poll() is not None:
                     break
     finally:
-        process.terminate()
+        os.killpg(process.pid, signal.SIGTERM)
         process.wait(timeout=10)
+        os.killpg(process.pid, signal.SIGKILL) if _group_alive(process.pid) else None
     text = "".join(lines)
     assert "Hosting a web-viewer at http://127.0.0.1:" in text, text
     assert "Listening for gRPC connections on 127.0.0.1:" in text, text
+
+
+def _group_alive(group: int) -> bool:
+    try:
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        return False
+    return True
 
 
 def _keys(results: Path) -> list[str]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.markup import escape
@@ -37,7 +37,7 @@ def list_specs(
         specs = {str(path): path for path in sorted(directory.rglob("*.yaml"))}
     else:
         raise SwarmctlError(f"DIRECTORY: expected a directory of specs, got {directory} (not found)")
-    found = []
+    found: list[dict[str, Any]] = []
     for label, path in specs.items():
         try:
             spec = load(path)

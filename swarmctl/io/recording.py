@@ -25,7 +25,7 @@ PALETTE = np.array([(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
                     (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)], dtype=np.uint8)
 #: A goal shared by agents (the origin, a final meeting point): in no agent's colour.
 SHARED_GOAL_COLOR = (235, 235, 235)
-MEETING_COLOR = (0, 0, 0)
+MEETING_COLOR = (255, 255, 255)  # the running meeting point: white on the viewer's dark background
 #: The body frame's axes, red x, green y, blue z (as Rerun draws a frame).
 BODY_COLORS = np.array([(230, 60, 60), (60, 200, 60), (70, 110, 240)], dtype=np.uint8)
 
