@@ -268,6 +268,8 @@ def test_default_layout_reads_at_a_glance(tmp_path, spatial):
     span = log_v.max() - log_v.min()
     ((low, high),) = found["ScalarAxis"]["ScalarAxis:range"]
     np.testing.assert_allclose([low, high], [log_v.min() - 0.05 * span, log_v.max() + 0.05 * span])
+    # The series from step 0 to the last: a following cursor alone would scroll a long run to its end.
+    assert found["TimeAxis"]["TimeAxis:view_range"] == [{"start": 0, "end": spatial.steps}]
     points = np.concatenate([spatial.positions.reshape(-1, 3), spatial.markers])
     centre = (points.min(axis=0) + points.max(axis=0)) / 2
     radius = np.linalg.norm(points.max(axis=0) - points.min(axis=0)) / 2

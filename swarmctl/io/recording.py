@@ -328,7 +328,8 @@ def write_recording(
                                          _as_3d(result.markers).reshape(-1, 3)]))
             # Past ten agents the colours repeat, so a legend of agents would only cover the errors.
             legend = result.frames.positions.shape[1] <= len(PALETTE)
-            rec.save(tmp, default_blueprint=recording_blueprint(log_range(_log10(result.objective)), eye, legend))
+            rec.save(tmp, default_blueprint=recording_blueprint(log_range(_log10(result.objective)), eye, legend,
+                                                                result.steps))
             rec.send_recording_name(name)
             rec.send_property("swarmctl", rr.AnyValues(
                 experiment=experiment, variant=variant or "", grid_index=-1 if grid_index is None else grid_index,

@@ -32,31 +32,37 @@ def _up_to_cursor() -> rrb.VisibleTimeRanges:
 
 
 def recording_blueprint(log_v_range: tuple[float, float] | None = None,
-                        eye: tuple[np.ndarray, np.ndarray] | None = None, error_legend: bool = True) -> rrb.Blueprint:
+                        eye: tuple[np.ndarray, np.ndarray] | None = None, error_legend: bool = True,
+                        last_step: int | None = None) -> rrb.Blueprint:
     """The 3D view on two thirds of the window, the series beside it, the side panels folded (the time
     bar keeps its timeline menu, ``step`` or ``t``) and the cursor following the data: a recording
     opens at its last step. ``log_v_range`` fits the log10 V axis to the data (a far tolerance would
     flatten it); ``eye`` (position, look target) frames the swarm (recording_views.camera);
-    ``error_legend`` False hides the per-agent error's legend."""
+    ``error_legend`` False hides the per-agent error's legend; ``last_step`` shows the series from step 0
+    to it (a following cursor would otherwise scroll a long run's series to their last stretch)."""
     axis = None if log_v_range is None else rrb.ScalarAxis(range=log_v_range)
+    whole = None if last_step is None else rrb.TimeAxis(view_range=rr.encodings.TimeRange(
+        start=rr.TimeRangeBoundary.absolute(seq=0), end=rr.TimeRangeBoundary.absolute(seq=last_step)),
+        zoom_lock=False)
     controls = None if eye is None else rrb.EyeControls3D(position=eye[0], look_target=eye[1])
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="world", name=VIEW_NAMES["world"], overrides={"world/trails": _up_to_cursor()},
                               eye_controls=controls),
             rrb.Vertical(
-                rrb.TimeSeriesView(origin="objective_log", name=VIEW_NAMES["objective_log"], axis_y=axis),
-                rrb.TimeSeriesView(origin="error", name=VIEW_NAMES["error"],
+                rrb.TimeSeriesView(origin="objective_log", name=VIEW_NAMES["objective_log"], axis_y=axis,
+                                   axis_x=whole),
+                rrb.TimeSeriesView(origin="error", name=VIEW_NAMES["error"], axis_x=whole,
                                    plot_legend=rrb.PlotLegend(corner=rrb.components.Corner2D.RightTop,
                                                               visible=error_legend)),
                 rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="tau", name=VIEW_NAMES["tau"]),
-                    rrb.TimeSeriesView(origin="control/angle", name=VIEW_NAMES["angle"]),
+                    rrb.TimeSeriesView(origin="tau", name=VIEW_NAMES["tau"], axis_x=whole),
+                    rrb.TimeSeriesView(origin="control/angle", name=VIEW_NAMES["angle"], axis_x=whole),
                 ),
                 rrb.Tabs(
                     rrb.TextDocumentView(origin="run/summary", name=VIEW_NAMES["summary"]),
-                    rrb.TimeSeriesView(origin="objective", name=VIEW_NAMES["objective"]),
-                    rrb.TimeSeriesView(origin="control/axis", name=VIEW_NAMES["axis"]),
+                    rrb.TimeSeriesView(origin="objective", name=VIEW_NAMES["objective"], axis_x=whole),
+                    rrb.TimeSeriesView(origin="control/axis", name=VIEW_NAMES["axis"], axis_x=whole),
                 ),
                 row_shares=[3, 2, 2, 2],
             ),
