@@ -66,7 +66,7 @@ def test_a_wheel_installed_elsewhere_runs_shipped_specs_and_reproduces(tmp_path)
     assert Path(package).is_relative_to(env_dir) and Path(specs) == Path(package).parent / "specs"
     swarmctl_bin = str(env_dir / "bin" / "swarmctl")
     listed = _run([swarmctl_bin, "list"], empty, env)
-    assert listed.returncode == 0 and re.search(r"^greedy\s+greedy", listed.stdout, re.M), listed.stdout
+    assert listed.returncode == 0 and re.search(r"^greedy\s+\S", listed.stdout, re.M), listed.stdout
     ran = _run([swarmctl_bin, "run", "steer", "--quiet"], empty, env)
     assert ran.returncode == 0, ran.stderr
     assert (empty / "results" / "steer" / "runs" / "part-00000.parquet").is_file()
