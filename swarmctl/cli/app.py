@@ -126,9 +126,9 @@ def run(
     `--variant NAME` (repeatable) runs only those variants: the same runs, with the same keys, as
     in the whole spec's directory.
 
-    Outputs: the datasets `runs/`, `steps/`, `trajectories/` (read each with
-    `pandas.read_parquet(DIR)`), `manifest.json` and `recordings/RUN_KEY.rrd` (open with
-    `rerun FILE.rrd`).
+    Outputs: the datasets `runs/`, `steps/`, `trajectories/`, `goals/`, `agents/` (read each with
+    `pandas.read_parquet(DIR)`; `swarmctl describe` lists their columns), `manifest.json` and
+    `recordings/RUN_KEY.rrd` (open with `rerun FILE.rrd`).
     """
     from swarmctl.cli.signals import command_words, interrupted_line, terminate_as_interrupt
     from swarmctl.experiment.campaign import run_plan
@@ -390,6 +390,7 @@ def schema(
         except OSError as exc:  # a missing or read-only folder
             raise SwarmctlError(f"--out: expected a writable file path, got {output} ({exc.strerror or exc})") \
                 from None
+        out.print(f"wrote {output} (the JSON Schema of experiment specs, {len(text.encode()):,} bytes)", markup=False)
 
 
 from . import paper_commands, results_commands, spec_commands, view_command  # noqa: E402
