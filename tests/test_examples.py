@@ -104,10 +104,12 @@ def parse_only(args: list[str]) -> bool:
 
 @pytest.fixture(scope="module")
 def results(tmp_path_factory) -> Path:
-    """``results/greedy`` and ``results/perturbation`` as the README's examples read them, small."""
+    """``results/greedy``, ``results/perturbation`` and ``results/four`` as the README's examples read them,
+    small."""
     root = tmp_path_factory.mktemp("examples-results")
     run_spec(EXPERIMENTS / "greedy.yaml", root / "greedy", BUDGET)
     run_spec(EXPERIMENTS / "perturbation.yaml", root / "perturbation", BUDGET, "noise.thrust_sigma=0,0.1", "-r", "2")
+    run_spec(EXPERIMENTS / "greedy.yaml", root / "four", BUDGET, "controller.tol=0.01", "swarm.n=4")  # README's
     return root
 
 
@@ -151,7 +153,7 @@ def test_example_runs(example, request, tmp_path, monkeypatch):
     (tmp_path / "experiments").symlink_to(EXPERIMENTS, target_is_directory=True)
     if args[0] not in ("run", "-h", "--version"):  # a run writes its own results/EXPERIMENT
         results = request.getfixturevalue("results")
-        for name in ("greedy", "perturbation"):
+        for name in ("greedy", "perturbation", "four"):
             shutil.copytree(results / name, tmp_path / "results" / name)
     (tmp_path / "my-specs").mkdir()
     shutil.copy(EXPERIMENTS / "greedy.yaml", tmp_path / "my-specs")

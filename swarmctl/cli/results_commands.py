@@ -131,7 +131,7 @@ def compare(
     variant and condition, with 95 % intervals, docs/statistics.md), one table, its first column
     the directory. With `--json`, one object on stdout (docs/json-output.md).
 
-    Example: `swarmctl compare results/greedy results/try` (after the examples of `swarmctl run -h`)
+    Example: `swarmctl compare results/greedy results/four` (results/four: README's example of overrides)
     """
     import pandas as pd
 
