@@ -21,6 +21,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .rows import segments
+from .rows import stretches as _row_stretches
 
 
 class _Column:
@@ -84,7 +85,7 @@ class RunDigests:
     def add(self, table: pa.Table, stretches: list[tuple[str, int, int]] | None = None) -> None:
         """Feed ``table``'s rows; ``stretches`` ``(run key, offset, length)`` in row order, when known."""
         if stretches is None:
-            stretches = _stretches(table.column("run_key"))
+            stretches = _row_stretches(table.column("run_key"))
         values = table.select(self.names).cast(self.fields)
         columns = [_Column(values.column(name).combine_chunks()) for name in self.names]
         for key, offset, length in stretches:
@@ -92,18 +93,6 @@ class RunDigests:
 
     def result(self) -> dict[str, tuple[int, str]]:
         return {key: (run.rows, run.digest()) for key, run in self.runs.items()}
-
-
-def _stretches(keys: pa.ChunkedArray) -> list[tuple[str, int, int]]:
-    """``(run key, offset, length)`` of each stretch of rows of one run, in row order."""
-    encoded = keys.combine_chunks().dictionary_encode()
-    codes = encoded.indices.to_numpy(zero_copy_only=False)
-    if not len(codes):  # a run that kept no frame (nine_dof's LP plan records none): no stretch
-        return []
-    starts = np.flatnonzero(np.diff(codes, prepend=-1))
-    ends = np.append(starts[1:], len(codes))
-    names = encoded.dictionary.to_pylist()
-    return [(names[codes[start]], int(start), int(end - start)) for start, end in zip(starts, ends, strict=True)]
 
 
 def run_digests(path, schema: pa.Schema) -> dict[str, tuple[int, str]]:

@@ -58,14 +58,21 @@ def segments(source: pq.ParquetFile) -> dict[str, list[tuple[int, int, int]]]:
             ((key, count),) = held.items()
             found.setdefault(key, []).append((group, 0, count))
             continue
-        keys = source.read_row_group(group, columns=["run_key"])["run_key"].combine_chunks().dictionary_encode()
-        codes = keys.indices.to_numpy(zero_copy_only=False)
-        starts = np.flatnonzero(np.diff(codes, prepend=-1))
-        ends = np.append(starts[1:], len(codes))
-        names = keys.dictionary.to_pylist()
-        for start, end in zip(starts.tolist(), ends.tolist(), strict=True):
-            found.setdefault(names[codes[start]], []).append((group, start, end - start))
+        for key, start, length in stretches(source.read_row_group(group, columns=["run_key"])["run_key"]):
+            found.setdefault(key, []).append((group, start, length))
     return found
+
+
+def stretches(keys: pa.ChunkedArray | pa.Array) -> list[tuple[str, int, int]]:
+    """``(run key, offset, length)`` of each stretch of consecutive rows of one run, in row order."""
+    encoded = (keys.combine_chunks() if isinstance(keys, pa.ChunkedArray) else keys).dictionary_encode()
+    codes = encoded.indices.to_numpy(zero_copy_only=False)
+    if not len(codes):
+        return []
+    starts = np.flatnonzero(np.diff(codes, prepend=-1))
+    ends = np.append(starts[1:], len(codes))
+    names = encoded.dictionary.to_pylist()
+    return [(names[codes[start]], int(start), int(end - start)) for start, end in zip(starts, ends, strict=True)]
 
 
 def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]], fix: str,
