@@ -65,8 +65,8 @@ def bomb(levels: int = 9) -> str:
 def test_alias_bomb_is_refused_while_composing(tmp_path):
     path = tmp_path / "bomb.yaml"
     path.write_text(bomb())  # 9^10 nodes expanded: 3.85 GB and MemoryError before the limit
-    lines = refused(swarmctl("validate", path), "SWARMCTL_MAX_YAML_NODES", "expected at most 500000 YAML nodes")
-    assert lines[0].startswith(f"error: {path}:6:")  # where the expansion first passes the bound (9^6 > 500,000)
+    lines = refused(swarmctl("validate", path), "SWARMCTL_MAX_YAML_NODES", "expected at most 250000 YAML nodes")
+    assert lines[0].startswith(f"error: {path}:6:")  # where the expansion first passes the bound (9^6 > 250,000)
 
 
 def test_aliases_within_the_bound_still_load(tmp_path):
@@ -381,5 +381,5 @@ def test_a_hundred_thousand_explicit_rows_validate(tmp_path):
     path.write_text("experiment: big\nswarm:\n  n: 100000\n  positions:\n"
                     + "".join(f"  - [{a}, {b}, {c}]\n" for a, b, c in rows)
                     + "  thrust: {sample: positive-octant}\ngoal: {kind: origin}\ncontroller: {kind: greedy}\n")
-    result = swarmctl("validate", path, timeout=120)
+    result = swarmctl("validate", path, env={"SWARMCTL_MAX_YAML_NODES": "500000"}, timeout=120)  # 400,000 nodes
     assert result.returncode == 0 and "valid" in result.output, result.output

@@ -30,7 +30,7 @@ class SpecError(SwarmctlError):
 FILE_LIMITS = {
     "SWARMCTL_MAX_SPEC_BYTES": 10 * 1024 * 1024,  # far above any hand-written spec
     "SWARMCTL_MAX_YAML_DEPTH": 64,  # specs nest 5 levels; the composer and pydantic recurse
-    "SWARMCTL_MAX_YAML_NODES": 500_000,  # after aliases (a "billion laughs" file is a few lines); 125,000 rows
+    "SWARMCTL_MAX_YAML_NODES": 250_000,  # after aliases (a "billion laughs" file is a few lines); 60,000 rows
 }
 
 
