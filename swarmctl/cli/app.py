@@ -7,7 +7,10 @@ app (``cli/common.py``) prints it. Importing this module registers the commands 
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Annotated
@@ -400,11 +403,31 @@ __all__ = ["app", "main", "paper_commands", "results_commands", "spec_commands",
 
 def main() -> None:
     """The ``swarmctl`` script: SIGTERM is Ctrl-C for the whole command (exit 130, docs/signals.md), and
-    a signal that arrives once the command has ended (while Python shuts down) exits 130 at once."""
-    from .signals import exit_on_signal, terminate_as_interrupt_always
+    a signal that arrives once the command has ended exits 130 at once.
+
+    The process then ends with ``os._exit``: Python's own shutdown puts the default signal handlers
+    back before it has unloaded its modules (a second or so with pyarrow, numpy and Dask loaded),
+    and a signal in that window killed the process (exit -15 or -2 in the kill trials) although every
+    file was in place. Nothing is left to do by then but what a normal exit does first, which is done
+    here: the ``atexit`` functions (multiprocessing's cleanup among them) and flushing the streams.
+    Files are written, closed and renamed by the command, pools and clusters closed by their
+    context managers."""
+    from .signals import INTERRUPTED, exit_on_signal, terminate_as_interrupt_always
 
     terminate_as_interrupt_always()
+    code: int = 0
     try:
         app()
+    except SystemExit as exc:  # how click ends every command, with its exit code
+        code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        if isinstance(exc.code, str):
+            print(exc.code, file=sys.stderr)
+    except KeyboardInterrupt:  # before a command could catch it (while the app parses its arguments)
+        code = INTERRUPTED
     finally:
         exit_on_signal()
+    atexit._run_exitfuncs()  # what a normal exit runs first: multiprocessing's cleanup, logging's flush, ...
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(code)
