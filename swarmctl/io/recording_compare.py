@@ -28,7 +28,7 @@ import rerun as rr
 from swarmctl.core.errors import BadInput
 
 from .recording_layout import compare_blueprint
-from .summary import median_band
+from .summary import median_band, on_grid
 
 #: Runs drawn faint behind the median and band of a variant in a view: enough to see the spread
 #: and the outliers, few enough that a sweep of thousands of runs opens in seconds.
@@ -143,7 +143,7 @@ def _condition(rec: rr.RecordingStream, root: str, runs: list[dict], logs: dict[
         rec.log(f"{entity}/runs", rr.SeriesLines(colors=[(r, g, b, 70)] * len(faint), widths=[0.75] * len(faint),
                                                   names=[f"{variant} runs"] * len(faint)), static=True)
         rec.send_columns(f"{entity}/runs", indexes=timeline, columns=rr.Scalars.columns(
-            scalars=np.stack([run[np.minimum(points, len(run) - 1)] for run in faint], axis=1)), strict=True)
+            scalars=np.stack([on_grid(np.arange(len(run)), run, points) for run in faint], axis=1)), strict=True)
         low, median, high = quantile_lines(values, points)
         rec.log(f"{entity}/band", rr.SeriesLines(colors=[(r, g, b, 200)] * 2, widths=[1.25] * 2,
                                                   names=[f"{variant} 10-90 %"] * 2), static=True)
