@@ -17,6 +17,7 @@ import pickle
 import time
 import traceback
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from itertools import groupby
@@ -117,30 +118,33 @@ class _Rows:
 
     def __init__(self, store: ResultsDir, batch: Batch):
         self.store, self.batch = store, batch
-        self.tables: dict[str, list[pa.Table]] = {"steps": [], "goals": [], "agents": []}
+        self.groups: list[tuple[list[str], list[RunResult], list]] = []  # each group's runs, made rows at write
         self.found: dict[str, dict[str, tuple[int, str]]] = {}  # dataset -> run -> (rows, digest) written
         self.trajectories = store.trajectory_part(batch.id) if any(
             task.spec.record.trajectories for task in batch.tasks) else None
 
     def add(self, keys: list[str], results: list[RunResult], goals: list) -> None:
-        """The rows of one group's runs (one spec)."""
-        self.tables["steps"].append(tables.steps_table(keys, results))
-        self.tables["goals"].append(tables.goals_table(keys, results, goals))
-        self.tables["agents"].append(tables.agents_table(keys, results, goals))
+        """The runs of one group (one spec), whose rows :meth:`write` makes."""
+        self.groups.append((keys, results, goals))
 
     def write(self) -> None:
-        """Write the parts; each run's row count and digest of each dataset are taken from the rows written."""
-        for name, rows in self.tables.items():
-            if rows:
-                table = pa.concat_tables(rows)
-                if table.num_rows:  # no rows, no part: compaction would have nothing to take from it
-                    self.store.write_part(self.batch.id, name, table)
-                digests = RunDigests(SCHEMAS[name])
-                digests.add(table)
-                self.found[name] = digests.result()
-        if self.trajectories is not None:
-            self.trajectories.close()
-            self.found["trajectories"] = self.trajectories.digests.result()
+        """Make and write the parts; each run's row count and digest of each dataset are taken from the
+        rows written. The trajectories are finished in a thread while this one makes and writes the
+        other parts (pyarrow and hashlib release the GIL while they encode and hash: two cores)."""
+        made = {"steps": lambda k, r, g: tables.steps_table(k, r), "goals": tables.goals_table,
+                "agents": tables.agents_table}
+        with ThreadPoolExecutor(max_workers=1) as thread:
+            trajectories = thread.submit(_closed, self.trajectories) if self.trajectories is not None else None
+            for name, make in made.items():
+                if self.groups:
+                    table = pa.concat_tables([make(*group) for group in self.groups])
+                    if table.num_rows:  # no rows, no part: compaction would have nothing to take from it
+                        self.store.write_part(self.batch.id, name, table)
+                    digests = RunDigests(SCHEMAS[name])
+                    digests.add(table)
+                    self.found[name] = digests.result()
+            if trajectories is not None:
+                self.found["trajectories"] = trajectories.result()
 
     def digested(self, records: list[RunRecord]) -> list[RunRecord]:
         """The records with the count and digest of each run's rows in the parts written
@@ -162,8 +166,14 @@ class _Rows:
     def abort(self) -> None:
         if self.trajectories is not None:
             self.trajectories.abort()
-        for name in self.tables:
+        for name in ("steps", "goals", "agents"):
             (self.store.parts / self.batch.id / f"{name}.parquet").unlink(missing_ok=True)
+
+
+def _closed(part) -> dict[str, tuple[int, str]]:
+    """Finish a trajectories part; each run's rows written and their digest."""
+    part.close()
+    return part.digests.result()
 
 
 def run_batch(batch: Batch, on_runs: Callable[[list[RunRecord]], None] | None = None,

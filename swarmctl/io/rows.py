@@ -7,8 +7,9 @@ group at a time, so that memory stays at a few row groups whatever the size of t
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -80,35 +81,56 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
     """Write to ``tmp`` the rows of each source's runs, run after run in the order given, each
     run's rows in its file's order, in row groups of :data:`GROUP_ROWS` (the same rows give the
     same file, however they were batched); the rows written per run. A source that cannot be
-    read raises ``damaged([line])``, the line saying what to do (``fix``)."""
+    read raises ``damaged([line])``, the line saying what to do (``fix``).
+
+    Row groups are read two ahead in a thread: decoding the next ones while this one is encoded
+    (pyarrow releases the GIL for both) keeps two cores busy, and memory stays at a few row groups.
+    """
     counts: Counter[str] = Counter()
-    pending: list[pa.Table] = []
-    held = 0
     files: dict[Path, tuple[pq.ParquetFile, dict[str, list[tuple[int, int, int]]]]] = {}
-    last: tuple[Path, int, pa.Table] | None = None  # the row group read last: runs share one
-    with pq.ParquetWriter(tmp, schema, **parquet_options(schema)) as writer:
+    runs = {path: len(keys) for path, keys in reversed(sources)}
+    current = sources[0][0] if sources else tmp  # the file being read: the one named if it cannot be
+    try:
+        copies: list[tuple[Path, int, int, int, str]] = []  # (file, row group, offset, length, run), in order
         for path, keys in sources:
-            try:
-                if path not in files:
-                    source = pq.ParquetFile(path)
-                    files[path] = source, segments(source)
-                source, where = files[path]
-                for key in keys:
-                    for group, offset, length in where.get(key, ()):
-                        if last is None or last[:2] != (path, group):
-                            last = (path, group, source.read_row_group(group).cast(schema))
-                        pending.append(last[2].slice(offset, length))
-                        held += length
-                        counts[key] += length
-                    while held >= GROUP_ROWS:
-                        rows = pa.concat_tables(pending)
-                        writer.write_table(rows.slice(0, GROUP_ROWS))
-                        pending, held = [rows.slice(GROUP_ROWS)], held - GROUP_ROWS
-            except (OSError, pa.ArrowException) as exc:
-                if is_full(exc):  # the new file could not be written: no source is damaged
-                    raise full(tmp, exc) from None
-                raise damaged([f"{path}: expected a Parquet file of {len(keys)} runs, got {type(exc).__name__}: "
-                               f"{str(exc)[:80]}; {fix}"]) from None
-        if held:
-            writer.write_table(pa.concat_tables(pending))
+            current = path
+            if path not in files:
+                source = pq.ParquetFile(path)
+                files[path] = source, segments(source)
+            where = files[path][1]
+            copies += [(path, group, offset, length, key)
+                       for key in keys for group, offset, length in where.get(key, ())]
+        reads = [(path, group) for i, (path, group, *_) in enumerate(copies)
+                 if i == 0 or copies[i - 1][:2] != (path, group)]  # each row group as often as it is entered
+        with ThreadPoolExecutor(max_workers=1) as reader, \
+                pq.ParquetWriter(tmp, schema, **parquet_options(schema)) as writer:
+            ahead = deque(reader.submit(_read_group, files[path][0], group, schema) for path, group in reads[:2])
+            queued, last = len(ahead), None
+            pending: list[pa.Table] = []
+            held = 0
+            for path, group, offset, length, key in copies:
+                current = path
+                if last is None or last[0] != (path, group):
+                    if queued < len(reads):
+                        ahead.append(reader.submit(_read_group, files[reads[queued][0]][0], reads[queued][1], schema))
+                        queued += 1
+                    last = ((path, group), ahead.popleft().result())
+                pending.append(last[1].slice(offset, length))
+                held += length
+                counts[key] += length
+                while held >= GROUP_ROWS:
+                    rows = pa.concat_tables(pending)
+                    writer.write_table(rows.slice(0, GROUP_ROWS))
+                    pending, held = [rows.slice(GROUP_ROWS)], held - GROUP_ROWS
+            if held:
+                writer.write_table(pa.concat_tables(pending))
+    except (OSError, pa.ArrowException) as exc:
+        if is_full(exc):  # the new file could not be written: no source is damaged
+            raise full(tmp, exc) from None
+        raise damaged([f"{current}: expected a Parquet file of {runs.get(current, 0)} runs, got {type(exc).__name__}: "
+                       f"{str(exc)[:80]}; {fix}"]) from None
     return dict(counts)
+
+
+def _read_group(source: pq.ParquetFile, group: int, schema: pa.Schema) -> pa.Table:
+    return source.read_row_group(group).cast(schema)

@@ -12,11 +12,14 @@ a run is done when a committed record says so.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import json
+import os
 import re
 from collections import Counter
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -325,6 +328,7 @@ class ResultsDir:
         wanted = set(keys)
         rows = [key for key in keys if committed.records[key].status != FAILED]  # a failed run has no rows
         spent: list[Path] = []
+        jobs: list[tuple[str, Callable[[Path], dict[str, int]], pa.Schema]] = []
         for name in names:
             schema = SCHEMAS[name]
             old = self.path / name / PART
@@ -351,15 +355,16 @@ class ResultsDir:
                     sources[-1][1].append(key)
                 else:
                     sources.append((path, [key]))
-            self._replace(sums, name, lambda tmp, schema=schema, sources=sources:
-                          copy_runs(tmp, schema, sources, self._fix, Damaged), schema)
+            jobs.append((name, functools.partial(copy_runs, schema=schema, sources=sources, fix=self._fix,
+                                                 damaged=Damaged), schema))
             spent += [self.parts / batch / f"{name}.parquet" for batch in parts]
+        self._replace(sums, jobs)
         if not trajectories:
             (self.path / "trajectories" / PART).unlink(missing_ok=True)
             sums.forget(f"trajectories/{PART}")
             with contextlib.suppress(OSError):
                 (self.path / "trajectories").rmdir()  # only when empty: never another's file
-        self._replace(sums, "runs", lambda tmp: self._write_table(tmp, runs), runs.schema)
+        self._replace(sums, [("runs", lambda tmp: self._write_table(tmp, runs), runs.schema)])
         committed.untrusted = set()
         for part in spent:  # a part keeps only the rows of runs this plan leaves out, for the plan that has them
             out = [key for key in key_counts(pq.ParquetFile(part))
@@ -424,15 +429,37 @@ class ResultsDir:
         except ChecksumsError:
             return Checksums(self.path)  # rewritten whole by this compaction
 
-    def _replace(self, sums: Checksums, name: str, write, schema: pa.Schema) -> None:
-        """Write the dataset ``name`` with ``write(tmp) -> rows per run key``, re-read and check it,
-        record its checksum as pending, rename it into place, settle the checksum."""
-        target = self.path / name / PART
-        with atomic_path(target) as tmp:
-            counts = write(tmp)
-            self._reread(tmp, target, schema, counts)
-            sums.expect(f"{name}/{PART}", entry_of(tmp))
-        sums.settle(f"{name}/{PART}")
+    def _replace(self, sums: Checksums, jobs: list[tuple[str, Callable[[Path], dict[str, int]], pa.Schema]]) -> None:
+        """Write each dataset ``name`` with ``write(tmp) -> rows per run key``, side by side in two threads
+        (pyarrow releases the GIL while it reads and encodes), fsync, re-read and check each; then, in
+        order, record its checksum as pending, rename it into place and settle the checksum. If any of
+        them fails, none is renamed and no temporary is left."""
+        tmps = {name: self.path / name / f".{PART}.tmp-{os.getpid()}" for name, _, _ in jobs}
+        current = self.path / jobs[0][0] / PART
+        try:
+            with ThreadPoolExecutor(max_workers=2) as pool:
+                futures = [pool.submit(self._prepare, tmps[name], write, schema) for name, write, schema in jobs]
+                entries = [future.result() for future in futures]
+            for (name, _, _), entry in zip(jobs, entries, strict=True):
+                current = self.path / name / PART
+                sums.expect(f"{name}/{PART}", entry)
+                os.replace(tmps[name], current)
+                sums.settle(f"{name}/{PART}")
+        except OSError as exc:
+            if is_full(exc):
+                raise full(current, exc) from None
+            raise
+        finally:
+            for tmp in tmps.values():
+                tmp.unlink(missing_ok=True)
+
+    def _prepare(self, tmp: Path, write: Callable[[Path], dict[str, int]], schema: pa.Schema) -> dict:
+        tmp.parent.mkdir(parents=True, exist_ok=True)
+        counts = write(tmp)
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        self._reread(tmp, tmp.with_name(PART), schema, counts)
+        return entry_of(tmp)
 
     @staticmethod
     def _reread(tmp: Path, target: Path, schema: pa.Schema, counts: dict[str, int]) -> None:

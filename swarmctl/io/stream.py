@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import os
 from collections.abc import Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from itertools import groupby
 from pathlib import Path
 from typing import cast
@@ -31,8 +32,8 @@ from .tables import TRAJECTORIES_SCHEMA, frames_table, parquet_options
 
 #: Rows a batch buffers before row groups are written: about 100 MB of frames (twice that while a
 #: flush puts them in run order), shared by the batch's runs (a batch holds at most
-#: ``batching.BATCH_AGENT_STEPS`` agent-steps, 20 million rows). A flush runs inside the loop, so a
-#: batch of many small runs should rarely need one.
+#: ``batching.BATCH_AGENT_STEPS`` agent-steps, 20 million rows). A flush inside the loop is written
+#: by a thread while the loop goes on; the loop waits only if the previous flush is still writing.
 CHUNK_ROWS = 2_097_152
 
 
@@ -77,6 +78,10 @@ class TrajectoryPart:
         self._rows = 0
         self._writer: pq.ParquetWriter | None = None
         self._tmp = self.path.with_name(f".{self.path.name}.tmp-{os.getpid()}")
+        # A flush inside the loop is written by one thread while the loop goes on (pyarrow releases
+        # the GIL while it encodes): one at a time, in order, so memory stays at two chunks.
+        self._flusher: ThreadPoolExecutor | None = None
+        self._flushing: Future | None = None
         self.digests = RunDigests(TRAJECTORIES_SCHEMA)  # each run's rows written, for its record
 
     def recorder(self, run_key: str, every: int) -> FrameRecorder:
@@ -88,13 +93,23 @@ class TrajectoryPart:
         self._pending.append((runs, step, positions, world_thrust))
         self._rows += positions.shape[0] * positions.shape[1]
         if self._rows >= self.chunk_rows:
-            self._flush(last=False)
+            self._wait()
+            if self._flusher is None:
+                self._flusher = ThreadPoolExecutor(max_workers=1)
+            pending, self._pending, self._rows = self._pending, [], 0
+            self._flushing = self._flusher.submit(self._write, pending, False)
 
-    def _table(self) -> tuple[pa.Table, list[int]]:
+    def _wait(self) -> None:
+        """Let the flush in flight finish (raising what it raised)."""
+        if self._flushing is not None:
+            flushing, self._flushing = self._flushing, None
+            flushing.result()
+
+    def _table(self, pending: list) -> tuple[pa.Table, list[int]]:
         """The pending frames as rows, run after run (in the order the recorders were made), each
         run's in step order; and the rows of each run."""
         keys, frames = [], []
-        for _, same in groupby(self._pending, key=lambda chunk: chunk[2].shape[1:]):  # runs of one size
+        for _, same in groupby(pending, key=lambda chunk: chunk[2].shape[1:]):  # runs of one size
             chunks = list(same)
             runs = np.concatenate([chunk[0] for chunk in chunks])
             steps = np.concatenate([np.full(len(chunk[0]), chunk[1], dtype=np.int64) for chunk in chunks])
@@ -109,26 +124,30 @@ class TrajectoryPart:
                 frames.append((steps[start:end], agents, positions[start:end], thrust[start:end]))
         return frames_table(keys, frames), [len(f[0]) * len(f[1]) for f in frames]
 
-    def _flush(self, last: bool) -> None:
-        if not self._pending:
+    def _write(self, pending: list, last: bool) -> None:
+        if not pending:
             return
         first = self._writer is None
         if self._writer is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._writer = pq.ParquetWriter(self._tmp, TRAJECTORIES_SCHEMA, **parquet_options(TRAJECTORIES_SCHEMA))
-        table, sizes = self._table()
+        table, sizes = self._table(pending)
         self.digests.add(table)
         if first and last:
             self._writer.write_table(table, row_group_size=len(table))
         else:
             for start, size in zip(np.cumsum([0, *sizes[:-1]]).tolist(), sizes, strict=True):
                 self._writer.write_table(table.slice(start, size), row_group_size=size)
-        self._pending, self._rows = [], 0
 
     def close(self) -> None:
         """Write what is left and move the file into place (no frame at all: no file, as for the batch's
         other datasets without rows)."""
-        self._flush(last=True)
+        try:
+            self._wait()
+        finally:
+            self._stop_flusher()
+        self._write(self._pending, last=True)
+        self._pending, self._rows = [], 0
         if self._writer is None:
             return
         self._writer.close()
@@ -139,9 +158,17 @@ class TrajectoryPart:
 
     def abort(self) -> None:
         """Drop the partial file of a batch that failed."""
+        with contextlib.suppress(Exception):
+            self._wait()
+        self._stop_flusher()
         if self._writer is not None:
             with contextlib.suppress(Exception):
                 self._writer.close()
             self._writer = None
         self._pending = []
         self._tmp.unlink(missing_ok=True)
+
+    def _stop_flusher(self) -> None:
+        if self._flusher is not None:
+            self._flusher.shutdown(wait=True)
+            self._flusher = None
