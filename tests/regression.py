@@ -37,7 +37,11 @@ CASES: dict[str, tuple[str, tuple[str, ...]]] = {
         "chase", "feedback", "greedy", "lp", "meet_mean", "nine_dof", "optimal", "orbit", "perturbation",
         "planar", "steer")},
     "lp_vs_optimal": ("lp_vs_optimal.yaml", ("-r", "2")),
-    "scaling": ("scaling.yaml", ("-r", "3", "variants={n10: {}, n100: {swarm: {n: 100}, controller: {tol: 5.0}}}")),
+    # The spec as it was when the digest was written (issue 22 rewrote the study): the same runs, the same keys.
+    "scaling": ("scaling.yaml", ("-r", "3", "variants={n10: {}, n100: {swarm: {n: 100}, controller: {tol: 5.0}}}",
+                                 "seed=7", "controller.max_steps=2000", "controller.stall_steps=2001",
+                                 "description='Greedy feedback with thrust perturbations to the origin for n = 10 to "
+                                 "100,000 agents'")),
     **{name: (f"paper/{name}.yaml", ()) for name in ("fig2", "fig3", "fig4", "fig5")},
     # The budget the digest was written with (issue 22 raised the spec's): the same runs, the same keys.
     "fig6ab": ("paper/fig6ab.yaml", ("-r", "4", "controller.max_steps=10000")),

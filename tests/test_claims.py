@@ -10,6 +10,8 @@ import pytest
 from helpers import EXPERIMENTS, run_spec
 
 from swarmctl.paper import claims as C
+from swarmctl.paper import scaling_claims as SC
+from swarmctl.paper import scaling_law as SL
 from swarmctl.paper.results import Results
 
 
@@ -31,26 +33,93 @@ def test_monotone_fails_on_no_runs_and_on_runs_without_a_step():
     assert not C._monotone_measurement(Curves({"a": [3.0, 2.0], "b": [2.0, 2.5]}), ["a", "b"]).passed
 
 
-def fractions(*values):
-    return pd.DataFrame({"n_agents": [10 ** (k + 1) for k in range(len(values))], "fraction": values})
+def law_points(exponents=(1.1, -1.9), spread=0.03, runs=10, role="fit", grid=None, seed=0, censor=()):
+    """Points of a scaling study whose steps follow 0.6 n^b sigma^c and times 3 n^0.58 sigma^-0.93, with
+    lognormal run-to-run spread; ``censor``: (variant, how many runs) that hit the budget."""
+    rng = np.random.default_rng(seed)
+    grid = grid or [(n, s) for n in (10, 30, 100, 300) for s in (0.05, 0.1, 0.2)]
+    out = []
+    for n, s in grid:
+        steps = 0.6 * n ** exponents[0] * s ** exponents[1] * rng.lognormal(0, spread, runs)
+        times = 3 * n ** 0.58 * s ** -0.93 * rng.lognormal(0, spread, runs)
+        name = f"{role}-n{n}-s{s:g}"
+        hit = np.zeros(runs, bool)
+        hit[:dict(censor).get(name, 0)] = True
+        budget = int(3 * steps.max())
+        steps[hit] = budget
+        out.append(SL.Point(role, name, n, s, runs, int((~hit).sum()), int(hit.sum()), budget, steps, times, hit))
+    return out
 
 
-@pytest.mark.parametrize(("row", "passes"), [
-    ((0.0, 0.0, 0.0), False),  # never rises, but shows nothing
-    ((1.0, 1.0, 1.0), False),  # never rises, never falls
-    ((1.0, 0.5, 0.7), False),  # rises
-    ((1.0,), False),  # one size: nothing to compare
-    ((), False),
-    ((1.0, 0.6, 0.1), True),
-    ((1.0, 0.0, 0.0), True),  # falls; the words say the zeros decide nothing
-])
-def test_scaling_large_needs_a_fall_not_a_row_of_zeros(row, passes):
-    m = C._falls_measurement(fractions(*row), "fractions")
-    assert m.passed is passes, m.measured
-    if row == (0.0, 0.0, 0.0):
-        assert "no run converges at any n" in m.measured
-    if row == (1.0, 0.0, 0.0):
-        assert "none converges from n = 100 on, so only n <= 100 decide it (2 of 3 sizes)" in m.measured
+def test_scaling_law_claims_pass_on_a_law_and_fail_off_it():
+    fit = law_points()
+    steps, time = SL.fit_law(fit, "steps", resamples=300), SL.fit_law(fit, "total_time", resamples=300)
+    assert SC.law_measurement(steps, fit, SC.STEPS_N, SC.STEPS_SIGMA).passed
+    assert SC.law_measurement(time, fit, SC.TIME_N, SC.TIME_SIGMA).passed
+    # n^0.7: outside the n exponent's range.
+    slow = law_points(exponents=(0.7, -1.9))
+    m = SC.law_measurement(SL.fit_law(slow, "steps", resamples=300), slow, SC.STEPS_N, SC.STEPS_SIGMA)
+    assert not m.passed and 0.6 < m.value < 0.8, m.measured
+    # Fewer than 4 points, or one sigma only: no law.
+    for few in (fit[:3], [p for p in fit if p.sigma == 0.1]):
+        m = SC.law_measurement(SL.fit_law(few, "steps"), few, SC.STEPS_N, SC.STEPS_SIGMA)
+        assert not m.passed and m.value is None and "no law" in m.measured
+
+
+def test_scaling_law_fails_on_a_point_with_a_censored_median():
+    fit = law_points(censor=[("fit-n300-s0.05", 6)])
+    law = SL.fit_law(fit, "steps", resamples=300)
+    assert law.left_out == ("fit-n300-s0.05",)
+    m = SC.law_measurement(law, fit, SC.STEPS_N, SC.STEPS_SIGMA)
+    assert not m.passed and "left out (censored median): fit-n300-s0.05" in m.measured
+
+
+def test_scaling_converged_fails_on_one_censored_run_and_on_nothing():
+    assert SC.converged_measurement(law_points()).passed
+    m = SC.converged_measurement(law_points(censor=[("fit-n100-s0.1", 1)]))
+    assert not m.passed and m.value == pytest.approx(119 / 120), m.measured
+    assert "fit-n100-s0.1: 1 of 10 (1 hit the budget" in m.measured
+    empty = SC.converged_measurement([])
+    assert not empty.passed and empty.value is None
+
+
+def test_scaling_heldout_fails_on_a_missed_prediction_a_censored_point_and_none():
+    fit = law_points()
+    laws = [SL.fit_law(fit, q, resamples=200) for q in ("steps", "total_time")]
+    held = law_points(grid=[(50, 0.07), (200, 0.15)], role="heldout", seed=1)
+    assert SC.heldout_measurement(laws, held).passed
+    off = law_points(grid=[(50, 0.07), (200, 0.15)], role="heldout", exponents=(1.3, -1.9), seed=1)
+    m = SC.heldout_measurement(laws, off)
+    assert not m.passed and m.value > SC.HELDOUT_BOUND, m.measured  # 200^0.2 = 2.9 x the law
+    censored = law_points(grid=[(50, 0.07)], role="heldout", seed=1, censor=[("heldout-n50-s0.07", 6)])
+    m = SC.heldout_measurement(laws, censored)
+    assert not m.passed and "censored" in m.measured
+    assert not SC.heldout_measurement(laws, []).passed
+
+
+def test_scaling_flat_needs_a_plateau_and_its_least_time():
+    def flat(top_factor, time_at_1):
+        out = []
+        for s, f in ((1.0, time_at_1), (3.0, 1.0), (10.0, top_factor)):
+            steps = np.full(10, 300.0 * f)
+            out.append(SL.Point("flat", f"flat-n100-s{s:g}", 100, s, 10, 10, 0, 1000, steps, steps / 4,
+                                np.zeros(10, bool)))
+        return out
+
+    assert SC.flat_measurement(flat(1.02, 1.2)).passed
+    assert not SC.flat_measurement(flat(1.3, 1.2)).passed  # still falling at sigma = 10
+    m = SC.flat_measurement(flat(1.02, 0.9))  # sigma = 1 the fastest: a minimum below the plateau
+    assert not m.passed and "least median time at sigma = 1" in m.measured
+    assert not SC.flat_measurement(flat(1.0, 1.2)[:1]).passed  # nothing to compare
+
+
+def test_scaling_still_needs_every_run_stalled_at_the_floor():
+    stalls = pd.DataFrame({"n": [10, 10], "status": ["stalled", "stalled"], "v0": [125.0, 125.0],
+                           "v_end": [80.0, 60.0], "floor": [80.0, 60.0], "tol": [0.5, 0.5]})
+    assert SC.stall_measurement(stalls).passed
+    assert not SC.stall_measurement(stalls.assign(v_end=[80.0, 61.0])).passed  # above the floor
+    assert not SC.stall_measurement(stalls.assign(status=["stalled", "max_steps"])).passed
+    assert not SC.stall_measurement(stalls.iloc[:0]).passed
 
 
 def times(random, lp, greedy):

@@ -50,9 +50,12 @@ SENSIBLE = {
     "fig7c.noise": (1, 3),  # slow-down factor of the mean time to converge
     "fig7d.stall": (0.5, 1e4),  # the objective it stalls at, above tol
     "fig7d.converge": (1, 1),  # fraction of perturbed runs that converge
-    "scaling.small": (1, 1),  # fraction converged at n = 10
-    "scaling.large": (0, 1),  # fraction converged at the largest n
-    "scaling.linear": (0.7, 1.3),  # log-log slope of the step's wall time
+    "scaling.steps": (0.9, 1.3),  # the n exponent of the steps to converge
+    "scaling.time": (0.4, 0.8),  # the n exponent of the actuation time
+    "scaling.heldout": (0, 0.25),  # the largest relative prediction error
+    "scaling.converged": (1, 1),  # fraction of perturbed runs that converge
+    "scaling.flat": (0, 0.1),  # the largest change from sigma = 3 to the largest
+    "scaling.still": (0, 1e-6),  # the largest |V_stall - floor| / V0
 }
 
 

@@ -1,8 +1,9 @@
-"""Beyond the paper: greedy with thrust perturbations against the number of agents (``experiments/scaling.yaml``).
+"""Beyond the paper: the convergence law of greedy with thrust perturbations (``experiments/scaling.yaml``).
 
-Three panels against n (log axes): the fraction of runs that converged within the step
-budget, the actuation time of those that did (median and the 10-90 % range), and the wall
-time per control step with its fitted log-log slope.
+Six panels: steps and actuation time to converge against n (one line per sigma, the fitted law
+dashed over the fit points) and against sigma (one line per n), the fraction of runs that
+converged at each point with its Wilson interval, and, without perturbations, the share of the
+objective removed before greedy stalls against the least reachable objective's.
 """
 
 from __future__ import annotations
@@ -10,99 +11,131 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
+from matplotlib import colormaps
 from matplotlib.figure import Figure
 
-from swarmctl.paper.drawing import T_LABEL, Drawn, legend_above, panel, save
+from swarmctl.io.summary import median_interval, wilson
+from swarmctl.paper.drawing import T_LABEL, Drawn, panel, save
 from swarmctl.paper.results import Results
-from swarmctl.paper.style import BLUE, GREY, PAGE, VERMILLION, styled
+from swarmctl.paper.scaling_law import Law, Point, fit_law, per_run, points, stall_table
+from swarmctl.paper.style import GREY, PAGE, VERMILLION, styled
 
-#: Below this many agents the per-step cost is Python's overhead, not the agents: the
-#: slope is fitted above it.
-FIT_FROM = 1_000
-
-
-def by_agents(results: Results) -> pd.DataFrame:
-    """One row per n: runs, converged fraction, time-to-converge quantiles, wall ms per step."""
-    runs = results.select()
-    converged = runs["status"] == "converged"
-    runs = runs.assign(converged=converged, t=runs["total_time"].where(converged),  # t: NaN unless converged
-                       v_ratio=runs["final_objective"] / runs["initial_objective"],
-                       ms_per_step=1e3 * runs["wall_seconds"] / runs["steps"].clip(lower=1))
-    return runs.groupby("n_agents").agg(
-        runs=("run_key", "size"), converged=("converged", "sum"), fraction=("converged", "mean"),
-        t_median=("t", "median"), t_low=("t", lambda t: t.quantile(0.1)), t_high=("t", lambda t: t.quantile(0.9)),
-        v_ratio=("v_ratio", "median"), ms_per_step=("ms_per_step", "median"), max_steps=("steps", "max"),
-    ).reset_index()
+_LABEL = {"steps": "control steps to converge", "total_time": T_LABEL}
 
 
-def marginal_cost(table: pd.DataFrame) -> np.ndarray:
-    """Wall ms per step above that of the smallest swarm: what the agents cost, without the
-    fixed per-step overhead of Python and the 3x3 SVD."""
-    return table["ms_per_step"].to_numpy() - float(table["ms_per_step"].iloc[0])
+def _colors(values) -> dict:
+    """One colour per value, light to dark in order (viridis without its palest yellow)."""
+    values = sorted(set(values))
+    cmap = colormaps["viridis"]
+    return {v: cmap(0.85 * k / max(1, len(values) - 1)) for k, v in enumerate(values)}
 
 
-def step_fit(table: pd.DataFrame) -> tuple[float, float, np.ndarray]:
-    """Least-squares log-log line of :func:`marginal_cost` against n for n >= FIT_FROM: its slope,
-    its intercept (log10 ms) and the n it fits; nan slope and intercept if < 2 points."""
-    n, cost = table["n_agents"].to_numpy(), marginal_cost(table)
-    keep = (n >= FIT_FROM) & (cost > 0)
-    if keep.sum() < 2:
-        return float("nan"), float("nan"), n[keep]
-    slope, intercept = np.polyfit(np.log10(n[keep]), np.log10(cost[keep]), 1)
-    return float(slope), float(intercept), n[keep]
+def _median_bars(p: Point, quantity: str) -> tuple[float, float, float]:
+    """The point's median and its order-statistic interval (censored runs at +inf)."""
+    values = np.where(p.censored_runs, np.inf, p.steps if quantity == "steps" else p.times)
+    low, high = median_interval(values)
+    med = p.median(quantity)
+    return med, med - low if np.isfinite(low) else 0.0, high - med if np.isfinite(high) else 0.0
+
+
+def _lines(ax, pts: list[Point], quantity: str, along: str, colors: dict, law: Law | None) -> None:
+    """Medians (with their 95 % intervals) against n or sigma, one line per value of the other."""
+    other = "sigma" if along == "n" else "n"
+    for value in sorted({getattr(p, other) for p in pts}):
+        line = sorted((p for p in pts if getattr(p, other) == value), key=lambda p: getattr(p, along))
+        xs = np.array([getattr(p, along) for p in line], dtype=float)
+        bars = np.array([_median_bars(p, quantity) for p in line])
+        shown = np.isfinite(bars[:, 0])
+        ax.errorbar(xs[shown], bars[shown, 0], yerr=bars[shown, 1:].T, fmt="o-", ms=2.8, lw=0.9, capsize=1.5,
+                    color=colors[value], label=f"{other[0] if other == 'n' else 'sigma'} = {value:g}")
+        fitted = [p for p in line if law is not None and p.variant in law.used]
+        if law is not None and len(fitted) >= 2:
+            grid = np.geomspace(getattr(fitted[0], along), getattr(fitted[-1], along), 20)
+            ns, sigmas = (grid, np.full_like(grid, value)) if along == "n" else (np.full_like(grid, value), grid)
+            ax.plot(grid, law.predict(ns, sigmas), "--", color="black", lw=0.7)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("agents n" if along == "n" else "perturbation sigma (eq. 36)")
+    ax.set_ylabel(_LABEL[quantity])
+
+
+def _heldout(ax, held: list[Point], quantity: str, along: str, law: Law) -> list:
+    """The held-back points: measured (open diamonds) and the law's prediction (crosses)."""
+    if not held:
+        return []
+    xs = np.array([getattr(p, along) for p in held], dtype=float)
+    measured = [ax.plot(xs, [p.median(quantity) for p in held], "D", mfc="none", color=VERMILLION, ms=4.5,
+                        label="held back: measured")[0]]
+    if law.fitted:
+        measured += ax.plot(xs, [float(law.predict(p.n, p.sigma)[0]) for p in held], "x", color=VERMILLION, ms=4.5,
+                            label="held back: predicted")
+    return measured
 
 
 @styled
 def draw_scaling(results: Results, stem: Path) -> Drawn:
-    table = by_agents(results)
-    n = table["n_agents"].to_numpy()
-    sigma = results.task(results.select().iloc[0].run_key).spec.noise.thrust_sigma
-    fig = Figure(figsize=(PAGE, 2.9), layout="constrained")
-    a, b, c = fig.subplots(1, 3, sharex=True)
+    table = per_run(results.runs)
+    fit, held, flat = points(table, "fit"), points(table, "heldout"), points(table, "flat")
+    laws = {q: fit_law(fit, q) for q in ("steps", "total_time")}
+    perturbed = fit + flat
+    sigma_colors = _colors(p.sigma for p in perturbed)
+    n_colors = _colors(p.n for p in perturbed)
+    fig = Figure(figsize=(PAGE, 6.2), layout="constrained")
+    (a, b, c), (d, e, f) = fig.subplots(2, 3)
 
-    a.semilogx(n, table["fraction"], "o-", color=BLUE, ms=3.5)
-    a.set_ylim(-0.05, 1.05)
-    a.set_xlabel("agents n")
-    a.set_ylabel(f"fraction converged in {table['max_steps'].max()} steps")
-    panel(a, "a")
+    for ax, quantity in ((a, "steps"), (b, "total_time")):
+        _lines(ax, perturbed, quantity, "n", sigma_colors, laws[quantity])
+        _heldout(ax, held, quantity, "n", laws[quantity])
+    for ax, quantity in ((c, "steps"), (d, "total_time")):
+        _lines(ax, perturbed, quantity, "sigma", n_colors, laws[quantity])
+        _heldout(ax, held, quantity, "sigma", laws[quantity])
+    a.legend(fontsize=8, ncol=2, loc="upper left", handlelength=1.2, columnspacing=0.6)
+    b.legend(handles=b.get_lines()[-2:] if held else [], fontsize=8, loc="lower right")
+    c.legend(fontsize=8, loc="upper right", handlelength=1.2)
+    for ax, letter in zip((a, b, c, d), "abcd", strict=True):
+        panel(ax, letter)
 
-    done = table.dropna(subset=["t_median"])
-    handles = []
-    if len(done):
-        handles.append(b.errorbar(done["n_agents"], done["t_median"],
-                                  yerr=[done["t_median"] - done["t_low"], done["t_high"] - done["t_median"]],
-                                  fmt="o-", color=BLUE, ms=3.5, capsize=2, label="converged: median, 10-90 %"))
-        b.set_ylim(0, 1.3 * float(done["t_high"].max()))
-    b.set_xscale("log")
-    b.set_xlabel("agents n")
-    b.set_ylabel(T_LABEL)
-    panel(b, "b")
-    # Runs that did not converge still say how far they got: the objective's median fall.
-    ratio = b.twinx()
-    handles += ratio.loglog(n, table["v_ratio"], "s--", mfc="none", color=GREY, ms=3.5,
-                            label="all runs: median final V / V0")
-    ratio.set_ylabel("final V / initial V")
-    ratio.set_ylim(top=2.0)
-    legend_above(b, handles=handles)
+    # (e) every perturbed point's converged fraction with its Wilson interval; points spread a little
+    # along n by sigma so that they do not hide each other.
+    everything = perturbed + held
+    sigmas = sorted({p.sigma for p in everything})
+    for p in everything:
+        low, high = wilson(p.converged, p.runs)
+        frac = p.converged / p.runs
+        x = p.n * 1.12 ** (sigmas.index(p.sigma) - (len(sigmas) - 1) / 2)
+        e.errorbar([x], [frac], yerr=[[frac - low], [high - frac]], fmt="D" if p.role == "heldout" else "o",
+                   ms=2.8, capsize=1.5, color=VERMILLION if p.role == "heldout" else sigma_colors[p.sigma])
+    e.set_xscale("log")
+    e.set_ylim(-0.05, 1.05)
+    e.set_xlabel("agents n")
+    e.set_ylabel("fraction converged within budget")
+    panel(e, "e")
 
-    c.loglog(n, table["ms_per_step"], "o", color="black", ms=3.5, label="median over runs")
-    extra = marginal_cost(table)
-    c.loglog(n[extra > 0], extra[extra > 0], "s", mfc="none", color=VERMILLION, ms=3.5,
-             label=f"minus the cost at n = {n[0]:,}")
-    slope, intercept, fitted = step_fit(table)
-    if np.isfinite(slope):
-        xs = np.array([fitted.min(), fitted.max()])
-        c.loglog(xs, 10 ** (intercept + slope * np.log10(xs)), "--", color=VERMILLION, lw=1.0,
-                 label=f"fit for n >= {FIT_FROM:,}: slope {slope:.2f}")
-    c.set_xlabel("agents n")
-    c.set_ylabel("wall time per step (ms)")
-    panel(c, "c")
-    legend_above(c)
+    stalls = stall_table(results, points(table, "still"), table)
+    if len(stalls):
+        removed = stalls.assign(greedy=1 - stalls["v_end"] / stalls["v0"], floor=1 - stalls["floor"] / stalls["v0"])
+        per_n = removed.groupby("n")
+        ns = np.array(sorted(removed["n"].unique()))
+        f.loglog(ns, per_n["floor"].median().to_numpy(), "s", mfc="none", color="black", ms=6,
+                 label="least reachable V (median)")
+        f.loglog(ns, per_n["greedy"].median().to_numpy(), "o-", color=GREY, ms=2.8,
+                 label="greedy, sigma = 0 (median)")
+        f.loglog(removed["n"], removed["greedy"], ".", color=GREY, ms=2, alpha=0.6)
+        f.legend(fontsize=8, loc="lower left")
+    f.set_xlabel("agents n")
+    f.set_ylabel("1 - V_stall / V0")
+    panel(f, "f")
+
+    steps, time = laws["steps"], laws["total_time"]
     caption = (
-        f"Beyond the paper: greedy feedback with thrust perturbations (eq. 36, sigma = {sigma:g}) bringing n "
-        "agents to the origin, against n. (a) The fraction of runs that reach V <= 0.05 n within the step "
-        "budget. (b) The actuation time of the runs that converge (median and 10-90 % range) and, for all runs, "
-        "the median of final V / initial V (right axis). (c) The wall time of a control step (median over runs), "
-        f"the same less the cost at the smallest n, and its log-log fit for n >= {FIT_FROM:,}.")
+        "Beyond the paper: greedy feedback with thrust perturbations (eq. 36) bringing n agents from the sphere of "
+        "radius 5 to the origin (V <= 0.05 n), 10 runs per point. (a) Control steps and (b) actuation time to "
+        "converge against n, one line per sigma: Kaplan-Meier medians (runs that hit their budget censored) with "
+        "95 % order-statistic intervals; dashed, the law fitted on the fit grid"
+        + (f" ({steps}; {time})" if steps.fitted and time.fitted else "")
+        + "; diamonds, the held-back points, measured, and crosses their prediction. (c) Steps and (d) actuation "
+        "time against sigma, one line per n. (e) The fraction of each point's runs that converged within its "
+        "budget, with its Wilson 95 % interval (points spread along n by sigma). (f) Without perturbations greedy "
+        "stalls: the share of V0 removed before the stall, per run (dots) and median, against the least "
+        "objective any command sequence reaches from the same start.")
     return save(fig, stem, caption)

@@ -18,6 +18,7 @@ from swarmctl.paper import claims as C
 from swarmctl.paper import drawing_control as DC
 from swarmctl.paper import drawing_kinematics as DK
 from swarmctl.paper import drawing_scaling as DS
+from swarmctl.paper import scaling_claims as SC
 from swarmctl.paper.claims import Measurement
 from swarmctl.paper.drawing import Drawn
 from swarmctl.paper.results import Results
@@ -52,6 +53,19 @@ def _variants(variants: dict) -> str:
     """A ``variants=...`` override (JSON is YAML flow syntax)."""
     return "variants=" + json.dumps(variants, separators=(", ", ": "))
 
+
+def _spec_variants(spec: Path, names: Sequence[str]) -> dict:
+    """Some of a spec's variants, as the spec writes them."""
+    import yaml
+
+    variants = yaml.safe_load(spec.read_text())["variants"]
+    return {name: variants[name] for name in names}
+
+
+#: ``reproduce --quick scaling``: a corner of the study (n <= 100), every role, 3 runs per point.
+_QUICK_SCALING = ("fit-n10-s0.05", "fit-n10-s0.1", "fit-n10-s0.2", "fit-n30-s0.05", "fit-n30-s0.1", "fit-n30-s0.2",
+                  "fit-n100-s0.1", "fit-n100-s0.2", "heldout-n50-s0.04", "flat-n10-s3", "flat-n10-s10",
+                  "flat-n100-s3", "flat-n100-s10", "still-n10", "still-n100")
 
 _QUICK_FIG7A: dict[str, dict] = {f"lp_{n}": {"controller": {"rotations": n}} for n in (10, 20, 50, 100, 200, 500)}
 _QUICK_FIG7A["optimal"] = {"controller": {"kind": "optimal"}}
@@ -113,19 +127,25 @@ FIGURES: dict[str, FigureDef] = {f.name: f for f in [
         "fig7d.converge": "with thrust perturbations the shared control brings n > 4 agents (ten) to the origin: "
                           "all runs converge (50 runs, mean and std)",
     }, DC.draw_fig7d, C.check_fig7d, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
-    FigureDef("scaling", "beyond the paper: greedy with thrust perturbations for n = 10 to 100,000",
+    FigureDef("scaling", "beyond the paper: the convergence law of greedy with thrust perturbations in n and sigma",
               SPECS.parent / "scaling.yaml", {
-        "scaling.small": "thrust perturbations let greedy converge for n > 3 agents (section III-G): here every "
-                         "run at n = 10 within the step budget",
-        "scaling.large": "ours: within a fixed budget of steps the fraction of runs that converge falls as n "
-                         "grows (it never rises from one n to the next, and ends below where it starts)",
-        "scaling.linear": "ours: a control step costs O(n): the log-log slope of its wall time above the "
-                          f"smallest swarm's, for n >= {DS.FIT_FROM:,}, is between 0.7 and 1.3",
-    }, DS.draw_scaling, C.check_scaling,
-        quick=Mode((_variants({"n10": {}, "n100": {"swarm": {"n": 100}, "controller": {"tol": 5.0}},
-                               "n1000": {"swarm": {"n": 1000}, "controller": {"tol": 50.0}},
-                               "n10000": {"swarm": {"n": 10000}, "controller": {"tol": 500.0}}}),),
-                   repetitions=3), in_quick=False),
+        "scaling.steps": "ours: the control steps to converge follow a power law in n and sigma over the fit grid: "
+                         f"the n exponent's 95 % interval inside {list(SC.STEPS_N)}, sigma's inside "
+                         f"{list(SC.STEPS_SIGMA)}, every fit point within {SC.FIT_BOUND:.0%} of the law",
+        "scaling.time": "ours: the actuation time to converge follows a power law in n and sigma: the n exponent's "
+                        f"interval inside {list(SC.TIME_N)}, sigma's inside {list(SC.TIME_SIGMA)}, every fit point "
+                        f"within {SC.FIT_BOUND:.0%} of the law",
+        "scaling.heldout": "ours: the laws predict the held-back points (committed before they ran) within "
+                           f"{SC.HELDOUT_BOUND:.0%}, steps and time",
+        "scaling.converged": "thrust perturbations let greedy converge for n > 3 agents (section III-G): every "
+                             "perturbed run, n = 10 to 3,000, converges within its budget",
+        "scaling.flat": f"ours: past sigma = {SC.FLAT_FROM:g} the law is flat (steps and time at the largest sigma "
+                        f"within {SC.FLAT_BOUND:.0%}) and no smaller sigma gives a shorter actuation time",
+        "scaling.still": "ours: without perturbations greedy stalls, at the least objective any command sequence "
+                         "reaches from the start",
+    }, DS.draw_scaling, SC.check_scaling,
+        quick=Mode((_variants(_spec_variants(SPECS.parent / "scaling.yaml", _QUICK_SCALING)),), repetitions=3),
+        in_quick=False),
 ]}
 
 #: Every claim id, in report order.
