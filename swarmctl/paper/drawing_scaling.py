@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from swarmctl.io.summary import median_interval, wilson
 from swarmctl.paper.drawing import T_LABEL, Drawn, panel, save
@@ -80,7 +81,7 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
     perturbed = fit + flat
     sigma_colors = _colors(p.sigma for p in perturbed)
     n_colors = _colors(p.n for p in perturbed)
-    fig = Figure(figsize=(PAGE, 6.2), layout="constrained")
+    fig = Figure(figsize=(PAGE, 6.6), layout="constrained")
     (a, b, c), (d, e, f) = fig.subplots(2, 3)
 
     for ax, quantity in ((a, "steps"), (b, "total_time")):
@@ -89,9 +90,17 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
     for ax, quantity in ((c, "steps"), (d, "total_time")):
         _lines(ax, perturbed, quantity, "sigma", n_colors, laws[quantity])
         _heldout(ax, held, quantity, "sigma", laws[quantity])
-    a.legend(fontsize=8, ncol=2, loc="upper left", handlelength=1.2, columnspacing=0.6)
-    b.legend(handles=b.get_lines()[-2:] if held else [], fontsize=8, loc="lower right")
-    c.legend(fontsize=8, loc="upper right", handlelength=1.2)
+    # One legend per colour scale, outside the panels: sigma's (panels a, b, e) above, n's (c, d) below.
+    by_sigma = [Line2D([], [], color=sigma_colors[s], marker="o", ms=2.8, lw=0.9, label=f"sigma = {s:g}")
+                for s in sorted(sigma_colors)]
+    extra = [Line2D([], [], color="black", ls="--", lw=0.7, label="fitted law")]
+    if held:
+        extra += [Line2D([], [], color=VERMILLION, ls="none", ms=4.5, marker="D", mfc="none",
+                         label="held back: measured"),
+                  Line2D([], [], color=VERMILLION, ls="none", ms=4.5, marker="x", label="held back: predicted")]
+    fig.legend(handles=by_sigma + extra, loc="outside upper center", ncol=6, frameon=False)
+    by_n = [Line2D([], [], color=n_colors[n], marker="o", ms=2.8, lw=0.9, label=f"n = {n:,}") for n in sorted(n_colors)]
+    fig.legend(handles=by_n, loc="outside lower center", ncol=len(by_n), frameon=False)
     for ax, letter in zip((a, b, c, d), "abcd", strict=True):
         panel(ax, letter)
 
@@ -117,11 +126,11 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
         per_n = removed.groupby("n")
         ns = np.array(sorted(removed["n"].unique()))
         f.loglog(ns, per_n["floor"].median().to_numpy(), "s", mfc="none", color="black", ms=6,
-                 label="least reachable V (median)")
+                 label="least reachable")
         f.loglog(ns, per_n["greedy"].median().to_numpy(), "o-", color=GREY, ms=2.8,
-                 label="greedy, sigma = 0 (median)")
+                 label="greedy, sigma = 0")
         f.loglog(removed["n"], removed["greedy"], ".", color=GREY, ms=2, alpha=0.6)
-        f.legend(fontsize=8, loc="lower left")
+        f.legend(loc="lower left")
     f.set_xlabel("agents n")
     f.set_ylabel("1 - V_stall / V0")
     panel(f, "f")
@@ -129,7 +138,8 @@ def draw_scaling(results: Results, stem: Path) -> Drawn:
     steps, time = laws["steps"], laws["total_time"]
     caption = (
         "Beyond the paper: greedy feedback with thrust perturbations (eq. 36) bringing n agents from the sphere of "
-        "radius 5 to the origin (V <= 0.05 n), 10 runs per point. (a) Control steps and (b) actuation time to "
+        f"radius 5 to the origin (V <= 0.05 n), {'/'.join(str(k) for k in sorted({p.runs for p in everything}))} "
+        "runs per point. (a) Control steps and (b) actuation time to "
         "converge against n, one line per sigma: Kaplan-Meier medians (runs that hit their budget censored) with "
         "95 % order-statistic intervals; dashed, the law fitted on the fit grid"
         + (f" ({steps}; {time})" if steps.fitted and time.fitted else "")
