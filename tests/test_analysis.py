@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import EXPERIMENTS, invoke
 
 from swarmctl import theory
 from swarmctl.control import Greedy
@@ -12,6 +13,7 @@ from swarmctl.core.goals import Goal
 from swarmctl.core.swarm import SwarmState
 from swarmctl.sim.loop import simulate
 from swarmctl.sim.stop import StopRule
+from swarmctl.theory.assessment import analyze, verdict
 from swarmctl.theory.meeting import SingularMeetingError
 
 # --- rank of R_v ------------------------------------------------------------------
@@ -228,11 +230,58 @@ def test_planar_shape_errors():
 
 def test_an_infinite_objective_is_not_called_reachable():
     """inf <= 1e-12 * inf held, so a goal at an infinite distance was 'reachable' (issue 20)."""
-    from swarmctl.theory.assessment import analyze
-
     far = SwarmState.create(np.array([[1e300, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.eye(3))
     with np.errstate(over="ignore"):
         report = analyze(far, Goal.origin(3, 3))
     assert report["objective"] == np.inf and report["reachable"] is False
     near = SwarmState.create(np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1.0]]), np.eye(3))
     assert analyze(near, Goal.origin(3, 3))["reachable"] is True
+
+
+# --- what analyze's verdict assumes ----------------------------------------------
+
+
+def _blocks(stdout: str) -> dict[str, str]:
+    """``swarmctl analyze``'s text, one block per variant (a line ``name: n agents in 3D`` starts each)."""
+    blocks: dict[str, list[str]] = {}
+    for line in stdout.splitlines():
+        if not line.startswith(" "):
+            blocks[line.split(":")[0]] = []
+        blocks[next(reversed(blocks))].append(line)
+    return {name: "\n".join(lines) for name, lines in blocks.items()}
+
+
+def test_analyze_says_its_verdict_assumes_no_noise():
+    """Issue 22: the perturbed variant of experiments/perturbation.yaml was called "not reachable by any
+    command sequence", and every run of it converges: the floor is the noise-free model's, and thrust
+    perturbations change the body thrusts every step."""
+    result = invoke("analyze", EXPERIMENTS / "perturbation.yaml")
+    assert result.exit_code == 0, result.output
+    blocks = _blocks(result.stdout)
+    assert set(blocks) == {"unperturbed", "perturbed"}
+    assert "(not reachable by any command sequence)" in blocks["unperturbed"] and "noise" not in blocks["unperturbed"]
+    perturbed = blocks["perturbed"]
+    assert "any command sequence" not in perturbed
+    assert "(not reachable by exact commands without noise)" in perturbed
+    assert "assumes no noise" in perturbed and "noise.thrust_sigma = 0.1" in perturbed
+    assert "may converge even so" in perturbed
+    assert len(perturbed.splitlines()) == 4  # the heading, the ranks, the verdict and one line about the noise
+
+
+def test_verdict_of_a_noisy_run_is_marked_as_the_noise_free_models():
+    state = SwarmState.create(np.array([[1.0, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]]), np.eye(4, 3) + 0.1)
+    goal = Goal.origin(4, 3)
+    exact = analyze(state, goal)
+    assert "noise" not in exact and not exact["reachable"]  # four agents to one point: 12 equations, 9 DOF
+    assert verdict(exact) == [f"objective {exact['objective']:.6g}; least reachable objective "
+                              f"{exact['objective_floor']:.6g} (not reachable by any command sequence)"]
+    perturbed = analyze(state, goal, thrust_sigma=0.1)
+    assert perturbed["noise"] == {"thrust_sigma": 0.1}
+    assert {k: v for k, v in perturbed.items() if k != "noise"} == exact  # the same noise-free analysis
+    lines = verdict(perturbed)
+    assert len(lines) == 2 and "without noise" in lines[0] and "any command sequence" not in lines[0]
+    assert "thrust_sigma = 0.1" in lines[1] and "may converge" in lines[1]
+    reachable = analyze(SwarmState.create(np.eye(3), np.eye(3)), Goal.origin(3, 3), position_sigma=0.02)
+    lines = verdict(reachable)
+    assert reachable["reachable"] and lines[0].endswith("(reachable without noise)")
+    assert "position_sigma = 0.02" in lines[1] and "no promise" in lines[1]

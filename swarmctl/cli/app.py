@@ -325,19 +325,22 @@ def analyze_command(
     space), the number of goal equations, the least objective any command can reach
     (0 when the goal is reachable), the four-agent meeting point of eq. (26), the
     fastest meeting time of two agents, and all pairwise meeting points of a planar
-    swarm (Fig. 2).
+    swarm (Fig. 2). All of it assumes no noise: for a run with noise it says so (thrust
+    perturbations can make an unreachable goal converge).
 
     Example: `swarmctl analyze experiments/meet_mean.yaml`
     """
     from swarmctl.experiment.build import build
     from swarmctl.experiment.loader import load_experiment
-    from swarmctl.theory.assessment import analyze
+    from swarmctl.theory.assessment import analyze, verdict
 
     experiment = load_experiment(_spec_file(spec_path), overrides)
     reports = {}
     for variant, run_spec in experiment.runs:
         problem = build(run_spec)
-        reports[variant or experiment.spec.experiment] = analyze(problem.state, problem.goal)
+        noise = run_spec.noise
+        reports[variant or experiment.spec.experiment] = analyze(problem.state, problem.goal, noise.thrust_sigma,
+                                                                 noise.position_sigma)
     if as_json:
         from .json_output import emit
 
@@ -347,9 +350,8 @@ def analyze_command(
         out.print(f"{name}: {report['n_agents']} agents in {report['dim']}D", markup=False)
         out.print(f"  rank of R_v (eq. 14): {report['rv_rank']}; controllable position DOF: "
                   f"{report['controllable_dof']}; goal equations: {report['goal_equations']}", markup=False)
-        verdict = "reachable" if report["reachable"] else "not reachable by any command sequence"
-        out.print(f"  objective {report['objective']:.6g}; least reachable objective {report['objective_floor']:.6g} "
-                  f"({verdict})", markup=False)
+        for line in verdict(report):
+            out.print(f"  {line}", markup=False)
         if "meeting_point" in report:
             out.print(f"  four-agent meeting point (eq. 26): {report['meeting_point']}", markup=False)
         for key in ("meeting_point_error", "meeting_error"):

@@ -4,6 +4,11 @@
 reachable objective (:func:`~swarmctl.theory.reachability.objective_floor`: zero exactly
 when the goal is reachable; greedy feedback without perturbations stalls there) and the
 meeting points of the paper (``swarmctl analyze``; ``docs/reachability.md``).
+
+All of it is about the noise-free model: exact commands and body thrusts that never change.
+A run with noise is told so (:func:`verdict`): thrust perturbations (eq. 36) change the body
+thrusts every step, and with them the set the floor is taken over, so an unreachable verdict
+does not stop such a run from converging (Fig. 7d's perturbed runs all do).
 """
 
 from __future__ import annotations
@@ -18,8 +23,9 @@ from .linalg import matrix_rank
 from .reachability import controllable_dof, objective_floor, rv_rank
 
 
-def analyze(state: SwarmState, goal: Goal) -> dict:
-    """A report, as plain data: ranks, controllable DOF, the objective floor and meetings."""
+def analyze(state: SwarmState, goal: Goal, thrust_sigma: float = 0.0, position_sigma: float = 0.0) -> dict:
+    """A report, as plain data: ranks, controllable DOF, the objective floor and meetings, with
+    the run's noise (``noise``: its nonzero sigmas) when it has any."""
     n, dim = state.n_agents, state.dim
     w = state.world_thrust()
     floor, _ = objective_floor(state, goal)
@@ -36,6 +42,10 @@ def analyze(state: SwarmState, goal: Goal) -> dict:
         # An infinite objective (or floor) is no evidence of anything: inf <= 1e-12 * inf held.
         "reachable": bool(math.isfinite(objective) and math.isfinite(floor) and floor <= 1e-12 * max(1.0, objective)),
     }
+    noise = {key: float(value) for key, value in (("thrust_sigma", thrust_sigma), ("position_sigma", position_sigma))
+             if value > 0}
+    if noise:
+        report["noise"] = noise
     if dim == 3 and n == 4:
         try:
             report["meeting_point"] = meeting.four_agent_meeting_point(state.positions, w).tolist()
@@ -52,3 +62,27 @@ def analyze(state: SwarmState, goal: Goal) -> dict:
             for i, j, p, t in meeting.pairwise_meeting_points(state.positions, w)
         ]
     return report
+
+
+def verdict(report: dict) -> list[str]:
+    """The objective and the reachability verdict of :func:`analyze`'s report in plain words: one
+    line, and for a run with noise a second saying that the verdict is the noise-free model's."""
+    noise = report.get("noise", {})
+    if report["reachable"]:
+        word = "reachable without noise" if noise else "reachable"
+    else:
+        word = "not reachable by exact commands without noise" if noise else "not reachable by any command sequence"
+    lines = [f"objective {report['objective']:.6g}; least reachable objective {report['objective_floor']:.6g} ({word})"]
+    if not noise:
+        return lines
+    causes = []
+    if "thrust_sigma" in noise:
+        causes.append(f"thrust perturbations (noise.thrust_sigma = {noise['thrust_sigma']:g}, eq. 36) change the "
+                      "body thrusts every step, and with them what the commands can reach")
+    if "position_sigma" in noise:
+        causes.append(f"position noise (noise.position_sigma = {noise['position_sigma']:g}) moves the agents at "
+                      "random every step")
+    outcome = ("the noise-free verdict is no promise that this run converges" if report["reachable"]
+               else "the noise-free verdict does not apply to this run, which may converge even so")
+    lines.append("this analysis assumes no noise, but " + " and ".join(causes) + f": {outcome}")
+    return lines
