@@ -17,7 +17,7 @@ import pandas as pd
 import pytest
 from helpers import invoke, plan_keys
 
-from swarmctl.paper.registry import CLAIMS, FIGURES, QUICK_CLAIMS, figure_names
+from swarmctl.paper.registry import CLAIMS, COMBINED, FIGURES, QUICK_CLAIMS, figure_names
 from swarmctl.paper.reproduce import redraw, reproduce
 from swarmctl.paper.style import COLUMN, PAGE, PNG_DPI
 
@@ -96,7 +96,7 @@ def test_report_markdown_has_a_row_per_claim_with_working_links(quick):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", QUICK_FIGURES)
+@pytest.mark.parametrize("name", QUICK_FIGURES + list(COMBINED))
 def test_figure_files_exist_and_are_not_trivial(quick, name):
     png, pdf = quick.out_dir / "figures" / f"{name}.png", quick.out_dir / "figures" / f"{name}.pdf"
     assert sorted(quick.figures[name]) == sorted([png, pdf])
@@ -193,6 +193,33 @@ def test_a_subset_keeps_the_other_figures_and_each_mode(tmp_path):
     assert [c.figure for c in redraw(tmp_path, ["fig3"]).claims] == ["fig3", "fig3"]
 
 
+@pytest.mark.slow
+def test_a_combined_figure_is_drawn_once_all_its_panels_ran(tmp_path):
+    """fig6 is drawn from fig6ab's and fig6cd's results (nothing runs for it): with only fig6cd's
+    the report says why it is missing; once fig6ab ran too it is drawn; a later reproduce of
+    another figure keeps it as it is."""
+    first = reproduce(["fig6cd"], quick=True, out_dir=tmp_path)
+    assert list(first.skipped) == ["fig6"] and "holds none of fig6ab" in first.skipped["fig6"]
+    assert "fig6" not in first.figures and not (tmp_path / "figures" / "fig6.png").exists()
+    assert "fig6 is not drawn: it is drawn from the results of fig6ab, fig6cd" in (tmp_path / "report.md").read_text()
+    entry = json.loads((tmp_path / "report.json").read_text())["figures"]["fig6"]
+    assert entry["panels"] == ["fig6ab", "fig6cd"] and "fig6ab" in entry["skipped"] and entry["paths"] == []
+    second = reproduce(["fig6ab"], quick=True, out_dir=tmp_path)
+    png = tmp_path / "figures" / "fig6.png"
+    assert second.skipped == {} and second.updated == ["fig6ab", "fig6"] and png.is_file()
+    assert second.captions["fig6"].startswith("Fig. 6: ")
+    assert "## fig6: Fig. 6 as in the paper, panels a-d (from fig6ab and fig6cd) (quick)" in second.path.read_text()
+    drawn_at = png.stat().st_mtime_ns
+    third = reproduce(["fig3"], quick=True, out_dir=tmp_path)
+    assert third.updated == ["fig3"] and png.stat().st_mtime_ns == drawn_at
+    assert third.figures["fig6"] == second.figures["fig6"] and third.captions["fig6"] == second.captions["fig6"]
+    data = json.loads((tmp_path / "report.json").read_text())
+    assert list(data["figures"]) == ["fig3", "fig6ab", "fig6cd", "fig6"] and data["figures"]["fig6"]["mode"] == "quick"
+    # Its panels in different modes: the mode says so.
+    fourth = reproduce(["fig6cd"], quick=False, out_dir=tmp_path)
+    assert "## fig6: Fig. 6 as in the paper, panels a-d (from fig6ab and fig6cd) (mixed)" in fourth.path.read_text()
+
+
 def test_unknown_figure_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError) as info:
         reproduce(["fig2", "fig99"], quick=True, out_dir=tmp_path)
@@ -213,6 +240,9 @@ def test_figure_names_keep_registry_order():
     assert figure_names(None, quick=True) == QUICK_FIGURES and "scaling" not in QUICK_FIGURES
     assert figure_names(["scaling"], quick=True) == ["scaling"]
     assert figure_names(["fig7d", "fig2"]) == ["fig2", "fig7d"]
+    assert figure_names(["fig7", "fig3"]) == ["fig3", "fig7a", "fig7b", "fig7c", "fig7d"]  # a combined one: its panels
+    with pytest.raises(ValueError, match=r"fig6, fig7: all of its panels"):
+        figure_names(["fig8"])
 
 
 def test_every_figure_has_a_spec_and_claims():

@@ -17,7 +17,8 @@ from .paths import create_output_dir, output_dir
 @app.command()
 def reproduce(
     figures: Annotated[list[str] | None, typer.Argument(metavar="[FIGURE]...", help="Figures to reproduce "
-                                                           "(default: all), e.g. fig3 fig7d.", show_default=False)]
+                                                           "(default: all), e.g. fig3 fig7d; fig6 or fig7: all of "
+                                                           "its panels.", show_default=False)]
     = None,
     quick: Annotated[bool, typer.Option("--quick", help="Fewer Monte Carlo runs and a smaller N grid (CI).")] = False,
     out_dir: Annotated[str | None, typer.Option("--out", help="Output directory [default: results/paper].",
@@ -30,8 +31,9 @@ def reproduce(
     and check each of the paper's claims against the measured value.
 
     Writes `OUT/<figure>/` (the same outputs as `swarmctl run`), the figures as PNG and
-    PDF, and `OUT/report.md` with one row per claim (figures not named keep their rows from
-    earlier runs into OUT, each with its own mode). Exit code 1 if a claim of these figures fails.
+    PDF (Figs. 6 and 7 also as the paper lays them out, once all of their panels ran), and
+    `OUT/report.md` with one row per claim (figures not named keep their rows from earlier
+    runs into OUT, each with its own mode). Exit code 1 if a claim of these figures fails.
 
     Example: `swarmctl reproduce --quick`
     """

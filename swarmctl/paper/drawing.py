@@ -23,17 +23,19 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from swarmctl.io.summary import BAND, band_of
+from swarmctl.paper.layout3d import PANEL_GID, fit_3d, renderer
 from swarmctl.paper.style import AGENT_COLORS, BLUE, GREEN, GREY, PNG_DPI, VERMILLION
 
 T_LABEL = "actuation time t (time units)"
 V_LABEL = "objective V (length units$^2$)"
 LEN = "(length units)"
+#: The mark of a panel beyond the paper's, beside the paper's panel of that letter: (a′).
+PRIME = "\u2032"
 
 #: Colours and labels of the methods compared in Fig. 6b and 7 (never agent colours);
 #: line styles differ too, so that the figures read in grey print.
@@ -68,6 +70,8 @@ def agent_name(i: int) -> str:
 
 
 def save(fig: Figure, stem: Path, caption: str) -> Drawn:
+    """Write ``fig`` as ``stem``.png and .pdf, its 3D panels first fitted to their room (:func:`fit_3d`)."""
+    fit_3d(fig)
     stem.parent.mkdir(parents=True, exist_ok=True)
     paths = [stem.with_suffix(".png"), stem.with_suffix(".pdf")]
     fig.savefig(paths[0], dpi=PNG_DPI)
@@ -76,9 +80,12 @@ def save(fig: Figure, stem: Path, caption: str) -> Drawn:
 
 
 def panel(ax, letter: str) -> None:
-    """The panel's letter, ``(a)``, above its top left corner (in place of a title)."""
+    """The panel's letter, ``(a)``, above its top left corner (in place of a title); a 3D panel's
+    is moved above its drawing by :func:`fit_3d`. A panel the paper does not have, beside the
+    paper's panel ``a``, is ``a'`` (drawn ``(a′)``)."""
     put = ax.text2D if hasattr(ax, "text2D") else ax.text
-    put(0.0, 1.02, f"({letter})", transform=ax.transAxes, ha="left", va="bottom", fontweight="bold")
+    put(0.0, 1.02, "(" + letter.replace("'", PRIME) + ")", transform=ax.transAxes, ha="left", va="bottom",
+        fontweight="bold", gid=PANEL_GID)
 
 
 def figure_legend(fig: Figure, handles: list, ncol: int) -> None:
@@ -89,13 +96,6 @@ def figure_legend(fig: Figure, handles: list, ncol: int) -> None:
 def legend_above(ax, ncol: int = 1, **kwargs) -> None:
     """The axes' legend just above it, outside the data."""
     ax.legend(loc="lower left", bbox_to_anchor=(0.0, 1.08), ncol=ncol, frameon=False, borderaxespad=0.0, **kwargs)
-
-
-def renderer(fig: Figure):
-    """A renderer for ``fig`` (an Agg canvas), after laying the figure out once."""
-    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)  # it attaches itself
-    canvas.draw()
-    return canvas.get_renderer()
 
 
 #: Where :func:`place_labels` tries a label, in points from its point: right-up first.

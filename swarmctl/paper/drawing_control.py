@@ -1,8 +1,8 @@
-"""Figs. 5-7: controllers that bring agents to goals (paper sections III-D to IV).
+"""Figs. 5 and 6: controllers that bring agents to goals (paper sections III-D to III-F).
 
 Fig. 5: open-loop LP plans (eq. 27); Fig. 6: greedy feedback (eq. 31, 33) to goals and to
-a meeting (eq. 26); Fig. 7: LP path length against N, the feedback methods compared, and
-Monte Carlo runs with noise and perturbations (eq. 36).
+a meeting (eq. 26), as its two rows (fig6ab, fig6cd) and as the paper lays it out (fig6).
+The objective panels are shared with Fig. 7 (:mod:`swarmctl.paper.drawing_fig7`).
 """
 
 from __future__ import annotations
@@ -12,10 +12,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator
 
 from swarmctl.paper.drawing import (
-    BAND,
     LEN,
     METHOD_STYLE,
     T_LABEL,
@@ -30,14 +28,12 @@ from swarmctl.paper.drawing import (
     label_3d,
     legend_above,
     marker_handles,
-    median_band,
     panel,
     paths_3d,
-    plain_log_ticks,
     save,
 )
-from swarmctl.paper.results import Results, converged_times, lp_complete, lp_table, meeting_point, resample
-from swarmctl.paper.style import PAGE, VERMILLION, styled
+from swarmctl.paper.results import Results, meeting_point
+from swarmctl.paper.style import PAGE, styled
 
 
 @styled
@@ -94,7 +90,7 @@ def draw_fig5(results: Results, stem: Path) -> Drawn:
     return save(fig, stem, caption)
 
 
-def _objective_axes(ax, tol: float, tol_label: str = "tol") -> None:
+def objective_axes(ax, tol: float, tol_label: str = "tol") -> None:
     ax.axhline(tol, color="0.5", lw=0.8, ls=":", label=tol_label)
     ax.set_xlabel(T_LABEL)
     ax.set_ylabel(V_LABEL)
@@ -103,21 +99,27 @@ def _objective_axes(ax, tol: float, tol_label: str = "tol") -> None:
     legend_above(ax, ncol=2)
 
 
-def _objective_panel(ax, results: Results, curves: list[tuple[str, dict]]) -> None:
+def objective_panel(ax, results: Results, curves: list[tuple[str, dict]]) -> None:
     """The objective against time of the runs ``(run key, style)``, with the first one's tol."""
     for key, style in curves:
         t, v = results.curve(key)
         ax.semilogy(t, v, color=style["color"], ls=style["ls"], lw=1.4, label=style["label"])
-    _objective_axes(ax, float(results.task(curves[0][0]).spec.controller.tol))
+    objective_axes(ax, float(results.task(curves[0][0]).spec.controller.tol))
 
 
-@styled
-def draw_fig6ab(results: Results, stem: Path) -> Drawn:
+# Fig. 6 is two rows, each a 3D panel of paths and the objective beside it: the row a-b
+# (three agents to goals) and the row c-d (four agents meet). Each row is drawn into a
+# (sub)figure, so that its own file (fig6ab, fig6cd) and the paper's layout (fig6) are the
+# same drawing; each function returns its panels' sentences of the caption.
+
+_FIG6_METHOD = "Greedy feedback (eq. 33 with the step of eq. 31)"
+
+
+def _fig6ab_row(fig, results: Results) -> tuple[str, str]:
     """(a) three agents to goals by exact greedy feedback; (b) the objective, exact and Nelder-Mead."""
     run = results.run("exact")
     key = run.run_key
     pos, goals = results.positions(key), results.goal_points(key)
-    fig = Figure(figsize=(PAGE, 3.0), layout="constrained")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     paths_3d(ax, pos)
     goals_3d(ax, goals)
@@ -128,26 +130,22 @@ def draw_fig6ab(results: Results, stem: Path) -> Drawn:
         ax.set_xticks([float(np.round(np.mean(ax.get_xlim())))])
     panel(ax, "a")
     right = fig.add_subplot(1, 2, 2)
-    _objective_panel(right, results, [(results.run(v).run_key, METHOD_STYLE[v]) for v in ("exact", "nelder_mead")
-                                      if v in set(results.runs["variant"])])
+    objective_panel(right, results, [(results.run(v).run_key, METHOD_STYLE[v]) for v in ("exact", "nelder_mead")
+                                     if v in set(results.runs["variant"])])
     panel(right, "b")
     figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(), ncol=5)
-    caption = (
-        f"Fig. 6a-b: greedy feedback (eq. 33 with the step of eq. 31). (a) Three agents reach arbitrary goal "
-        f"locations (green rings) simultaneously, in {int(run.steps)} steps; coloured lines are their paths. "
-        "(b) The objective against actuation time decreases monotonically: the exact greedy rotation (Wahba's "
-        "problem) and the reference Nelder-Mead search.")
-    return save(fig, stem, caption)
+    return (f"(a) Three agents reach arbitrary goal locations (green rings) simultaneously, in {int(run.steps)} "
+            "steps; coloured lines are their paths.",
+            "(b) The objective against actuation time decreases monotonically: the exact greedy rotation (Wahba's "
+            "problem) and the reference Nelder-Mead search.")
 
 
-@styled
-def draw_fig6cd(results: Results, stem: Path) -> Drawn:
+def _fig6cd_row(fig, results: Results) -> tuple[str, str]:
     """(c) four agents meet at their running mean, at eq. (26)'s point; (d) the objective."""
     run = results.run()
     key = run.run_key
     pos = results.positions(key)
     meet = meeting_point(results, key)
-    fig = Figure(figsize=(PAGE, 3.0), layout="constrained")
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     paths_3d(ax, pos)
     ax.scatter(*meet, s=110, marker="*", color="white", edgecolor="black", linewidth=0.7, depthshade=False, zorder=5)
@@ -156,182 +154,37 @@ def draw_fig6cd(results: Results, stem: Path) -> Drawn:
     auto_view(ax, pos.reshape(-1, 3))
     panel(ax, "c")
     right = fig.add_subplot(1, 2, 2)
-    _objective_panel(right, results, [(key, METHOD_STYLE["exact"])])
+    objective_panel(right, results, [(key, METHOD_STYLE["exact"])])
     panel(right, "d")
     figure_legend(fig, agent_handles(pos.shape[1]) + marker_handles(goal=False) + [
         Line2D([], [], ls="", marker="*", color="white", markeredgecolor="black", markersize=9,
                label="meeting point, eq. (26)")], ncol=6)
-    caption = (
-        f"Fig. 6c-d: greedy feedback, four agents move towards their running mean until they meet "
-        f"({int(run.steps)} steps). (c) Their paths and the unique meeting point of eq. (26) (star). (d) The "
-        "spread V = 1/2 sum_i |x_i - mean(x)|^2 against actuation time decreases monotonically.")
-    return save(fig, stem, caption)
+    return (f"(c) Four agents move towards their running mean until they meet ({int(run.steps)} steps): their paths "
+            "and the unique meeting point of eq. (26) (star).",
+            "(d) The spread V = 1/2 sum_i |x_i - mean(x)|^2 against actuation time decreases monotonically.")
 
 
 @styled
-def draw_fig7a(results: Results, stem: Path) -> Drawn:
-    """LP path length vs N for one problem (left) and relative to T* over problems (right)."""
-    lp = lp_table(results)
-    fig = Figure(figsize=(PAGE, 2.8), layout="constrained")
-    left, right = fig.subplots(1, 2)
-    first = lp[lp["repetition"] == lp["repetition"].min()]
-    feasible = first[first["feasible"]]
-    left.semilogx(feasible["N"], feasible["plan_duration"], "o-", color="black", ms=3.5,
-                  label="LP(N), total path length")
-    bad = first[~first["feasible"]]
-    if len(bad):
-        left.semilogx(bad["N"], np.full(len(bad), feasible["plan_duration"].max()), "x", color=VERMILLION, ms=6,
-                      label="LP infeasible")
-    t_star = float(first["optimal_time"].iloc[0])
-    left.axhline(t_star, color=VERMILLION, ls="--", lw=1.0, label=f"T* = {t_star:.4g} (minimum time)")
-    left.set_xlabel("number N of candidate rotations")
-    left.set_ylabel(f"total path length {LEN}")
-    left.grid(alpha=0.3)
-    left.legend(loc="upper right")
-    panel(left, "a")
-    ok = lp[lp["feasible"]]
-    problems = lp["repetition"].nunique()
-    for _, group in ok.groupby("repetition"):
-        right.loglog(group["N"], (100.0 * (group["time_ratio"] - 1.0)).clip(lower=1e-6), color="0.65", lw=0.7)
-    right.plot([], [], color="0.65", lw=0.7, label=f"each of the {problems} problems, where feasible")
-    complete = lp_complete(lp)  # the problems the claims average over
-    mean = 100.0 * (complete.mean(axis=0) - 1.0)
-    right.loglog(mean.index, mean.to_numpy(), "o-", color="black", lw=1.4, ms=3.5,
-                 label=f"mean over the {len(complete)} problems feasible at every N shown")
-    if 200 in mean.index:
-        right.annotate(f"N = 200: {mean.loc[200]:.2g} % above T*", (200, mean.loc[200]), xytext=(-20, -22),
-                       textcoords="offset points", ha="right", arrowprops={"arrowstyle": "-", "color": "0.4",
-                                                                           "lw": 0.6})
-    right.set_xlabel("number N of candidate rotations")
-    right.set_ylabel("LP(N) path length above T* (%)")
-    for ax in (left, right):
-        plain_log_ticks(ax)
-    right.grid(alpha=0.3)
-    legend_above(right)
-    panel(right, "b")
-    infeasible = lp[~lp["feasible"]].groupby("N").size()
-    caption = (
-        "Fig. 7a: open-loop LP path length against the number N of candidate rotations. (a) One problem: the "
-        "total path length of the LP plan decreases monotonically with N towards the minimum time T* = s1 + s2 - "
-        "sign(det S) s3 (dashed). (b) How far above T* every problem's LP plan is (log scale; grey: each of the "
-        f"{problems} problems where its LP is feasible; black: the mean over the {len(complete)} problems whose LP "
-        "is feasible at every N drawn, the set the claims are checked on)"
-        + (". LP infeasible: " + ", ".join(f"N = {n} on {c} of {problems}" for n, c in infeasible.items())
-           if len(infeasible) else "") + ".")
-    return save(fig, stem, caption)
-
-
-@styled
-def draw_fig7b(results: Results, stem: Path) -> Drawn:
-    """Objective vs time of the three feedback methods on one problem; times to converge over problems."""
-    methods = [m for m in ("random", "lp_select", "greedy") if m in set(results.runs["variant"])]
-    fig = Figure(figsize=(PAGE, 2.8), layout="constrained")
-    left, right = fig.subplots(1, 2)
-    _objective_panel(left, results, [(results.run(m).run_key, METHOD_STYLE[m]) for m in methods])
-    panel(left, "a")
-    times = converged_times(results, methods)
-    both = times.dropna()
-    jitter = np.random.default_rng(0).uniform(-0.12, 0.12, len(both))  # one offset per problem, for legibility
-    for j, (_, row) in enumerate(both.iterrows()):
-        right.plot(np.arange(len(methods)) + jitter[j], row.to_numpy(), color="0.8", lw=0.5, zorder=0)
-    for x, m in enumerate(methods):
-        y = both[m].to_numpy()
-        right.scatter(x + jitter, y, color=METHOD_STYLE[m]["color"], alpha=0.8, s=12, lw=0, zorder=2)
-        right.hlines(y.mean() if len(y) else np.nan, x - 0.3, x + 0.3, color=METHOD_STYLE[m]["color"], lw=2,
-                     zorder=3)
-    right.set_xticks(range(len(methods)), [METHOD_STYLE[m]["label"] for m in methods])
-    right.set_xlim(-0.5, len(methods) - 0.5)
-    right.set_ylabel("actuation time to converge (time units)")
-    right.grid(alpha=0.3, axis="y")
-    panel(right, "b")
-    caption = (
-        "Fig. 7b: feedback control of three agents with (i) random rotations, (ii) the rotations selected by "
-        "linear programming and (iii) greedy optimal rotations. (a) The objective against actuation time on one "
-        f"problem. (b) The actuation time to converge on each of the {len(both)} of {len(times)} problems on "
-        "which all three methods converge (dots, joined per problem; bars: the means).")
-    return save(fig, stem, caption)
-
-
-def _mc_panel(ax, results: Results, variants: list[str]) -> list[str]:
-    """The objective of the variants' runs, median and 10-90 % band; what was drawn, in words."""
-    keys = {v: list(results.select(v)["run_key"]) for v in variants}
-    tol = float(results.task(keys[variants[0]][0]).spec.controller.tol)
-    grid = np.linspace(0.0, max(results.curve(k)[0][-1] for ks in keys.values() for k in ks), 600)
-    words = []
-    for v in variants:
-        values = resample(results, keys[v], grid)
-        style = METHOD_STYLE[v]
-        deterministic = np.allclose(values, values[0], rtol=1e-12, atol=0)
-        if deterministic:  # every repetition is the same run: draw it once, and where it stopped
-            run = results.select(v).iloc[0]
-            t, vv = results.curve(run.run_key)
-            ax.semilogy(t, vv, color=style["color"], lw=1.4, label=f"{style['label']} (deterministic)")
-            ax.semilogy([t[-1], grid[-1]], [vv[-1], vv[-1]], color=style["color"], lw=0.8, ls=":")
-            ax.plot(t[-1], vv[-1], "X", color=style["color"], ms=6, mec="black", mew=0.5)
-            stop = "converges" if run.status == "converged" else run.status
-            words.append(f"{style['label']}: every run is the same deterministic run (line), which {stop} at "
-                         f"t = {t[-1]:.3g} (cross), V = {vv[-1]:.3g}")
-        else:
-            median_band(ax, grid, values, style, label=f"{style['label']}: median of {len(keys[v])} runs")
-            words.append(f"{style['label']}: the median over {len(keys[v])} runs (line) and the "
-                         f"{100 * BAND[0]:g}-{100 * BAND[1]:g} % quantile band (shaded)")
-    _objective_axes(ax, tol, f"tol = {tol:g}")
-    return words
-
-
-def _time_hist(ax, results: Results, variants: list[str]) -> None:
-    for v in variants:
-        runs = results.select(v)
-        done = runs[runs["status"] == "converged"]["total_time"].to_numpy()
-        style = METHOD_STYLE[v]
-        if len(done) and np.ptp(done) < 1e-9:
-            ax.axvline(done[0], color=style["color"], lw=1.4, label=f"{style['label']}: {done[0]:.4g}")
-        elif len(done):
-            ax.hist(done, bins=min(15, max(5, len(done) // 3)), color=style["color"], alpha=0.5,
-                    label=f"{style['label']}:\n{len(done)}/{len(runs)} converged, mean {done.mean():.4g}")
-        else:
-            ax.plot([], [], color=style["color"], label=f"{style['label']}: none of {len(runs)} converged")
-    ax.set_xlabel("actuation time to converge (time units)")
-    ax.set_ylabel("runs")
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.grid(alpha=0.3)
-    legend_above(ax)
-
-
-def _monte_carlo_figure(results: Results, stem: Path, variants: list[str], histogram: list[str],
-                        caption: str) -> Drawn:
-    """Objective median and band of the variants (left) beside a histogram of times to converge."""
+def draw_fig6ab(results: Results, stem: Path) -> Drawn:
+    """Fig. 6a-b alone: three agents to goals and their objective."""
     fig = Figure(figsize=(PAGE, 3.0), layout="constrained")
-    left, right = fig.subplots(1, 2, width_ratios=[1.5, 1])
-    words = _mc_panel(left, results, variants)
-    panel(left, "a")
-    _time_hist(right, results, histogram)
-    panel(right, "b")
-    return save(fig, stem, caption.format(objective="; ".join(words)))
+    words = _fig6ab_row(fig, results)
+    return save(fig, stem, f"Fig. 6a-b: {_FIG6_METHOD.lower()}. " + " ".join(words))
 
 
 @styled
-def draw_fig7c(results: Results, stem: Path) -> Drawn:
-    """Greedy with and without position noise: objective median and 10-90 % band; times to converge."""
-    sigma = results.task(results.run("noisy").run_key).spec.noise.position_sigma
-    return _monte_carlo_figure(
-        results, stem, ["noiseless", "noisy"], ["noiseless", "noisy"],
-        "Fig. 7c: greedy feedback for three agents from the same initial conditions, with and without position "
-        f"noise (sigma = {sigma:g} per coordinate and step). (a) The objective against actuation time: "
-        "{objective}. The paper draws the mean and standard deviation; on this log axis the mean is dominated by "
-        "the runs not yet converged and the mean - std is negative, so the median and quantiles are drawn. "
-        "(b) Histogram of the actuation time to converge.")
+def draw_fig6cd(results: Results, stem: Path) -> Drawn:
+    """Fig. 6c-d alone: four agents meet, and their spread."""
+    fig = Figure(figsize=(PAGE, 3.0), layout="constrained")
+    words = _fig6cd_row(fig, results)
+    return save(fig, stem, f"Fig. 6c-d: {_FIG6_METHOD.lower()}. " + " ".join(words))
 
 
 @styled
-def draw_fig7d(results: Results, stem: Path) -> Drawn:
-    """Ten agents to the origin with and without thrust perturbations."""
-    sigma = results.task(results.run("perturbed").run_key).spec.noise.thrust_sigma
-    n = int(results.run("perturbed").n_agents)
-    return _monte_carlo_figure(
-        results, stem, ["unperturbed", "perturbed"], ["perturbed"],
-        f"Fig. 7d: {n} agents to the origin by greedy feedback from the same initial conditions, with and without "
-        f"thrust perturbations (eq. 36, sigma = {sigma:g}). (a) The objective against actuation time: "
-        "{objective}. Without perturbations greedy control is trapped in a local minimum. The paper draws the "
-        "mean and standard deviation; on this log axis the median and quantiles are drawn instead. (b) Histogram "
-        "of the actuation time to converge with perturbations.")
+def draw_fig6(panels: dict[str, Results], stem: Path) -> Drawn:
+    """Fig. 6 as the paper lays it out, panels a-d, from the results of fig6ab and fig6cd."""
+    fig = Figure(figsize=(PAGE, 6.0), layout="constrained")
+    top, bottom = fig.subfigures(2, 1, squeeze=False)[:, 0]
+    words = _fig6ab_row(top, panels["fig6ab"]) + _fig6cd_row(bottom, panels["fig6cd"])
+    return save(fig, stem, f"Fig. 6: {_FIG6_METHOD.lower()}, three agents to goals (a, b) and four agents to "
+                           "their meeting point (c, d). " + " ".join(words))

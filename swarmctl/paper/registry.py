@@ -1,8 +1,10 @@
-"""The registry of the paper's figures: one :class:`FigureDef` per figure panel.
+"""The registry of the paper's figures: one :class:`FigureDef` per figure panel, and the
+figures the paper lays out from several of them (:class:`CombinedDef`: Figs. 6 and 7).
 
 Each entry names its spec under ``experiments/paper/``, how ``--quick`` shrinks it (fewer
 Monte Carlo runs, a smaller N grid), the claims it checks (the paper's statements; ours
-are marked), the function that draws it and the function that measures its claims.
+are marked), the function that draws it and the function that measures its claims. A
+combined figure runs nothing: it is drawn from its panels' results once all of them exist.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from swarmctl.core.errors import BadInput
 from swarmctl.experiment import shipped
 from swarmctl.paper import claims as C
 from swarmctl.paper import drawing_control as DC
+from swarmctl.paper import drawing_fig7 as D7
 from swarmctl.paper import drawing_kinematics as DK
 from swarmctl.paper import drawing_scaling as DS
 from swarmctl.paper.claims import Measurement
@@ -97,22 +100,22 @@ FIGURES: dict[str, FigureDef] = {f.name: f for f in [
         "fig7a.flat": "the total path length has little change when N >= 200 (here: < 5 % to the largest N)",
         "fig7a.above_tstar": "ours: no LP plan is shorter than the minimum time T* = s1 + s2 - sign(det S) s3",
         "fig7a.lp200": "ours: LP(200) / T*, how far the paper's N = 200 is from the optimum",
-    }, DC.draw_fig7a, C.check_fig7a, full=Mode(repetitions=20),
+    }, D7.draw_fig7a, C.check_fig7a, full=Mode(repetitions=20),
         quick=Mode((_variants(_QUICK_FIG7A),), repetitions=5)),
     _fig("fig7b", "random vs LP-selected vs greedy feedback", {
         "fig7b.competitive": "methods (ii) LP-selected and (iii) greedy have competitive performance "
                              "(here: mean time within a factor 1.5)",
         "fig7b.random_twice": "method (i) random takes about twice as long to converge (here: 1.5 to 2.5 x greedy)",
-    }, DC.draw_fig7b, C.check_fig7b, full=Mode(repetitions=30), quick=Mode(repetitions=4)),
+    }, D7.draw_fig7b, C.check_fig7b, full=Mode(repetitions=30), quick=Mode(repetitions=4)),
     _fig("fig7c", "greedy with and without position noise", {
         "fig7c.noise": "position noise slows greedy control down but does not prevent convergence "
                        "(50 runs, mean and std)",
-    }, DC.draw_fig7c, C.check_fig7c, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
+    }, D7.draw_fig7c, C.check_fig7c, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
     _fig("fig7d", "ten agents with and without thrust perturbations", {
         "fig7d.stall": "without perturbations greedy control gets trapped in a local minimum",
         "fig7d.converge": "with thrust perturbations the shared control brings n > 4 agents (ten) to the origin: "
                           "all runs converge (50 runs, mean and std)",
-    }, DC.draw_fig7d, C.check_fig7d, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
+    }, D7.draw_fig7d, C.check_fig7d, full=Mode(repetitions=50), quick=Mode(repetitions=10)),
     FigureDef("scaling", "beyond the paper: greedy with thrust perturbations for n = 10 to 100,000",
               SPECS.parent / "scaling.yaml", {
         "scaling.small": "thrust perturbations let greedy converge for n > 3 agents (section III-G): here every "
@@ -134,14 +137,48 @@ CLAIMS: list[str] = [claim for f in FIGURES.values() for claim in f.claims]
 QUICK_CLAIMS: list[str] = [claim for f in FIGURES.values() if f.in_quick for claim in f.claims]
 
 
+@dataclass(frozen=True)
+class CombinedDef:
+    """A figure as the paper lays it out, drawn from the results of several :class:`FigureDef`."""
+
+    name: str
+    title: str
+    panels: tuple[str, ...]  # the FIGURES it is drawn from, in the paper's panel order
+    draw: Callable[[dict[str, Results], Path], Drawn]  # panel name -> its results
+
+
+COMBINED: dict[str, CombinedDef] = {c.name: c for c in [
+    CombinedDef("fig6", "Fig. 6 as in the paper, panels a-d (from fig6ab and fig6cd)", ("fig6ab", "fig6cd"),
+                DC.draw_fig6),
+    CombinedDef("fig7", "Fig. 7 as in the paper, panels a-d (from fig7a to fig7d)",
+                ("fig7a", "fig7b", "fig7c", "fig7d"), D7.draw_fig7),
+]}
+
+
+def report_order() -> list[str]:
+    """Every figure and combined figure in the order the report lists them: each combined one
+    after the last of its panels."""
+    order = []
+    for name in FIGURES:
+        order.append(name)
+        order += [c.name for c in COMBINED.values() if c.panels[-1] == name]
+    return order
+
+
+def title_of(name: str) -> str:
+    return FIGURES[name].title if name in FIGURES else COMBINED[name].title
+
+
 def figure_names(names: Sequence[str] | None, quick: bool = False) -> list[str]:
     """The figures to work on, in registry order (every one, or with ``quick`` those in the
-    quick set, when none is named); BadInput naming unknown ones."""
+    quick set, when none is named; a combined figure's name stands for its panels); BadInput
+    naming unknown ones."""
     if not names:
         return [name for name, fig in FIGURES.items() if fig.in_quick or not quick]
-    unknown = [n for n in names if n not in FIGURES]
+    unknown = [n for n in names if n not in FIGURES and n not in COMBINED]
     if unknown:
         raise BadInput(f"unknown figure{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
-                       f"expected one of: {', '.join(FIGURES)}")
-    return [n for n in FIGURES if n in set(names)]
+                       f"expected one of: {', '.join(FIGURES)} (or {', '.join(COMBINED)}: all of its panels)")
+    wanted = {panel for n in names for panel in (COMBINED[n].panels if n in COMBINED else (n,))}
+    return [n for n in FIGURES if n in wanted]
 

@@ -8,7 +8,9 @@ captions.md, beside report.md, for the paper.
 One report per directory, over every figure it holds results of: a run of some figures
 (``reproduce fig3``, ``figures`` of a subset) replaces their entries and keeps the others,
 read back from report.json. Each figure's mode (full or ``--quick``) is its own, recorded
-in report.json and shown in report.md.
+in report.json and shown in report.md. The combined figures (Figs. 6 and 7 as the paper lays
+them out) have no claims of their own: they are listed with their captions, their mode is
+that of their panels ("mixed" when these differ), and one that could not be drawn says why.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from swarmctl.paper.claims import Claim
-from swarmctl.paper.registry import FIGURES
+from swarmctl.paper.registry import COMBINED, FIGURES, report_order, title_of
 
 _MODE = {True: "quick", False: "full", None: "unknown"}
 T = TypeVar("T")
@@ -41,6 +43,7 @@ class PaperReport:
     timings: dict[str, float] = field(default_factory=dict)  # figure -> its runs' simulation seconds (summed)
     errors: dict[str, str] = field(default_factory=dict)  # figure -> traceback of a draw or check
     updated: list[str] = field(default_factory=list)  # the figures this reproduce (or redraw) worked on
+    skipped: dict[str, str] = field(default_factory=dict)  # combined figure -> why it is not drawn
 
     @property
     def quick(self) -> bool | None:
@@ -95,6 +98,14 @@ def _cell(text: str) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
+def mode_of(report: PaperReport, name: str) -> str:
+    """A figure's mode in words; a combined figure's is its panels' ("mixed" when they differ)."""
+    if name not in COMBINED:
+        return _MODE[report.modes.get(name)]
+    modes = {_MODE[report.modes.get(p)] for p in COMBINED[name].panels}
+    return modes.pop() if len(modes) == 1 else "mixed"
+
+
 def _mode_words(report: PaperReport) -> str:
     if report.quick is not None or not report.modes:
         return {True: "quick (`--quick`)", False: "full", None: "unknown"}[report.quick] + " for every figure"
@@ -135,11 +146,13 @@ def write_report(report: PaperReport) -> Path:
     for name, paths in report.figures.items():
         png = [p for p in paths if p.suffix == ".png"]
         if png:
-            lines += [f"## {name}: {FIGURES[name].title} ({_MODE[report.modes.get(name)]})", "",
+            lines += [f"## {name}: {title_of(name)} ({mode_of(report, name)})", "",
                       (f"![{name}](figures/{png[0].name}) "
                       f"([pdf](figures/{png[0].with_suffix('.pdf').name}))"), ""]
             if name in report.captions:
                 lines += [report.captions[name], ""]
+    for name, why in report.skipped.items():
+        lines += [f"## {name}: {title_of(name)}", "", f"{name} is {why}.", ""]
     for name, error in report.errors.items():
         lines += [f"## {name}: error", "", "```", error.strip(), "```", ""]
     report.path.parent.mkdir(parents=True, exist_ok=True)
@@ -148,8 +161,10 @@ def write_report(report: PaperReport) -> Path:
     (report.out_dir / "report.json").write_text(json.dumps({
         "quick": report.quick, "wall_seconds": report.wall_seconds, "updated": report.updated,
         "timings": report.timings,
-        "figures": {name: {"mode": _MODE[report.modes.get(name)], "caption": report.captions.get(name),
-                           "paths": [str(p) for p in report.figures.get(name, [])], "error": report.errors.get(name)}
+        "figures": {name: {"mode": mode_of(report, name), "caption": report.captions.get(name),
+                           "paths": [str(p) for p in report.figures.get(name, [])], "error": report.errors.get(name),
+                           **({"panels": list(COMBINED[name].panels), "skipped": report.skipped.get(name)}
+                              if name in COMBINED else {})}
                     for name in _names(report)},
         "claims": [asdict(c) for c in report.claims], "failed": [c.id for c in report.failed],
     }, indent=1, default=str) + "\n")
@@ -157,9 +172,9 @@ def write_report(report: PaperReport) -> Path:
 
 
 def _names(report: PaperReport) -> list[str]:
-    """The figures the report holds, in registry order."""
-    held = {c.figure for c in report.claims} | set(report.modes) | set(report.figures)
-    return [name for name in FIGURES if name in held]
+    """The figures the report holds, in report order."""
+    held = {c.figure for c in report.claims} | set(report.modes) | set(report.figures) | set(report.skipped)
+    return [name for name in report_order() if name in held]
 
 
 def write_captions(report: PaperReport) -> None:
@@ -172,24 +187,26 @@ def write_captions(report: PaperReport) -> None:
 
 
 def _ordered(entries: dict[str, T]) -> dict[str, T]:
-    return {name: entries[name] for name in FIGURES if name in entries}
+    return {name: entries[name] for name in report_order() if name in entries}
 
 
 def _kept(out_dir: Path, names: list[str]) -> PaperReport | None:
     """The entries of the previous report.json for the figures not in ``names`` whose results
-    are still in ``out_dir`` (and the run times of every figure with results); None without a
-    readable report.json of this layout."""
+    are still in ``out_dir`` (a combined figure: all of its panels' results, and a drawing), and
+    the run times of every figure with results; None without a readable report.json of this layout."""
     try:
         data = json.loads((out_dir / "report.json").read_text())
         figures, claims = data["figures"], data["claims"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
     keep = [n for n in figures if n in FIGURES and n not in names and (out_dir / n / "manifest.json").is_file()]
+    drawn = [n for n in figures if n in COMBINED and n not in names and figures[n].get("paths")
+             and all((out_dir / p / "manifest.json").is_file() for p in COMBINED[n].panels)]
     modes = {"quick": True, "full": False}
     return PaperReport(
         out_dir, out_dir / "report.md", [Claim(**c) for c in claims if c.get("figure") in keep],
-        figures={n: [Path(p) for p in figures[n].get("paths") or []] for n in keep},
-        captions={n: figures[n]["caption"] for n in keep if figures[n].get("caption")},
+        figures={n: [Path(p) for p in figures[n].get("paths") or []] for n in keep + drawn},
+        captions={n: figures[n]["caption"] for n in keep + drawn if figures[n].get("caption")},
         modes={n: modes.get(figures[n].get("mode")) for n in keep},
         timings={n: float(t) for n, t in (data.get("timings") or {}).items()
                  if n in FIGURES and (out_dir / n / "manifest.json").is_file()},
@@ -197,11 +214,13 @@ def _kept(out_dir: Path, names: list[str]) -> PaperReport | None:
 
 
 def assemble(out_dir: Path, names: list[str], evaluated: dict[str, dict], modes: dict[str, bool | None],
-             wall: float, timings: dict[str, float]) -> PaperReport:
+             wall: float, timings: dict[str, float], combined: dict[str, dict] | None = None) -> PaperReport:
     """The report of the figures ``names`` from what was evaluated of each (``modes``: each one's
-    ``--quick``), merged with the other figures' entries of the report already in ``out_dir``,
-    written there."""
-    new = PaperReport(out_dir, out_dir / "report.md", [], {}, {}, {}, wall, {}, {}, list(names))
+    ``--quick``) and of the combined figures drawn or skipped (:func:`swarmctl.paper.reproduce.combine`),
+    merged with the other figures' entries of the report already in ``out_dir``, written there."""
+    combined = combined or {}
+    new = PaperReport(out_dir, out_dir / "report.md", [], {}, {}, {}, wall, {}, {},
+                      [n for n in report_order() if n in names or (n in combined and combined[n].get("paths"))])
     for name in names:
         ev = evaluated[name]
         new.claims += claim_rows(name, ev, out_dir)
@@ -213,11 +232,21 @@ def assemble(out_dir: Path, names: list[str], evaluated: dict[str, dict], modes:
             new.errors[name] = ev["error"]
         if name in timings:
             new.timings[name] = timings[name]
-    old = _kept(out_dir, names)
+    for name, entry in combined.items():
+        if entry.get("skipped"):
+            new.skipped[name] = entry["skipped"]
+            continue
+        new.figures[name] = [Path(p) for p in entry["paths"]]
+        if entry.get("caption"):
+            new.captions[name] = entry["caption"]
+        if entry.get("error"):
+            new.errors[name] = entry["error"]
+    old = _kept(out_dir, list(names) + list(combined))
     if old is not None:
         order = {name: k for k, name in enumerate(FIGURES)}
         new.claims = sorted(old.claims + new.claims, key=lambda c: order[c.figure])  # stable: claim order kept
         new.figures = _ordered({**old.figures, **new.figures})
+        new.skipped = _ordered(new.skipped)
         new.captions = _ordered({**old.captions, **new.captions})
         new.modes = _ordered({**old.modes, **new.modes})
         new.timings = _ordered({**old.timings, **new.timings})  # a redrawn figure keeps its runs' time

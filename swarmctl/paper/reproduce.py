@@ -3,10 +3,11 @@
 :func:`reproduce` runs each figure's spec (:data:`swarmctl.paper.registry.FIGURES`) through the
 normal runner (:func:`swarmctl.experiment.sweep.load_plan` + :func:`swarmctl.experiment.campaign.run_plan`,
 so ``OUT/<figure>/`` is exactly what ``swarmctl run`` writes), draws every figure as PNG and PDF
-into ``OUT/figures/``, checks the claims from the Parquet tables (:mod:`swarmctl.paper.claims`) and
-writes ``OUT/report.md``, ``OUT/captions.md`` and ``OUT/report.json`` (:mod:`swarmctl.paper.report`).
-:func:`redraw` does the last three steps on existing results, without running anything
-(``swarmctl figures OUT``).
+into ``OUT/figures/``, checks the claims from the Parquet tables (:mod:`swarmctl.paper.claims`),
+draws the figures the paper lays out from several panels (Figs. 6 and 7, :func:`combine`) from
+the same results, and writes ``OUT/report.md``, ``OUT/captions.md`` and ``OUT/report.json``
+(:mod:`swarmctl.paper.report`). :func:`redraw` does the drawing, checking and writing on
+existing results, without running anything (``swarmctl figures OUT``).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmctl.core.errors import BadInput
-from swarmctl.paper.registry import FIGURES, figure_names
+from swarmctl.paper.registry import COMBINED, FIGURES, CombinedDef, figure_names
 from swarmctl.paper.report import PaperReport, assemble
 from swarmctl.paper.results import Results
 from swarmctl.sim.stop import FAILED
@@ -114,6 +115,7 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
                 done = dict(zip(selected, threads.map(lambda name: one(name, executor), selected), strict=True))
         else:
             done = {name: one(name, executor) for name in selected}
+    combined = combine(out_dir, selected)
     wall = time.perf_counter() - start
     modes = {**recorded_modes(out_dir), **{name: quick for name in selected}}
     with contextlib.suppress(OSError):
@@ -121,9 +123,44 @@ def reproduce(names: Sequence[str] | None = None, quick: bool = False, out_dir: 
             "figures": {name: {"quick": modes[name]} for name in FIGURES if name in modes},
             "last": {"figures": selected, "quick": quick, "wall_seconds": wall, "jobs": jobs}}, indent=1) + "\n")
     report = assemble(out_dir, selected, {n: ev for n, (_, ev) in done.items()}, modes, wall,
-                      {n: seconds for n, (seconds, _) in done.items()})
+                      {n: seconds for n, (seconds, _) in done.items()}, combined)
+    for name, entry in combined.items():
+        say(f"{name}: " + (f"drawn from {', '.join(COMBINED[name].panels)}" if entry.get("paths") else
+                           entry.get("skipped") or "drawing failed (see the report)"))
     say(f"report: {report.path} ({len(report.claims) - len(report.failed)}/{len(report.claims)} claims pass)")
     return report
+
+
+def combine(out_dir: Path, updated: Sequence[str]) -> dict[str, dict]:
+    """Draw the combined figures (:data:`~swarmctl.paper.registry.COMBINED`) one of whose panels
+    was just updated, from the panels' results in ``out_dir`` (nothing runs): ``name -> {"paths",
+    "caption", "error"}``, or ``{"skipped": why}`` when ``out_dir`` holds only some of its panels'
+    results (the files of an earlier drawing are removed then: they would show other results).
+    One whose panels are all there and none updated is left to the report, which keeps it."""
+    done: dict[str, dict] = {}
+    for fig in COMBINED.values():
+        present = [p for p in fig.panels if (out_dir / p / "manifest.json").is_file()]
+        stem = out_dir / "figures" / fig.name
+        if len(present) == len(fig.panels):
+            if set(fig.panels) & set(updated) or not stem.with_suffix(".png").is_file():
+                done[fig.name] = _draw_combined(fig, out_dir)
+        elif present:
+            for old in (stem.with_suffix(".png"), stem.with_suffix(".pdf")):
+                old.unlink(missing_ok=True)
+            missing = [p for p in fig.panels if p not in present]
+            done[fig.name] = {"paths": [], "caption": None, "error": None, "skipped": (
+                f"not drawn: it is drawn from the results of {', '.join(fig.panels)}, and {out_dir} holds none of "
+                f"{', '.join(missing)} (`swarmctl reproduce {' '.join(missing)} --out {out_dir}` adds them)")}
+    return done
+
+
+def _draw_combined(fig: CombinedDef, out_dir: Path) -> dict:
+    """One combined figure drawn from its panels' results; never raises (the reason goes to the report)."""
+    try:
+        drawn = fig.draw({p: Results.load(out_dir / p) for p in fig.panels}, out_dir / "figures" / fig.name)
+    except Exception:  # noqa: BLE001 - reported in the report, not raised
+        return {"paths": [], "caption": None, "error": "drawing:\n" + traceback.format_exc()}
+    return {"paths": [str(p) for p in drawn.paths], "caption": drawn.caption, "error": None}
 
 
 def recorded_modes(out_dir: Path) -> dict[str, bool | None]:
@@ -155,6 +192,7 @@ def redraw(out_dir: str | Path = DEFAULT_OUT, names: Sequence[str] | None = None
     selected = requested if names else present
     start = time.perf_counter()
     evaluated = {name: evaluate(name, out_dir) for name in selected}
+    combined = combine(out_dir, selected)
     modes = recorded_modes(out_dir)
     return assemble(out_dir, selected, evaluated, {name: modes.get(name) for name in selected},
-                    time.perf_counter() - start, {})
+                    time.perf_counter() - start, {}, combined)
