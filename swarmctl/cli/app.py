@@ -414,9 +414,12 @@ def main() -> None:
     here: the ``atexit`` functions (multiprocessing's cleanup among them) and flushing the streams.
     Files are written, closed and renamed by the command, pools and clusters closed by their
     context managers."""
+    from swarmctl.core.malloc import fewer_malloc_arenas
+
     from .signals import INTERRUPTED, exit_on_signal, terminate_as_interrupt_always
 
     terminate_as_interrupt_always()
+    fewer_malloc_arenas()
     code: int = 0
     try:
         app()

@@ -28,6 +28,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, Future, ProcessPoolExecutor
 
 from swarmctl.core.errors import BadInput
+from swarmctl.core.malloc import fewer_malloc_arenas
 from swarmctl.io import store
 
 #: Seconds to wait for a running scheduler (``--scheduler ADDRESS``) before giving up; Dask's
@@ -171,6 +172,7 @@ def _worker_start(parent: int) -> None:
     still ``parent`` (an orphan is re-parented) and exits without writing otherwise.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    fewer_malloc_arenas()
     if sys.platform.startswith("linux"):
         with contextlib.suppress(OSError, AttributeError):
             libc = ctypes.CDLL(None, use_errno=True)
