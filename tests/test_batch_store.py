@@ -170,3 +170,41 @@ def test_a_signal_in_the_last_compaction_still_compacts_and_records_the_invocati
     assert line["interrupted"] and line["executed"] == 3
     monkeypatch.undo()
     assert invoke("check", out).exit_code == 0
+
+
+def test_compaction_writes_the_same_bytes_however_the_runs_were_split_into_parts(tmp_path):
+    """copy_runs: the same rows in the same order give the same file from one part or from many. 70,000
+    run keys overflow the run_key dictionary's page, where Parquet falls back to plain values at a
+    chunk boundary: a row group written from the sources' stretches as they come would differ."""
+    import hashlib
+    import itertools
+
+    import numpy as np
+    import pyarrow as pa
+
+    from swarmctl.io.rows import GROUP_ROWS, copy_runs
+    from swarmctl.io.store import SCHEMAS
+
+    schema = SCHEMAS["goals"]
+    runs = 70_000
+    keys = [hashlib.sha256(str(i).encode()).hexdigest()[:16] for i in range(runs)]
+    rows = np.arange(2 * runs, dtype=float)
+    table = pa.Table.from_arrays([pa.array(np.repeat(keys, 2)), pa.array(np.tile([0, 1], runs)), pa.array(rows),
+                                  pa.array(-rows), pa.array(0 * rows), pa.array(["target"] * 2 * runs)], schema=schema)
+    assert table.num_rows > GROUP_ROWS  # two row groups in the copy
+    whole = tmp_path / "whole.parquet"
+    pq.write_table(table, whole)
+    cuts = [0, 1, 999, 1000, 33_333, 50_001, runs]  # parts of uneven size, as batches are cut
+    parts = []
+    for i, (start, end) in enumerate(itertools.pairwise(cuts)):
+        part = tmp_path / f"part{i}.parquet"
+        pq.write_table(table.slice(2 * start, 2 * (end - start)), part, row_group_size=7_777)
+        parts.append((part, keys[start:end]))
+
+    def fail(lines):
+        raise AssertionError(lines)
+
+    copy_runs(tmp_path / "a.parquet", schema, [(whole, keys)], "", fail)
+    copy_runs(tmp_path / "b.parquet", schema, parts, "", fail)
+    assert pq.read_table(tmp_path / "a.parquet").equals(table)
+    assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()

@@ -83,6 +83,10 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
     same file, however they were batched); the rows written per run. A source that cannot be
     read raises ``damaged([line])``, the line saying what to do (``fix``).
 
+    Each row group is written from one contiguous chunk: Parquet's writer decides some things (where a
+    dictionary too large for its page falls back to plain values) at the boundaries of the chunks it is
+    given, and these would otherwise be where the sources' stretches meet, which depends on batching.
+
     Row groups are read two ahead in a thread: decoding the next ones while this one is encoded
     (pyarrow releases the GIL for both) keeps two cores busy, and memory stays at a few row groups.
     """
@@ -100,15 +104,26 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
             where = files[path][1]
             copies += [(path, group, offset, length, key)
                        for key in keys for group, offset, length in where.get(key, ())]
-        reads = [(path, group) for i, (path, group, *_) in enumerate(copies)
-                 if i == 0 or copies[i - 1][:2] != (path, group)]  # each row group as often as it is entered
+        for *_, length, key in copies:
+            counts[key] += length
+        # Consecutive runs in one row group are one slice: a batch of 1,000 small runs would otherwise
+        # hold a thousand table slices per row group until they are written.
+        stretches_: list[tuple[Path, int, int, int]] = []
+        for path, group, offset, length, _ in copies:
+            if stretches_ and stretches_[-1][:2] == (path, group) and sum(stretches_[-1][2:]) == offset:
+                stretches_[-1] = (path, group, stretches_[-1][2], stretches_[-1][3] + length)
+            else:
+                stretches_.append((path, group, offset, length))
+        del copies
+        reads = [(path, group) for i, (path, group, *_) in enumerate(stretches_)
+                 if i == 0 or stretches_[i - 1][:2] != (path, group)]  # each row group as often as it is entered
         with ThreadPoolExecutor(max_workers=1) as reader, \
                 pq.ParquetWriter(tmp, schema, **parquet_options(schema)) as writer:
             ahead = deque(reader.submit(_read_group, files[path][0], group, schema) for path, group in reads[:2])
             queued, last = len(ahead), None
             pending: list[pa.Table] = []
             held = 0
-            for path, group, offset, length, key in copies:
+            for path, group, offset, length in stretches_:
                 current = path
                 if last is None or last[0] != (path, group):
                     if queued < len(reads):
@@ -117,13 +132,12 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
                     last = ((path, group), ahead.popleft().result())
                 pending.append(last[1].slice(offset, length))
                 held += length
-                counts[key] += length
                 while held >= GROUP_ROWS:
                     rows = pa.concat_tables(pending)
-                    writer.write_table(rows.slice(0, GROUP_ROWS))
+                    writer.write_table(rows.slice(0, GROUP_ROWS).combine_chunks())
                     pending, held = [rows.slice(GROUP_ROWS)], held - GROUP_ROWS
             if held:
-                writer.write_table(pa.concat_tables(pending))
+                writer.write_table(pa.concat_tables(pending).combine_chunks())
     except (OSError, pa.ArrowException) as exc:
         if is_full(exc):  # the new file could not be written: no source is damaged
             raise full(tmp, exc) from None
