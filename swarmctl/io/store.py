@@ -432,34 +432,30 @@ class ResultsDir:
     def _replace(self, sums: Checksums, jobs: list[tuple[str, Callable[[Path], dict[str, int]], pa.Schema]]) -> None:
         """Write each dataset ``name`` with ``write(tmp) -> rows per run key``, side by side in two threads
         (pyarrow releases the GIL while it reads and encodes), fsync, re-read and check each; then, in
-        order, record its checksum as pending, rename it into place and settle the checksum. If any of
-        them fails, none is renamed and no temporary is left."""
+        order, record its checksum as pending, rename it into place and settle the checksum. If one
+        cannot be written, none is renamed; no temporary is left either way."""
         tmps = {name: self.path / name / f".{PART}.tmp-{os.getpid()}" for name, _, _ in jobs}
-        current = self.path / jobs[0][0] / PART
         try:
             with ThreadPoolExecutor(max_workers=2) as pool:
                 futures = [pool.submit(self._prepare, tmps[name], write, schema) for name, write, schema in jobs]
                 entries = [future.result() for future in futures]
             for (name, _, _), entry in zip(jobs, entries, strict=True):
-                current = self.path / name / PART
-                sums.expect(f"{name}/{PART}", entry)
-                os.replace(tmps[name], current)
-                sums.settle(f"{name}/{PART}")
-        except OSError as exc:
-            if is_full(exc):
-                raise full(current, exc) from None
-            raise
+                with _naming(self.path / name / PART):
+                    sums.expect(f"{name}/{PART}", entry)
+                    os.replace(tmps[name], self.path / name / PART)
+                    sums.settle(f"{name}/{PART}")
         finally:
             for tmp in tmps.values():
                 tmp.unlink(missing_ok=True)
 
     def _prepare(self, tmp: Path, write: Callable[[Path], dict[str, int]], schema: pa.Schema) -> dict:
-        tmp.parent.mkdir(parents=True, exist_ok=True)
-        counts = write(tmp)
-        with open(tmp, "rb") as handle:
-            os.fsync(handle.fileno())
-        self._reread(tmp, tmp.with_name(PART), schema, counts)
-        return entry_of(tmp)
+        with _naming(tmp.with_name(PART)):
+            tmp.parent.mkdir(parents=True, exist_ok=True)
+            counts = write(tmp)
+            with open(tmp, "rb") as handle:
+                os.fsync(handle.fileno())
+            self._reread(tmp, tmp.with_name(PART), schema, counts)
+            return entry_of(tmp)
 
     @staticmethod
     def _reread(tmp: Path, target: Path, schema: pa.Schema, counts: dict[str, int]) -> None:
@@ -499,3 +495,14 @@ class ResultsDir:
             return pq.read_table(runs, columns=["run_key"])["run_key"].to_pylist() != list(keys)
         except (OSError, pa.ArrowException):
             return True
+
+
+@contextlib.contextmanager
+def _naming(target: Path) -> Iterator[None]:
+    """A full disk while ``target`` is written or renamed raises DiskFull naming it."""
+    try:
+        yield
+    except OSError as exc:
+        if is_full(exc):
+            raise full(target, exc) from None
+        raise
