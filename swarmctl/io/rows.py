@@ -95,26 +95,23 @@ def copy_runs(tmp: Path, schema: pa.Schema, sources: list[tuple[Path, list[str]]
     runs = {path: len(keys) for path, keys in reversed(sources)}
     current = sources[0][0] if sources else tmp  # the file being read: the one named if it cannot be
     try:
-        copies: list[tuple[Path, int, int, int, str]] = []  # (file, row group, offset, length, run), in order
+        # The stretches to copy, in order: (file, row group, offset, length). Consecutive runs in one row
+        # group are one slice: a batch of 1,000 small runs would otherwise hold a thousand table slices
+        # per row group until they are written.
+        stretches_: list[tuple[Path, int, int, int]] = []
         for path, keys in sources:
             current = path
             if path not in files:
                 source = pq.ParquetFile(path)
                 files[path] = source, segments(source)
             where = files[path][1]
-            copies += [(path, group, offset, length, key)
-                       for key in keys for group, offset, length in where.get(key, ())]
-        for *_, length, key in copies:
-            counts[key] += length
-        # Consecutive runs in one row group are one slice: a batch of 1,000 small runs would otherwise
-        # hold a thousand table slices per row group until they are written.
-        stretches_: list[tuple[Path, int, int, int]] = []
-        for path, group, offset, length, _ in copies:
-            if stretches_ and stretches_[-1][:2] == (path, group) and sum(stretches_[-1][2:]) == offset:
-                stretches_[-1] = (path, group, stretches_[-1][2], stretches_[-1][3] + length)
-            else:
-                stretches_.append((path, group, offset, length))
-        del copies
+            for key in keys:
+                for group, offset, length in where.get(key, ()):
+                    counts[key] += length
+                    if stretches_ and stretches_[-1][:2] == (path, group) and sum(stretches_[-1][2:]) == offset:
+                        stretches_[-1] = (path, group, stretches_[-1][2], stretches_[-1][3] + length)
+                    else:
+                        stretches_.append((path, group, offset, length))
         reads = [(path, group) for i, (path, group, *_) in enumerate(stretches_)
                  if i == 0 or stretches_[i - 1][:2] != (path, group)]  # each row group as often as it is entered
         with ThreadPoolExecutor(max_workers=1) as reader, \

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from swarmctl.paper.claims import Measurement
+from swarmctl.paper.claims import Measurement, _fmt
 from swarmctl.paper.scaling_law import QUANTITIES, Law, Point, fit_law, per_run, points, predictions, stall_table
 
 #: The n and sigma exponents' 95 % intervals must lie inside these ranges (steps, actuation time).
@@ -28,10 +28,6 @@ FLAT_BOUND = 0.10
 FLAT_FROM = 3.0
 #: An unperturbed run stalls at the least reachable objective when within this of it (relative to V0).
 FLOOR_RTOL = 1e-6
-
-
-def _fmt(x: float, digits: int = 3) -> str:
-    return f"{x:.{digits}g}"
 
 
 def _inside(law: Law, k: int, bounds: tuple[float, float]) -> bool:
